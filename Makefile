@@ -1,0 +1,30 @@
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install test demo bench maps clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+test: install
+	$(BIN)/python -m pytest -q
+
+demo: install
+	$(BIN)/planner-service demo
+
+bench: install
+	$(BIN)/planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 \
+	    --planners rrt,rrtstar,informed_rrtstar --motion holonomic --runs 40 --time-limit 1.0 --no-simplify
+
+maps: install
+	$(BIN)/python maps/make_maps.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,151 @@
+"""``planner-service bench``: the classic exercise's table, measured here.
+
+Each run is one seeded request (seeds first_seed .. first_seed + runs - 1) planned in a fresh
+process, so runs are independent and reproducible. Times: for ``rrt`` the time to the first
+solution; for optimising planners the budget they used (or, with --target-length, the time until
+the path was that short: ``time_to_target``). Lengths are the planner's raw path (as the exercise
+measured) and, unless --no-simplify, the simplified path too. Figures are medians and means.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from .catalog import resolve_map
+from .errors import PlanningError
+from .planning import plan
+from .protocol import parse_plan_request
+
+
+def one_run(request_dict: dict, occupancy_map) -> dict:
+    request = parse_plan_request(request_dict)
+    try:
+        result = plan(request, {occupancy_map.name: occupancy_map})
+    except PlanningError as e:
+        return {"ok": False, "code": e.code.value}
+    reply = result.reply
+    return {"ok": True, "time": reply["planning_time"], "raw_length": reply["stats"]["raw_length"],
+            "length": reply["length"], "time_to_target": result.time_to_target,
+            "checks": reply["stats"]["validity_checks"], "iterations": reply["stats"].get("iterations")}
+
+
+def summarize(planner: str, motion: str, request: dict, runs: list[dict]) -> dict:
+    ok = [r for r in runs if r["ok"]]
+
+    def stat(key, fn):
+        values = [r[key] for r in ok if r.get(key) is not None]
+        return round(fn(values), 6) if values else None
+
+    row = {"planner": planner, "motion": motion, "time_limit": request["time_limit"], "runs": len(runs),
+           "success": len(ok), "time_mean": stat("time", statistics.fmean),
+           "time_median": stat("time", statistics.median),
+           "length_mean": stat("raw_length", statistics.fmean),
+           "length_median": stat("raw_length", statistics.median)}
+    if request.get("simplify", True):
+        row["simplified_length_median"] = stat("length", statistics.median)
+    if request.get("target_length") is not None:
+        reached = [r for r in ok if r["time_to_target"] is not None]
+        row["target_length"] = request["target_length"]
+        row["target_reached"] = len(reached)
+        row["time_to_target"] = stat("time_to_target", statistics.median)
+    row["checks_median"] = stat("checks", statistics.median)
+    return row
+
+
+def markdown_table(rows: list[dict]) -> str:
+    cols = [("planner", "planner"), ("motion", "motion"), ("success", "success"),
+            ("time_mean", "time mean [s]"), ("time_median", "time median [s]"),
+            ("length_mean", "length mean [m]"), ("length_median", "length median [m]")]
+    if any("simplified_length_median" in r for r in rows):
+        cols.append(("simplified_length_median", "simplified median [m]"))
+    if any("time_to_target" in r for r in rows):
+        cols.append(("time_to_target", "time to target median [s]"))
+    lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for key, _ in cols:
+            v = r.get(key)
+            if key == "success":
+                v = f"{r['success']}/{r['runs']}"
+            elif isinstance(v, float):
+                v = f"{v:.4f}" if "time" in key else f"{v:.3f}"
+            cells.append("-" if v is None else str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def validator_throughput(occupancy_map, request_dict: dict, motions: int = 3000, seed: int = 0) -> dict:
+    """Point checks per second inside the motion validator, on random motions over the map."""
+    from ompl import geometric as og
+
+    from .motion import make_motion_model
+    from .validity import ArcMotionValidator, ValidityChecker
+
+    request = parse_plan_request(request_dict)
+    field = occupancy_map.clearance(request.unknown_is_free)
+    model = make_motion_model(request.motion, request.turning_radius, field.free_bounds)
+    ss = og.SimpleSetup(model.space)
+    checker = ValidityChecker(field, request.robot_radius, model, occupancy_map.resolution)
+    validator = ArcMotionValidator(ss.getSpaceInformation(), checker)
+    rng = np.random.default_rng(seed)
+    xmin, ymin, xmax, ymax = field.free_bounds
+    starts = []
+    while len(starts) < motions:
+        x, y = rng.uniform(xmin, xmax), rng.uniform(ymin, ymax)
+        if checker.pose_valid(x, y):
+            starts.append(model.state(x, y, rng.uniform(-np.pi, np.pi)))
+    pairs = []
+    for s in starts:  # motions of up to 1 m, the length planners here extend by
+        angle, d = rng.uniform(-np.pi, np.pi), rng.uniform(0.05, 1.0)
+        x, y = model.xy(s)
+        pairs.append((s, model.state(x + d * np.cos(angle), y + d * np.sin(angle), rng.uniform(-np.pi, np.pi))))
+    t0 = time.perf_counter()
+    valid = sum(validator.motion_valid(a, b) for a, b in pairs)
+    elapsed = time.perf_counter() - t0
+    return {"motion": model.name, "motions": motions, "valid": valid, "point_checks": validator.point_checks,
+            "seconds": round(elapsed, 4), "checks_per_second": round(validator.point_checks / elapsed),
+            "us_per_motion": round(elapsed / motions * 1e6, 2)}
+
+
+def run_bench(args) -> int:
+    from . import seeding
+    from .cli import request_from_args
+
+    occupancy_map = resolve_map(args.map, args.maps)
+    occupancy_map.clearance(args.unknown_is_free)  # built once, handed to every run
+    rows, throughput = [], []
+    motions = [m.strip() for m in args.motion.split(",") if m.strip()]
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    for motion in motions:
+        for planner in planners:
+            request = request_from_args(args, occupancy_map.name, planner=planner, motion=motion)
+            parse_plan_request(request)  # a bad flag fails here, once
+            runs = []
+            t0 = time.perf_counter()
+            for i in range(args.runs):
+                seeded = dict(request, seed=args.first_seed + i)
+                runs.append(seeding.in_fresh_process(one_run, seeded, occupancy_map))
+                ok = sum(r["ok"] for r in runs)
+                print(f"\r  {planner:<18} {motion:<12} run {i + 1:>3}/{args.runs}  ok {ok:>3}  "
+                      f"elapsed {time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
+            print(file=sys.stderr)
+            rows.append(summarize(planner, motion, request, runs))
+        if args.validator_bench:
+            throughput.append(validator_throughput(occupancy_map, request_from_args(args, occupancy_map.name,
+                                                                                    motion=motion)))
+    print(f"\n{occupancy_map.name}: start {tuple(args.start)}, goal {tuple(args.goal)}, "
+          f"{args.runs} runs, time limit {args.time_limit} s, robot radius {args.robot_radius} m\n")
+    print(markdown_table(rows))
+    for t in throughput:
+        print(f"\nmotion validator ({t['motion']}): {t['checks_per_second'] / 1e6:.2f} M point checks/s, "
+              f"{t['us_per_motion']:.1f} us per motion ({t['motions']} random motions up to 1 m, "
+              f"{t['valid']} valid)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"results": rows, "validator": throughput}, f, indent=2)
+    return 0

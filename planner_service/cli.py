@@ -1,0 +1,147 @@
+"""``planner-service``: the command line. It parses arguments and calls the library, nothing more."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+EXIT_OK, EXIT_NO_SOLUTION, EXIT_ERROR = 0, 1, 2
+
+
+def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True) -> None:
+    """The flags that make a plan request (shared by ``plan``, ``bench`` and ``query plan``)."""
+    p.add_argument("--map", required=True, help="map name (in --maps) or path of a map YAML file")
+    p.add_argument("--start", required=True, nargs=3, type=float, metavar=("X", "Y", "YAW"))
+    p.add_argument("--goal", required=True, nargs="+", type=float, metavar="X Y [YAW]",
+                   help="goal position, and heading if it matters")
+    if single_planner:
+        p.add_argument("--planner", default="informed_rrtstar",
+                       help="rrt, rrtstar, informed_rrtstar, or an OMPL class name")
+    p.add_argument("--motion", default="dubins", help="dubins, reeds_shepp or holonomic")
+    p.add_argument("--turning-radius", type=float, default=0.2)
+    p.add_argument("--robot-radius", type=float, default=0.0525)
+    p.add_argument("--time-limit", type=float, default=1.0)
+    p.add_argument("--target-length", type=float)
+    p.add_argument("--goal-tolerance", type=float, default=0.1)
+    p.add_argument("--max-iterations", type=int)
+    p.add_argument("--no-simplify", dest="simplify", action="store_false")
+    p.add_argument("--spacing", type=float, default=0.05, help="max distance between waypoints [m]")
+    p.add_argument("--unknown-is-free", action="store_true")
+    p.add_argument("--allow-approximate", action="store_true")
+
+
+def request_from_args(args: argparse.Namespace, map_name: str, **override) -> dict:
+    if len(args.goal) not in (2, 3):
+        raise SystemExit("--goal takes X Y or X Y YAW")
+    request = {
+        "map": map_name, "start": list(args.start), "goal": list(args.goal), "motion": args.motion,
+        "turning_radius": args.turning_radius, "robot_radius": args.robot_radius,
+        "time_limit": args.time_limit, "goal_tolerance": args.goal_tolerance,
+        "simplify": args.simplify, "waypoint_spacing": args.spacing,
+        "unknown_is_free": args.unknown_is_free, "allow_approximate": args.allow_approximate,
+    }
+    for key in ("planner", "target_length", "max_iterations", "seed"):
+        if getattr(args, key, None) is not None:
+            request[key] = getattr(args, key)
+    request.update(override)
+    return request
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="planner-service", description=__doc__.split(":")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan one path, in this process")
+    add_request_flags(p)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--maps", help="folder of map YAML files (default: the bundled maps)")
+    p.add_argument("--json", action="store_true", help="print exactly the PROTOCOL reply or error")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the map, tree, path, start and goal")
+    p.set_defaults(run=cmd_plan)
+
+    b = sub.add_parser("bench", help="the classic exercise's table: many seeded runs per planner")
+    add_request_flags(b, single_planner=False)
+    b.add_argument("--planners", default="rrt,rrtstar,informed_rrtstar")
+    b.add_argument("--runs", type=int, default=40)
+    b.add_argument("--first-seed", type=int, default=0)
+    b.add_argument("--maps")
+    b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    b.add_argument("--no-validator-bench", dest="validator_bench", action="store_false")
+    b.set_defaults(run=cmd_bench)
+
+    d = sub.add_parser("demo", help="plan the classic query and draw it (demo.png)")
+    d.add_argument("--out", default="demo.png")
+    d.set_defaults(run=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    quiet_ompl()
+    code = args.run(args)
+    # OMPL's bindings print a "leaked ..." report at interpreter exit; a finished command has
+    # nothing left to clean up, so it leaves without running interpreter teardown.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def quiet_ompl() -> None:
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .catalog import resolve_map
+    from .errors import ErrorCode, PlanningError
+    from .planning import plan
+    from .protocol import parse_plan_request
+
+    request = None
+    occupancy_map = None
+    try:
+        occupancy_map = resolve_map(args.map, args.maps)
+        request = parse_plan_request(request_from_args(args, occupancy_map.name))
+        result = plan(request, {occupancy_map.name: occupancy_map}, want_tree=bool(args.plot))
+    except PlanningError as e:
+        if args.plot and request is not None and occupancy_map is not None:
+            from .plot import plot_plan
+
+            plot_plan(args.plot, occupancy_map, request, None, error=f"{e.code.value}: {e.message}")
+        if args.json:
+            print(json.dumps(e.to_dict()))
+        else:
+            print(f"planner-service: {e.code.value}: {e.message}", file=sys.stderr)
+        return EXIT_NO_SOLUTION if e.code is ErrorCode.NO_SOLUTION else EXIT_ERROR
+    reply = result.reply
+    if args.plot:
+        from .plot import plot_plan
+
+        plot_plan(args.plot, occupancy_map, request, reply, result.tree_edges)
+    if args.json:
+        print(json.dumps(reply))
+    else:
+        print(f"{reply['status']} path on {reply['map']}: {reply['length']:.3f} m, {len(reply['path'])} "
+              f"waypoints, planned in {reply['planning_time']:.3f} s by {reply['planner']} "
+              f"({reply['motion']}); {reply['stats']['validity_checks']} validity checks"
+              + (f"; picture: {args.plot}" if args.plot else ""))
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    return run_bench(args)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    return cmd_plan(build_parser().parse_args(
+        ["plan", "--map", "turtlebot3_world", "--start", "-1.5", "-1.5", "0", "--goal", "1.5", "1.5",
+         "--planner", "informed_rrtstar", "--motion", "dubins", "--seed", "1", "--plot", args.out]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,339 @@
+"""ROS map_server maps: YAML + PGM/PNG read exactly as map_server reads them, and OccupancyGrids.
+
+The result is an :class:`OccupancyMap`: a grid of cells, row 0 at the top (largest y), each cell
+free, occupied or unknown, plus the nav_msgs/OccupancyGrid values (-1, 0..100) they came from.
+Any problem with a map raises ``PlanningError(invalid_map)`` naming the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+from .errors import invalid_map
+
+FREE, OCCUPIED, UNKNOWN = 0, 1, 2
+MODES = ("trinary", "scale", "raw")
+MAX_CELLS = 100_000_000
+MAP_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
+
+
+@dataclass
+class OccupancyMap:
+    """A loaded map. ``cells`` holds FREE / OCCUPIED / UNKNOWN, row 0 at the top."""
+
+    name: str
+    resolution: float
+    origin: tuple[float, float, float]
+    cells: np.ndarray  # uint8, (height, width)
+    occupancy: np.ndarray  # int8, (height, width): -1 unknown, 0..100 percent
+    source: str = ""
+    _fields: dict = field(default_factory=dict, repr=False, compare=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def __getstate__(self):  # picklable, to hand a map to another process
+        state = self.__dict__.copy()
+        del state["_lock"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
+    @property
+    def height(self) -> int:
+        return int(self.cells.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.cells.shape[1])
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        x0, y0 = self.origin[0], self.origin[1]
+        return (x0, y0, x0 + self.width * self.resolution, y0 + self.height * self.resolution)
+
+    def obstacles(self, unknown_is_free: bool = False) -> np.ndarray:
+        """Boolean mask of the cells a robot must not touch."""
+        if unknown_is_free:
+            return self.cells == OCCUPIED
+        return self.cells != FREE
+
+    def clearance(self, unknown_is_free: bool = False):
+        """The clearance field of this map, built once per setting and then shared."""
+        from .clearance import ClearanceField
+
+        with self._lock:
+            if unknown_is_free not in self._fields:
+                self._fields[unknown_is_free] = ClearanceField.from_map(self, unknown_is_free)
+            return self._fields[unknown_is_free]
+
+    def info(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "width": self.width,
+            "height": self.height,
+            "resolution": self.resolution,
+            "origin": list(self.origin),
+            "bounds": list(self.bounds),
+            "free_fraction": round(float(np.count_nonzero(self.cells == FREE)) / self.cells.size, 6),
+        }
+
+
+# ---------------------------------------------------------------- YAML + image
+
+
+def load_map(yaml_path: str | os.PathLike, name: str | None = None) -> OccupancyMap:
+    """Load a map_server YAML file and the image it names (relative to the YAML's folder)."""
+    path = Path(yaml_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise invalid_map(f"{path}: cannot read the map YAML ({e.strerror or e})") from None
+    except UnicodeDecodeError:
+        raise invalid_map(f"{path}: the map YAML is not UTF-8 text") from None
+    meta = parse_map_yaml(text, str(path))
+    image_path = Path(meta["image"])
+    if not image_path.is_absolute():
+        image_path = path.parent / image_path
+    try:
+        image_bytes = image_path.read_bytes()
+    except OSError as e:
+        raise invalid_map(f"{path}: cannot read its image {image_path} ({e.strerror or e})") from None
+    return map_from_image(meta, image_bytes, name or path.stem, f"{path} (image {image_path.name})")
+
+
+def load_maps_dir(folder: str | os.PathLike) -> tuple[dict[str, OccupancyMap], list[str]]:
+    """Every ``*.yaml`` map in a folder, by name, and the problems with those that failed."""
+    maps: dict[str, OccupancyMap] = {}
+    problems: list[str] = []
+    for yaml_path in sorted(Path(folder).glob("*.yaml")):
+        try:
+            maps[yaml_path.stem] = load_map(yaml_path)
+        except Exception as e:  # noqa: BLE001 - a bad map must not stop the others from loading
+            problems.append(getattr(e, "message", str(e)))
+    return maps, problems
+
+
+def map_from_upload(yaml_text: str, image_bytes: bytes, name: str) -> OccupancyMap:
+    """A map uploaded as the text of its YAML and the bytes of its image."""
+    meta = parse_map_yaml(yaml_text, f"uploaded map {name!r}")
+    return map_from_image(meta, image_bytes, name, f"uploaded map {name!r}")
+
+
+def parse_map_yaml(text: str, where: str) -> dict[str, Any]:
+    """Check and normalise the keys of a map_server YAML file."""
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise invalid_map(f"{where}: not valid YAML ({_one_line(e)})") from None
+    if not isinstance(doc, dict):
+        raise invalid_map(f"{where}: the YAML is not a mapping of keys")
+    missing = [k for k in ("image", "resolution", "origin") if k not in doc]
+    if missing:
+        raise invalid_map(f"{where}: missing key(s) {', '.join(missing)}")
+    image = doc["image"]
+    if not isinstance(image, str) or not image.strip():
+        raise invalid_map(f"{where}: 'image' must be a file name")
+    resolution, origin = _check_geometry(doc["resolution"], doc["origin"], where)
+    occupied = _finite_number(doc.get("occupied_thresh", 0.65), "occupied_thresh", where)
+    free = _finite_number(doc.get("free_thresh", 0.196), "free_thresh", where)
+    if not 0.0 <= free < occupied <= 1.0:
+        raise invalid_map(f"{where}: thresholds must satisfy 0 <= free_thresh < occupied_thresh <= 1 "
+                          f"(got free {free}, occupied {occupied})")
+    negate = doc.get("negate", 0)
+    if negate not in (0, 1, True, False):
+        raise invalid_map(f"{where}: 'negate' must be 0 or 1 (got {negate!r})")
+    mode = str(doc.get("mode", "trinary")).lower()
+    if mode not in MODES:
+        raise invalid_map(f"{where}: 'mode' must be one of {', '.join(MODES)} (got {mode!r})")
+    return {"image": image.strip(), "resolution": resolution, "origin": origin,
+            "occupied_thresh": occupied, "free_thresh": free, "negate": bool(negate), "mode": mode}
+
+
+def map_from_image(meta: dict[str, Any], image_bytes: bytes, name: str, where: str) -> OccupancyMap:
+    image = decode_image(image_bytes, where)
+    occupancy, cells = classify_pixels(image, meta)
+    return _finish(name, meta["resolution"], meta["origin"], cells, occupancy, where)
+
+
+def decode_image(data: bytes, where: str) -> np.ndarray:
+    """Decode PGM/PNG bytes (8 or 16 bit, grey or colour), refusing truncated files."""
+    if len(data) == 0:
+        raise invalid_map(f"{where}: the image is empty")
+    _check_pnm_length(data, where)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None or image.size == 0:
+        raise invalid_map(f"{where}: the image cannot be decoded (not a readable PGM/PNG, or truncated)")
+    if image.dtype not in (np.uint8, np.uint16):
+        raise invalid_map(f"{where}: unsupported pixel type {image.dtype} (8- or 16-bit images only)")
+    if image.shape[0] * image.shape[1] > MAX_CELLS:
+        raise invalid_map(f"{where}: {image.shape[1]} x {image.shape[0]} cells is more than "
+                          f"the {MAX_CELLS} this service takes")
+    return image
+
+
+def classify_pixels(image: np.ndarray, meta: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels to OccupancyGrid values and FREE/OCCUPIED/UNKNOWN cells, as map_server does."""
+    maxval = float(np.iinfo(image.dtype).max)
+    alpha_opaque = np.ones(image.shape[:2], bool)
+    if image.ndim == 3:
+        channels = image.shape[2]
+        if channels == 4:
+            alpha_opaque = image[:, :, 3] == np.iinfo(image.dtype).max
+        if channels in (2, 4):
+            colour = image[:, :, : channels - 1]
+        else:
+            colour = image
+        value = colour.astype(np.float64).mean(axis=2)
+    else:
+        value = image.astype(np.float64)
+    mode = meta["mode"]
+    if mode == "raw":
+        raw = np.rint(value)
+        occupancy = np.where(raw <= 100, raw, -1).astype(np.int8)
+        return occupancy, cells_from_occupancy(occupancy, meta["free_thresh"], meta["occupied_thresh"])
+    shade = value / maxval
+    occ = shade if meta["negate"] else 1.0 - shade
+    free = occ < meta["free_thresh"]
+    occupied = occ > meta["occupied_thresh"]
+    occupancy = np.full(value.shape, -1, np.int8)
+    occupancy[free] = 0
+    occupancy[occupied] = 100
+    if mode == "scale":
+        between = ~free & ~occupied & alpha_opaque
+        span = meta["occupied_thresh"] - meta["free_thresh"]
+        occupancy[between] = np.rint((occ[between] - meta["free_thresh"]) / span * 100.0).astype(np.int8)
+        occupancy[~alpha_opaque] = -1
+        free &= alpha_opaque
+        occupied &= alpha_opaque
+    cells = np.full(value.shape, UNKNOWN, np.uint8)
+    cells[free] = FREE
+    cells[occupied] = OCCUPIED
+    return occupancy, cells
+
+
+def cells_from_occupancy(occupancy: np.ndarray, free_thresh: float = 0.196,
+                         occupied_thresh: float = 0.65) -> np.ndarray:
+    """nav_msgs/OccupancyGrid values to cells: -1 unknown, <= free% free, >= occupied% occupied."""
+    cells = np.full(occupancy.shape, UNKNOWN, np.uint8)
+    known = occupancy >= 0
+    cells[known & (occupancy <= free_thresh * 100.0)] = FREE
+    cells[known & (occupancy >= occupied_thresh * 100.0)] = OCCUPIED
+    return cells
+
+
+# ---------------------------------------------------------------- OccupancyGrid
+
+
+def map_from_occupancy_grid(grid: Any, name: str) -> OccupancyMap:
+    """A nav_msgs/OccupancyGrid given as a dict (row-major from the bottom-left cell)."""
+    where = f"occupancy grid {name!r}"
+    if not isinstance(grid, dict):
+        raise invalid_map(f"{where}: must be an object with width, height, resolution, origin, data")
+    missing = [k for k in ("width", "height", "resolution", "origin", "data") if k not in grid]
+    if missing:
+        raise invalid_map(f"{where}: missing field(s) {', '.join(missing)}")
+    width, height = grid["width"], grid["height"]
+    for key, v in (("width", width), ("height", height)):
+        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+            raise invalid_map(f"{where}: '{key}' must be a positive integer")
+    if width * height > MAX_CELLS:
+        raise invalid_map(f"{where}: {width} x {height} cells is more than the {MAX_CELLS} this service takes")
+    resolution, origin = _check_geometry(grid["resolution"], grid["origin"], where)
+    data = grid["data"]
+    if not isinstance(data, list) or len(data) != width * height:
+        raise invalid_map(f"{where}: 'data' must be a list of width x height = {width * height} values")
+    try:
+        values = np.asarray(data, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100") from None
+    if values.ndim != 1 or not np.all(np.isfinite(values)) or np.any((values < -1) | (values > 100)) \
+            or np.any(values != np.rint(values)):
+        raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100")
+    occupancy = np.flipud(values.astype(np.int8).reshape(height, width)).copy()
+    cells = cells_from_occupancy(occupancy)
+    return _finish(name, resolution, origin, cells, occupancy, where)
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def check_map_name(name: Any) -> str:
+    if not isinstance(name, str) or not MAP_NAME.match(name):
+        raise invalid_map(f"map name {name!r} must be 1 to 128 letters, digits, '_', '-' or '.'")
+    return name
+
+
+def _finish(name, resolution, origin, cells, occupancy, where) -> OccupancyMap:
+    if not np.any(cells == FREE):
+        raise invalid_map(f"{where}: the map has no free cell, so nothing can be planned on it")
+    return OccupancyMap(name=name, resolution=float(resolution), origin=tuple(map(float, origin)),
+                        cells=cells, occupancy=occupancy, source=where)
+
+
+def _check_pnm_length(data: bytes, where: str) -> None:
+    """OpenCV pads a truncated binary PGM/PPM with zeros (obstacles); refuse it instead."""
+    if data[:2] not in (b"P5", b"P6"):
+        return
+    tokens: list[int] = []
+    i = 2
+    while len(tokens) < 3 and i < len(data):
+        c = data[i:i + 1]
+        if c == b"#":
+            while i < len(data) and data[i:i + 1] not in (b"\n", b"\r"):
+                i += 1
+        elif c.isspace():
+            i += 1
+        else:
+            j = i
+            while j < len(data) and data[j:j + 1].isdigit():
+                j += 1
+            if j == i:
+                raise invalid_map(f"{where}: malformed PGM header")
+            tokens.append(int(data[i:j]))
+            i = j
+    if len(tokens) < 3:
+        raise invalid_map(f"{where}: truncated PGM header")
+    width, height, maxval = tokens
+    if width <= 0 or height <= 0 or not 0 < maxval < 65536:
+        raise invalid_map(f"{where}: PGM header says {width} x {height}, maxval {maxval}")
+    need = width * height * (1 if maxval < 256 else 2) * (3 if data[:2] == b"P6" else 1)
+    have = len(data) - (i + 1)
+    if have < need:
+        raise invalid_map(f"{where}: the image is truncated ({have} of {need} pixel bytes)")
+
+
+def _check_geometry(resolution: Any, origin: Any, where: str) -> tuple[float, tuple[float, float, float]]:
+    resolution = _finite_number(resolution, "resolution", where)
+    if resolution <= 0:
+        raise invalid_map(f"{where}: 'resolution' must be > 0 (got {resolution})")
+    if not isinstance(origin, (list, tuple)) or len(origin) != 3:
+        raise invalid_map(f"{where}: 'origin' must be [x, y, yaw]")
+    ox, oy, oyaw = (_finite_number(v, "origin", where) for v in origin)
+    if abs(oyaw) > 1e-9:
+        raise invalid_map(f"{where}: rotated map origins (yaw {oyaw}) are not supported; yaw must be 0")
+    return resolution, (ox, oy, 0.0)
+
+
+def _finite_number(v: Any, key: str, where: str) -> float:
+    if not _is_plain_number(v) or not math.isfinite(float(v)):
+        raise invalid_map(f"{where}: '{key}' must be a finite number (got {v!r})")
+    return float(v)
+
+
+def _is_plain_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _one_line(e: Exception) -> str:
+    return " ".join(str(e).split())

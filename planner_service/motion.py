@@ -1,0 +1,193 @@
+"""Motion models: what a configuration is and what a motion between two of them looks like.
+
+Each model owns its OMPL state space and knows, for a motion between two states, its length and
+its actual geometry (poses along it), which the motion validator walks and the final path is
+interpolated from:
+
+- ``dubins``: forward only, curvature at most 1 / turning_radius (OMPL ``DubinsStateSpace``);
+- ``reeds_shepp``: forward and reverse, same curvature bound (``ReedsSheppStateSpace``);
+- ``holonomic``: straight segments in the plane (``RealVectorStateSpace(2)``); the heading is
+  free, so the path's yaw is the direction of travel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from ompl import base as ob
+
+from . import dubins
+from .errors import ErrorCode, PlanningError
+
+MOTIONS = ("dubins", "reeds_shepp", "holonomic")
+
+
+def normalize_angle(a: float) -> float:
+    """An angle in (-pi, pi]."""
+    a = math.remainder(a, 2.0 * math.pi)
+    return math.pi if a == -math.pi else a
+
+
+def make_motion_model(name: str, turning_radius: float, bounds: tuple[float, float, float, float]):
+    key = name.strip().lower().replace("-", "_")
+    if key in ("reedsshepp", "reeds-shepp"):
+        key = "reeds_shepp"
+    if key == "dubins":
+        return DubinsModel(turning_radius, bounds)
+    if key == "reeds_shepp":
+        return ReedsSheppModel(turning_radius, bounds)
+    if key == "holonomic":
+        return HolonomicModel(bounds)
+    raise PlanningError(ErrorCode.UNKNOWN_PLANNER,
+                        f"unknown motion model {name!r}; known: {', '.join(MOTIONS)}")
+
+
+def _bounds(xmin, ymin, xmax, ymax) -> ob.RealVectorBounds:
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, xmin)
+    b.setHigh(0, xmax)
+    b.setLow(1, ymin)
+    b.setHigh(1, ymax)
+    return b
+
+
+class _SE2Model:
+    """Shared by Dubins and Reeds-Shepp: SE(2) states, curves from OMPL's space."""
+
+    has_heading = True
+
+    def __init__(self, space, turning_radius: float, bounds):
+        self.space = space
+        self.turning_radius = turning_radius
+        space.setBounds(_bounds(*bounds))
+        self._scratch = space.allocState()
+
+    def state(self, x: float, y: float, yaw: float = 0.0):
+        s = self.space.allocState()
+        s.setX(float(x))
+        s.setY(float(y))
+        s.setYaw(normalize_angle(float(yaw)))
+        return s
+
+    @staticmethod
+    def xy(s) -> tuple[float, float]:
+        return s.getX(), s.getY()
+
+    @staticmethod
+    def pose(s) -> tuple[float, float, float]:
+        return s.getX(), s.getY(), s.getYaw()
+
+    def length(self, s1, s2) -> float:
+        return self.space.distance(s1, s2)
+
+    def point_at(self, s1, s2, t: float) -> tuple[float, float]:
+        """Position at fraction t of the motion's length (OMPL's own interpolation)."""
+        out = self._scratch
+        self.space.interpolate(s1, s2, t, out)
+        return out.getX(), out.getY()
+
+    def sample(self, s1, s2, spacing: float) -> np.ndarray:
+        """Poses (N x 3) along the motion, at most ``spacing`` apart, both ends included."""
+        n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
+        out = self._scratch
+        poses = np.empty((n + 1, 3))
+        for i in range(n + 1):
+            self.space.interpolate(s1, s2, i / n, out)
+            poses[i] = out.getX(), out.getY(), out.getYaw()
+        return poses
+
+
+class DubinsModel(_SE2Model):
+    name = "dubins"
+
+    def __init__(self, turning_radius: float, bounds):
+        super().__init__(ob.DubinsStateSpace(turning_radius), turning_radius, bounds)
+
+    def sample(self, s1, s2, spacing: float) -> np.ndarray:
+        # The closed form, one numpy evaluation for the whole motion (agrees with OMPL's).
+        xs, ys, ths, _ = dubins.sample(s1.getX(), s1.getY(), s1.getYaw(), s2.getX(), s2.getY(),
+                                       s2.getYaw(), self.turning_radius, spacing)
+        return np.column_stack((xs, ys, ths))
+
+
+class ReedsSheppModel(_SE2Model):
+    name = "reeds_shepp"
+
+    def __init__(self, turning_radius: float, bounds):
+        super().__init__(ob.ReedsSheppStateSpace(turning_radius), turning_radius, bounds)
+
+    def sample(self, s1, s2, spacing: float) -> np.ndarray:
+        """As for any curve, plus the cusps: the robot must stop exactly where it reverses."""
+        n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
+        ts = [i / n for i in range(n + 1)]
+        cusps = []
+        for a, b in zip(ts, ts[1:]):
+            inset = min(1e-6, (b - a) / 4)
+            lo, hi = a + inset, b - inset
+            if self._direction(s1, s2, lo) != self._direction(s1, s2, hi):
+                cusps.append(self._cusp(s1, s2, lo, hi))
+        ts = sorted(ts + cusps)
+        out = self._scratch
+        poses = np.empty((len(ts), 3))
+        for i, t in enumerate(ts):
+            self.space.interpolate(s1, s2, t, out)
+            poses[i] = out.getX(), out.getY(), out.getYaw()
+        return poses
+
+    def _direction(self, s1, s2, t: float) -> bool:
+        """True when the motion drives forwards at fraction t."""
+        out = self._scratch
+        self.space.interpolate(s1, s2, t, out)
+        x, y, yaw = out.getX(), out.getY(), out.getYaw()
+        self.space.interpolate(s1, s2, min(1.0, t + 1e-7), out)
+        return (out.getX() - x) * math.cos(yaw) + (out.getY() - y) * math.sin(yaw) >= 0.0
+
+    def _cusp(self, s1, s2, lo: float, hi: float) -> float:
+        forward_lo = self._direction(s1, s2, lo)
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if self._direction(s1, s2, mid) == forward_lo:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
+
+class HolonomicModel:
+    name = "holonomic"
+    has_heading = False
+    turning_radius = 0.0
+
+    def __init__(self, bounds):
+        self.space = ob.RealVectorStateSpace(2)
+        self.space.setBounds(_bounds(*bounds))
+
+    def state(self, x: float, y: float, yaw: float = 0.0):
+        s = self.space.allocState()
+        s[0] = float(x)
+        s[1] = float(y)
+        return s
+
+    @staticmethod
+    def xy(s) -> tuple[float, float]:
+        return s[0], s[1]
+
+    def pose(self, s) -> tuple[float, float, float]:
+        return s[0], s[1], 0.0
+
+    @staticmethod
+    def length(s1, s2) -> float:
+        return math.hypot(s2[0] - s1[0], s2[1] - s1[1])
+
+    @staticmethod
+    def point_at(s1, s2, t: float) -> tuple[float, float]:
+        x1, y1 = s1[0], s1[1]
+        return x1 + t * (s2[0] - x1), y1 + t * (s2[1] - y1)
+
+    def sample(self, s1, s2, spacing: float) -> np.ndarray:
+        x1, y1, x2, y2 = s1[0], s1[1], s2[0], s2[1]
+        n = max(1, math.ceil(math.hypot(x2 - x1, y2 - y1) / spacing - 1e-9))
+        t = np.linspace(0.0, 1.0, n + 1)
+        yaw = math.atan2(y2 - y1, x2 - x1)
+        return np.column_stack((x1 + t * (x2 - x1), y1 + t * (y2 - y1), np.full(n + 1, yaw)))

@@ -1,0 +1,55 @@
+"""Named planner configurations: an OMPL class plus the settings we give it, per motion model.
+
+Adding a planner is adding an entry. Any other OMPL geometric planner is reachable by its class
+name (case-insensitive) with OMPL's defaults. Settings are applied through OMPL's explicit setters
+(``planner.params()`` is not usable from Python in OMPL 2.0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ompl import geometric as og
+
+from .errors import ErrorCode, PlanningError
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    name: str  # our name, as in requests
+    ompl_class: str
+    optimizing: bool  # uses its whole time budget unless the target length is reached
+    settings: dict[str, dict] = field(default_factory=dict)  # motion model -> {setter: value}
+
+    def make(self, si, motion: str):
+        planner = getattr(og, self.ompl_class)(si)
+        for setter, value in {**self.settings.get("*", {}), **self.settings.get(motion, {})}.items():
+            getattr(planner, setter)(value)
+        return planner
+
+
+REGISTRY: dict[str, PlannerConfig] = {
+    "rrt": PlannerConfig("rrt", "RRT", optimizing=False),
+    "rrtstar": PlannerConfig("rrtstar", "RRTstar", optimizing=True),
+    "informed_rrtstar": PlannerConfig("informed_rrtstar", "InformedRRTstar", optimizing=True),
+}
+
+# OMPL geometric planners that plan from a start to a goal on their own.
+OMPL_PLANNERS = ("RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC",
+                 "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
+OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "PRMstar"}
+
+
+def planner_config(name: str) -> PlannerConfig:
+    """Our configuration for ``name``, or OMPL's defaults for an OMPL class name."""
+    key = name.strip().lower()
+    if key in REGISTRY:
+        return REGISTRY[key]
+    for config in REGISTRY.values():
+        if config.ompl_class.lower() == key:
+            return config
+    for cls in OMPL_PLANNERS:
+        if cls.lower() == key and hasattr(og, cls):
+            return PlannerConfig(cls, cls, optimizing=cls in OPTIMIZING)
+    known = ", ".join(list(REGISTRY) + [c for c in OMPL_PLANNERS if hasattr(og, c)])
+    raise PlanningError(ErrorCode.UNKNOWN_PLANNER, f"unknown planner {name!r}; known: {known}")

@@ -1,0 +1,209 @@
+"""One plan request, start to finish: map -> clearance -> validity -> motion model -> planner -> path.
+
+``plan(request, maps)`` is the library's entry point: it knows nothing of zenoh or the command line
+and raises ``PlanningError`` (with a contract code) for anything that cannot be served.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+from ompl import base as ob, geometric as og
+
+from . import seeding
+from .errors import ErrorCode, PlanningError
+from .goals import PoseGoal
+from .maps import OccupancyMap
+from .motion import make_motion_model, normalize_angle
+from .planners import planner_config
+from .protocol import PlanRequest
+from .validity import ArcMotionValidator, ValidityChecker
+
+SIMPLIFY_MAX_TIME = 0.5
+
+
+@dataclass
+class PlanResult:
+    """The reply of PROTOCOL.md (``reply``) plus what a picture or a benchmark wants."""
+
+    reply: dict
+    raw_states: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # planner's own vertices
+    tree_edges: np.ndarray | None = None  # (N, 2, 2) segments, when asked for
+    time_to_target: float | None = None
+
+
+def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: bool = False,
+         should_stop: Callable[[], bool] | None = None) -> PlanResult:
+    """Plan one request on one of ``maps``; see PROTOCOL.md for the request and the reply.
+
+    A seeded request runs in a fresh process when OMPL was already used in this one (OMPL takes
+    its seed only before its first use in a process).
+    """
+    occupancy_map = maps.get(request.map)
+    if occupancy_map is None:
+        known = ", ".join(sorted(maps)) or "none"
+        raise PlanningError(ErrorCode.UNKNOWN_MAP, f"no map named {request.map!r} (loaded: {known})")
+    if request.seed is not None and not seeding.seed_this_process(request.seed):
+        return seeding.in_fresh_process(plan, request, {request.map: occupancy_map}, want_tree=want_tree)
+    return Planning(request, occupancy_map, should_stop).run(want_tree)
+
+
+class Planning:
+    """The objects of one planning problem, built in the order OMPL wants them."""
+
+    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap,
+                 should_stop: Callable[[], bool] | None = None):
+        self.request = request
+        self.map = occupancy_map
+        self.config = planner_config(request.planner)
+        self.should_stop = should_stop
+        self.field = occupancy_map.clearance(request.unknown_is_free)
+        self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
+        self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
+        self._check_endpoint("start", request.start[0], request.start[1], ErrorCode.START_INVALID)
+        self._check_endpoint("goal", request.goal[0], request.goal[1], ErrorCode.GOAL_INVALID)
+
+    def _check_endpoint(self, what: str, x: float, y: float, code: ErrorCode) -> None:
+        if not self.field.is_inside(x, y):
+            xmin, ymin, xmax, ymax = self.field.map_bounds
+            raise PlanningError(code, f"{what} ({x:g}, {y:g}) is outside map {self.map.name!r} "
+                                      f"(x in [{xmin:g}, {xmax:g}), y in [{ymin:g}, {ymax:g}))")
+        c = self.checker.clearance(x, y)
+        if c <= self.request.robot_radius:
+            raise PlanningError(code, f"{what} ({x:g}, {y:g}) is in collision on map {self.map.name!r}: "
+                                      f"clearance {c:.3f} m, robot radius {self.request.robot_radius:g} m"
+                                      + (" (unknown cells count as obstacles unless unknown_is_free)"
+                                         if not self.request.unknown_is_free else ""))
+
+    def run(self, want_tree: bool = False) -> PlanResult:
+        req = self.request
+        seeding.mark_used()
+        ss = og.SimpleSetup(self.model.space)
+        si = ss.getSpaceInformation()
+        ss.setStateValidityChecker(self.checker)
+        validator = ArcMotionValidator(si, self.checker)
+        si.setMotionValidator(validator)
+        ss.setStartState(self.model.state(*req.start))
+        goal = self._goal(si)
+        ss.setGoal(goal)
+        objective = ob.PathLengthOptimizationObjective(si)
+        objective.setCostThreshold(ob.Cost(req.target_length if req.target_length else 0.0))
+        ss.setOptimizationObjective(objective)
+        planner = self.config.make(si, self.model.name)
+        ss.setPlanner(planner)
+        ss.setup()
+
+        t0 = time.perf_counter()
+        ss.solve(self._termination())
+        planning_time = time.perf_counter() - t0
+        if not ss.haveSolutionPath():
+            raise PlanningError(ErrorCode.NO_SOLUTION,
+                                f"no path found in {req.time_limit:g} s ({self.config.name}, {self.model.name} "
+                                f"motion, robot radius {req.robot_radius:g} m): the goal may be unreachable")
+        path = ss.getSolutionPath()
+        raw_states = self._states(path)
+        exact = ss.haveExactSolutionPath()
+        goal_distance = goal.distanceGoal(path.getState(path.getStateCount() - 1))
+        if not exact and not req.allow_approximate:
+            raise PlanningError(ErrorCode.NO_SOLUTION,
+                                f"no path reaches the goal in {req.time_limit:g} s; the closest came "
+                                f"{goal_distance:.3f} m from it (set allow_approximate to get that path)")
+        raw_length = self._length(path)
+        reached_target = req.target_length is not None and raw_length <= req.target_length
+        simplify_time = 0.0
+        if req.simplify:
+            t1 = time.perf_counter()
+            og.PathSimplifier(si, goal).simplify(path, min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * req.time_limit)))
+            simplify_time = time.perf_counter() - t1
+        waypoints = self._waypoints(path)
+        reply = {
+            "status": "exact" if exact else "approximate",
+            "path": waypoints.tolist(),
+            "length": round(self._length(path), 6),
+            "planning_time": round(planning_time, 6),
+            "planner": self.config.ompl_class,
+            "motion": self.model.name,
+            "map": self.map.name,
+            "stats": self._stats(ss, planner, validator, raw_length, simplify_time),
+        }
+        if not exact:
+            reply["goal_distance"] = round(goal_distance, 6)
+        if req.seed is not None:
+            reply["seed"] = req.seed
+        return PlanResult(reply, raw_states, self._tree(ss) if want_tree else None,
+                          planning_time if reached_target else None)
+
+    def _goal(self, si):
+        req = self.request
+        gx, gy = req.goal[0], req.goal[1]
+        if not self.model.has_heading:
+            goal = ob.GoalState(si)
+            goal.setState(self.model.state(gx, gy))
+            goal.setThreshold(req.goal_tolerance)
+            return goal
+        return PoseGoal(si, self.model, gx, gy, req.goal_yaw, req.goal_tolerance, req.goal_yaw_tolerance)
+
+    def _termination(self):
+        req = self.request
+        ptc = ob.timedPlannerTerminationCondition(req.time_limit)
+        extra = []
+        if req.max_iterations is not None:
+            budget = [req.max_iterations]
+
+            def out_of_iterations() -> bool:
+                budget[0] -= 1
+                return budget[0] < 0
+
+            extra.append(out_of_iterations)
+        if self.should_stop is not None:
+            extra.append(self.should_stop)
+        for fn in extra:
+            ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(fn))
+        return ptc
+
+    def _states(self, path) -> np.ndarray:
+        return np.array([self.model.pose(path.getState(i)) for i in range(path.getStateCount())])
+
+    def _length(self, path) -> float:
+        states = [path.getState(i) for i in range(path.getStateCount())]
+        return float(sum(self.model.length(a, b) for a, b in zip(states, states[1:])))
+
+    def _waypoints(self, path) -> np.ndarray:
+        """The path at most ``waypoint_spacing`` apart, yaw along it, start pose first."""
+        req = self.request
+        states = [path.getState(i) for i in range(path.getStateCount())]
+        pieces = [self.model.sample(a, b, req.waypoint_spacing)[1:] for a, b in zip(states, states[1:])]
+        start = np.array([[req.start[0], req.start[1], req.start[2]]])
+        poses = np.concatenate([start] + pieces) if pieces else start
+        if not self.model.has_heading and req.goal_yaw is not None and len(poses) > 1:
+            poses[-1, 2] = req.goal_yaw
+        poses[:, 2] = [normalize_angle(a) for a in poses[:, 2]]
+        return poses
+
+    def _stats(self, ss, planner, validator, raw_length, simplify_time) -> dict:
+        pd = ob.PlannerData(ss.getSpaceInformation())
+        ss.getPlannerData(pd)
+        stats = {
+            "validity_checks": validator.point_checks + self.checker.state_checks,
+            "motion_checks": validator.motion_checks,
+            "tree_size": pd.numVertices(),
+            "raw_length": round(raw_length, 6),
+            "simplify_time": round(simplify_time, 6),
+        }
+        if hasattr(planner, "numIterations"):
+            stats["iterations"] = planner.numIterations()
+        return stats
+
+    def _tree(self, ss) -> np.ndarray:
+        pd = ob.PlannerData(ss.getSpaceInformation())
+        ss.getPlannerData(pd)
+        xy = [self.model.xy(pd.getVertex(i).getState()) for i in range(pd.numVertices())]
+        segments = []
+        for i in range(pd.numVertices()):
+            for j in pd.getEdges(i):
+                segments.append((xy[i], xy[j]))
+        return np.array(segments).reshape(-1, 2, 2)
+

@@ -1,0 +1,113 @@
+"""The plan request and reply of PROTOCOL.md, in one place.
+
+``parse_plan_request`` turns JSON bytes or a dict into a checked :class:`PlanRequest` or raises
+``PlanningError(invalid_request)`` with a message that names the field and what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Annotated, Any, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from .errors import invalid_request
+
+MAX_REQUEST_BYTES = 1_000_000
+Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
+Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
+
+
+class PlanRequest(BaseModel):
+    model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False, frozen=True)
+
+    map: Annotated[str, Field(min_length=1, max_length=256)]
+    start: tuple[Coordinate, Coordinate, Angle]
+    goal: tuple[Coordinate, Coordinate] | tuple[Coordinate, Coordinate, Angle]
+    goal_tolerance: Annotated[float, Field(gt=0, le=1e3)] = 0.1
+    goal_yaw_tolerance: Annotated[float, Field(gt=0, le=math.pi)] = 0.1
+    planner: Annotated[str, Field(min_length=1, max_length=64)] = "informed_rrtstar"
+    motion: Annotated[str, Field(min_length=1, max_length=64)] = "dubins"
+    turning_radius: Annotated[float, Field(gt=0, le=1e3)] = 0.2
+    robot_radius: Annotated[float, Field(ge=0, le=1e3)] = 0.0525
+    time_limit: Annotated[float, Field(gt=0, le=60)] = 1.0
+    target_length: Optional[Annotated[float, Field(gt=0, le=1e9)]] = None
+    seed: Optional[Annotated[int, Field(ge=0, le=2**31 - 1)]] = None
+    max_iterations: Optional[Annotated[int, Field(gt=0, le=10**9)]] = None
+    simplify: bool = True
+    waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = 0.05
+    unknown_is_free: bool = False
+    allow_approximate: bool = False
+
+    @field_validator("start", "goal", mode="before")
+    @classmethod
+    def _pose(cls, v: Any, info) -> Any:
+        sizes, shape = ((3,), "[x, y, yaw]") if info.field_name == "start" else ((2, 3), "[x, y] or [x, y, yaw]")
+        if not isinstance(v, (list, tuple)) or len(v) not in sizes or \
+                not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v):
+            raise ValueError(f"must be {shape}, numbers in metres and radians (got {_short(v)})")
+        return tuple(v)  # JSON arrays arrive as lists; strict mode takes tuples for tuple fields
+
+    @property
+    def goal_yaw(self) -> float | None:
+        return self.goal[2] if len(self.goal) == 3 else None
+
+
+def parse_plan_request(payload: bytes | str | dict) -> PlanRequest:
+    data = decode_json_object(payload)
+    try:
+        return PlanRequest.model_validate(data)
+    except ValidationError as e:
+        raise invalid_request(describe_validation_error(e)) from None
+
+
+def decode_json_object(payload: bytes | str | dict) -> dict:
+    """A JSON object from bytes or text (NaN and Infinity refused), or a dict as it is."""
+    if isinstance(payload, dict):
+        return payload
+    if isinstance(payload, (bytes, bytearray, memoryview)):
+        if len(payload) > MAX_REQUEST_BYTES:
+            raise invalid_request(f"request of {len(payload)} bytes is larger than the "
+                                  f"{MAX_REQUEST_BYTES} allowed")
+        try:
+            payload = bytes(payload).decode("utf-8")
+        except UnicodeDecodeError:
+            raise invalid_request("request is not UTF-8 text") from None
+    if len(payload) > MAX_REQUEST_BYTES:
+        raise invalid_request(f"request of {len(payload)} characters is larger than the "
+                              f"{MAX_REQUEST_BYTES} allowed")
+    try:
+        data = json.loads(payload, parse_constant=_refuse_constant)
+    except ValueError as e:
+        raise invalid_request(f"request is not valid JSON: {e}") from None
+    if not isinstance(data, dict):
+        raise invalid_request(f"request must be a JSON object, not {type(data).__name__}")
+    return data
+
+
+def describe_validation_error(e: ValidationError) -> str:
+    parts = []
+    for err in e.errors()[:5]:
+        loc = ".".join(str(p) for p in err["loc"] if not str(p).startswith("tuple["))
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "value_error":
+            parts.append(f"{loc}: {msg}")
+            continue
+        if err["type"] == "extra_forbidden":
+            msg = "unknown field"
+        elif err["type"] == "missing":
+            msg = "required field is missing"
+        elif "input" in err and err["type"] not in ("missing",):
+            msg = f"{msg} (got {_short(err['input'])})"
+        parts.append(f"{loc}: {msg}" if loc else msg)
+    return "; ".join(dict.fromkeys(parts))
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value) if not isinstance(value, float) or math.isfinite(value) else str(value)
+    return text if len(text) <= 60 else text[:57] + "..."

@@ -1,0 +1,109 @@
+"""Validity: is a pose allowed, and is a whole motion allowed, for a disc robot on a clearance field.
+
+A pose is valid when the robot's disc lies inside the map and touches no obstacle: the clearance
+field (a lower bound of the true distance to obstacles) is larger than the radius there.
+
+A motion is checked by :class:`ArcMotionValidator`, one Python call per motion (not per point).
+It walks the motion's actual curve (Dubins / Reeds-Shepp arcs and lines, or the segment) by arc
+length and uses the clearance to skip ahead safely: a point at arc length s with clearance c
+certifies the whole stretch of curve within c - r of it, because a curve never moves faster than
+its arc length. An interval whose two ends certify each other is done; any other is split at its
+middle, down to a spacing of half the robot radius and half a cell, so a thin wall is never
+jumped. The first point found in collision ends the check.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from ompl import base as ob
+
+from .clearance import ClearanceField
+
+
+def check_spacing(resolution: float, radius: float) -> float:
+    """The coarsest spacing allowed between checked points: half the radius and half a cell."""
+    half_cell = 0.5 * resolution
+    return min(half_cell, 0.5 * radius) if radius > 0 else half_cell
+
+
+class ValidityChecker:
+    """Pose validity for a disc of ``radius``; also the state validity callback OMPL calls."""
+
+    def __init__(self, field: ClearanceField, radius: float, model, map_resolution: float):
+        self.field = field
+        self.radius = float(radius)
+        self.model = model
+        self.spacing = check_spacing(map_resolution, radius)
+        self.state_checks = 0
+        rows, cols = field.values.shape
+        self._flat = memoryview(field.values.ravel())
+        self._cols, self._rows = cols, rows
+        self._inv = 1.0 / field.resolution
+        self._x0, self._y_top = field.x0, field.y_top
+
+    def clearance(self, x: float, y: float) -> float:
+        col = math.floor((x - self._x0) * self._inv)
+        row = math.floor((self._y_top - y) * self._inv)
+        if 0 <= row < self._rows and 0 <= col < self._cols:
+            return self._flat[row * self._cols + col]
+        return 0.0
+
+    def pose_valid(self, x: float, y: float) -> bool:
+        return self.clearance(x, y) > self.radius
+
+    def __call__(self, state) -> bool:
+        self.state_checks += 1
+        x, y = self.model.xy(state)
+        return self.clearance(x, y) > self.radius
+
+
+class ArcMotionValidator(ob.MotionValidator):
+    """Checks whole motions along their true geometry; see the module's docstring."""
+
+    def __init__(self, si, checker: ValidityChecker):
+        super().__init__(si)
+        self.checker = checker
+        self.point_checks = 0
+        self.motion_checks = 0
+
+    def checkMotion(self, s1, s2, *last_valid) -> bool:  # noqa: N802 - OMPL's name
+        self.motion_checks += 1
+        return self.motion_valid(s1, s2)
+
+    def motion_valid(self, s1, s2) -> bool:
+        checker = self.checker
+        model = checker.model
+        clearance = checker.clearance
+        r = checker.radius
+        spacing = checker.spacing
+        x1, y1 = model.xy(s1)
+        x2, y2 = model.xy(s2)
+        c1, c2 = clearance(x1, y1), clearance(x2, y2)
+        checks = 2
+        try:
+            if c1 <= r or c2 <= r:
+                return False
+            length = model.length(s1, s2)
+            if (c1 - r) + (c2 - r) > length or length <= spacing:
+                return True
+            point_at = model.point_at
+            pending = deque(((0.0, c1, length, c2),))
+            while pending:
+                sa, ca, sb, cb = pending.popleft()
+                sm = 0.5 * (sa + sb)
+                x, y = point_at(s1, s2, sm / length)
+                cm = clearance(x, y)
+                checks += 1
+                if cm <= r:
+                    return False
+                half = sm - sa
+                if half > spacing:  # halves no longer than the spacing are done: both ends checked
+                    if (ca - r) + (cm - r) <= half:
+                        pending.append((sa, ca, sm, cm))
+                    if (cm - r) + (cb - r) <= half:
+                        pending.append((sm, cm, sb, cb))
+            return True
+        finally:
+            self.point_checks += checks

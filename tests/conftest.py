@@ -1,0 +1,48 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from ompl import util as ou
+
+from planner_service.maps import load_map
+
+ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+
+REPO = Path(__file__).resolve().parent.parent
+MAPS = REPO / "maps"
+CLASSIC = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5],
+           "goal_tolerance": 0.1, "robot_radius": 0.0525}
+
+
+@pytest.fixture(scope="session")
+def tb3():
+    return load_map(MAPS / "turtlebot3_world.yaml")
+
+
+@pytest.fixture(scope="session")
+def bundled_maps(tb3):
+    names = ["door", "maze", "forest", "cylinder_arena", "two_cylinders"]
+    maps = {name: load_map(MAPS / f"{name}.yaml") for name in names}
+    maps[tb3.name] = tb3
+    return maps
+
+
+def write_map(folder: Path, name: str, pixels: np.ndarray, *, resolution=0.05, origin=(0.0, 0.0, 0.0),
+              extra: str = "", image_name: str | None = None, ext: str = "pgm") -> Path:
+    """Write an image and its map_server YAML; returns the YAML's path."""
+    image_name = image_name or f"{name}.{ext}"
+    assert cv2.imwrite(str(folder / image_name), pixels)
+    yaml_path = folder / f"{name}.yaml"
+    yaml_path.write_text(f"image: {image_name}\nresolution: {resolution}\norigin: {list(origin)}\n"
+                         f"negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n{extra}")
+    return yaml_path
+
+
+def box_map(width: int = 40, height: int = 30) -> np.ndarray:
+    """A free grid (254) with a one-cell occupied (0) wall all around."""
+    img = np.full((height, width), 254, np.uint8)
+    img[0, :] = img[-1, :] = img[:, 0] = img[:, -1] = 0
+    return img

@@ -1,0 +1,86 @@
+"""The command line as a user runs it: a real process, its output and its exit code."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import MAPS, box_map, write_map
+from tests.exact_geometry import check_path
+
+CLASSIC = ["--map", "turtlebot3_world", "--start", "-1.5", "-1.5", "0", "--goal", "1.5", "1.5"]
+
+
+def cli(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "planner_service", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_plan_json_prints_exactly_the_reply_and_no_binding_noise(tb3):
+    out = cli("plan", *CLASSIC, "--planner", "rrt", "--motion", "dubins", "--seed", "4", "--json")
+    assert out.returncode == 0, out.stderr
+    reply = json.loads(out.stdout)
+    assert reply["status"] == "exact" and reply["planner"] == "RRT"
+    check_path(reply, {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "motion": "dubins"}, tb3)
+    assert "leaked" not in out.stderr and out.stderr == ""
+
+
+def test_a_yaml_path_works_as_the_map(tmp_path):
+    out = cli("plan", "--map", str(MAPS / "door.yaml"), "--start", "1", "1.5", "0", "--goal", "5", "1.5",
+              "--planner", "rrt", "--motion", "holonomic", "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["map"] == "door"
+
+
+@pytest.mark.parametrize("args, code, error", [
+    (["--goal", "0", "0"], 2, "goal_invalid"),
+    (["--map", "nowhere"], 2, "unknown_map"),
+    (["--planner", "astar"], 2, "unknown_planner"),
+    (["--time-limit", "-1"], 2, "invalid_request"),
+])
+def test_errors_exit_2_with_the_error_object(args, code, error):
+    argv = CLASSIC + args
+    out = cli("plan", *argv, "--json")
+    assert out.returncode == code
+    body = json.loads(out.stdout)
+    assert body["error"]["code"] == error and body["error"]["message"]
+    assert "Traceback" not in out.stderr
+
+
+def test_no_solution_exits_1(tmp_path):
+    img = box_map(60, 40)
+    img[1:-1, 30] = 0  # a wall right across
+    yaml = write_map(tmp_path, "split", img)
+    out = cli("plan", "--map", str(yaml), "--start", "0.5", "1", "0", "--goal", "2.5", "1",
+              "--planner", "rrt", "--time-limit", "0.3")
+    assert out.returncode == 1
+    assert "no_solution" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_plot_writes_a_png(tmp_path):
+    png = tmp_path / "plan.png"
+    out = cli("plan", *CLASSIC, "--planner", "rrtstar", "--motion", "holonomic", "--time-limit", "0.2",
+              "--plot", str(png))
+    assert out.returncode == 0, out.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "m," in out.stdout and str(png) in out.stdout
+
+
+def test_bench_prints_the_table_and_writes_json(tmp_path):
+    result = tmp_path / "bench.json"
+    out = cli("bench", *CLASSIC, "--planners", "rrt,informed_rrtstar", "--motion", "holonomic", "--runs", "3",
+              "--time-limit", "0.2", "--target-length", "4.6", "--json", str(result), timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "| planner | motion | success |" in out.stdout
+    assert "point checks/s" in out.stdout
+    rows = json.loads(result.read_text())["results"]
+    assert [r["planner"] for r in rows] == ["rrt", "informed_rrtstar"]
+    for r in rows:
+        assert {"planner", "motion", "time_limit", "runs", "success", "time_mean", "time_median",
+                "length_mean", "length_median"} <= set(r)
+        assert r["runs"] == 3 and r["success"] == 3
+    assert rows[1]["target_reached"] >= 1 and rows[1]["time_to_target"] is not None
+    assert "3/3" in out.stderr  # progress

@@ -1,0 +1,171 @@
+"""Planning end to end in-process: real maps, real OMPL, paths judged by an independent check."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from planner_service.errors import ErrorCode, PlanningError
+from planner_service.maps import load_map
+from planner_service.planning import plan
+from planner_service.protocol import parse_plan_request
+from tests.conftest import CLASSIC, box_map, write_map
+from tests.exact_geometry import check_path
+
+MOTIONS = ["holonomic", "dubins", "reeds_shepp"]
+PLANNERS = ["rrt", "rrtstar", "informed_rrtstar"]
+
+
+def run(maps, **fields):
+    request = {**CLASSIC, **fields}
+    return request, plan(parse_plan_request(request), maps)
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion):
+    request, result = run({tb3.name: tb3}, planner=planner, motion=motion, time_limit=0.3,
+                          waypoint_spacing=0.02)
+    reply = result.reply
+    assert reply["status"] == "exact"
+    assert reply["map"] == "turtlebot3_world" and reply["motion"] == motion
+    check_path(reply, request, tb3)
+    assert reply["length"] >= math.dist(CLASSIC["start"][:2], CLASSIC["goal"]) - CLASSIC["goal_tolerance"]
+    assert reply["stats"]["validity_checks"] > 0 and reply["stats"]["tree_size"] > 1
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_unsimplified_path_is_valid_too(tb3, motion):
+    request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, simplify=False)
+    check_path(result.reply, request, tb3)
+    assert result.reply["stats"]["raw_length"] == pytest.approx(result.reply["length"])
+
+
+def test_simplifying_never_lengthens_the_path(tb3):
+    for seed in range(3):
+        _, raw = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=seed, simplify=False)
+        _, simple = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=seed)
+        assert simple.reply["stats"]["raw_length"] == pytest.approx(raw.reply["length"])
+        assert simple.reply["length"] <= raw.reply["length"] + 1e-9
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_a_goal_with_heading_is_reached_with_that_heading(tb3, motion):
+    request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, goal=[1.5, 1.5, math.pi / 2],
+                          time_limit=2.0)
+    reply = result.reply
+    check_path(reply, request, tb3)
+    assert abs(math.remainder(reply["path"][-1][2] - math.pi / 2, 2 * math.pi)) <= 0.1 + 1e-9
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_same_seed_same_path(tb3, motion):
+    _, a = run({tb3.name: tb3}, planner="rrt", motion=motion, seed=7)
+    _, b = run({tb3.name: tb3}, planner="rrt", motion=motion, seed=7)
+    _, c = run({tb3.name: tb3}, planner="rrt", motion=motion, seed=8)
+    assert a.reply["path"] == b.reply["path"]
+    assert a.reply["path"] != c.reply["path"]
+
+
+def test_seeded_optimising_planner_is_reproducible_with_an_iteration_budget(tb3):
+    fields = dict(planner="informed_rrtstar", motion="dubins", seed=3, max_iterations=300, time_limit=10)
+    _, a = run({tb3.name: tb3}, **fields)
+    _, b = run({tb3.name: tb3}, **fields)
+    assert a.reply["path"] == b.reply["path"]
+    assert a.reply["stats"]["iterations"] == 300
+
+
+def test_target_length_stops_an_optimising_planner_early(tb3):
+    _, result = run({tb3.name: tb3}, planner="informed_rrtstar", motion="holonomic", target_length=4.6,
+                    time_limit=5.0, simplify=False)
+    assert result.reply["stats"]["raw_length"] <= 4.6
+    assert result.reply["planning_time"] < 5.0
+    assert result.time_to_target == pytest.approx(result.reply["planning_time"], abs=1e-5)
+
+
+def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
+    door = bundled_maps["door"]
+    request, result = run(bundled_maps, map="door", start=[1.0, 1.5, 0.0], goal=[5.0, 1.5], motion="dubins",
+                          planner="rrtstar", time_limit=0.5)
+    check_path(result.reply, request, door)
+    xs = np.array(result.reply["path"])[:, 0]
+    crossing = np.array(result.reply["path"])[np.argmin(np.abs(xs - 3.0))]
+    assert 1.35 < crossing[1] < 1.65, "the only way through is the door"
+
+
+@pytest.mark.parametrize("name, start, goal", [
+    ("maze", [0.4, 0.4, 0.0], [3.6, 3.6]),
+    ("forest", [0.5, 2.0, 0.0], [5.5, 2.0]),
+])
+def test_harder_maps(bundled_maps, name, start, goal):
+    request, result = run(bundled_maps, map=name, start=start, goal=goal, motion="reeds_shepp",
+                          planner="rrt", time_limit=5.0)
+    check_path(result.reply, request, bundled_maps[name])
+
+
+@pytest.mark.parametrize("fields, code, words", [
+    ({"map": "nowhere"}, ErrorCode.UNKNOWN_MAP, "no map named 'nowhere'"),
+    ({"planner": "astar"}, ErrorCode.UNKNOWN_PLANNER, "unknown planner 'astar'"),
+    ({"motion": "teleport"}, ErrorCode.UNKNOWN_PLANNER, "unknown motion model 'teleport'"),
+    ({"start": [0.0, 0.0, 0.0]}, ErrorCode.START_INVALID, "in collision"),
+    ({"start": [50.0, 0.0, 0.0]}, ErrorCode.START_INVALID, "outside map"),
+    ({"goal": [1.1, 1.1]}, ErrorCode.GOAL_INVALID, "in collision"),
+    ({"goal": [-30.0, 2.0]}, ErrorCode.GOAL_INVALID, "outside map"),
+    ({"robot_radius": 0.6}, ErrorCode.START_INVALID, "robot radius 0.6"),
+])
+def test_errors_name_the_problem(tb3, fields, code, words):
+    with pytest.raises(PlanningError) as info:
+        run({tb3.name: tb3}, **fields)
+    assert info.value.code is code
+    assert words in info.value.message
+
+
+def test_planner_names_are_accepted_case_insensitively(tb3):
+    for name in ("RRT", "rrtstar", "InformedRRTstar", "rrtconnect"):
+        _, result = run({tb3.name: tb3}, planner=name, motion="holonomic", time_limit=0.2)
+        assert result.reply["planner"].lower() in (name.lower(), "rrtstar", "informedrrtstar")
+
+
+def test_a_sealed_off_goal_gives_no_solution_within_the_time_limit(tmp_path):
+    img = box_map(60, 40)
+    img[10:30, 40] = 0
+    img[10, 40:50] = 0
+    img[30, 40:50] = 0
+    img[10:31, 50] = 0  # a closed room around (2.25, 1.0)
+    m = load_map(write_map(tmp_path, "sealed", img))
+    for planner in ("rrt", "informed_rrtstar"):
+        t0 = time.perf_counter()
+        with pytest.raises(PlanningError) as info:
+            run({m.name: m}, map="sealed", start=[0.5, 1.0, 0.0], goal=[2.25, 1.0], planner=planner,
+                motion="dubins", time_limit=0.5)
+        assert info.value.code is ErrorCode.NO_SOLUTION
+        assert time.perf_counter() - t0 < 5.0, "a sealed goal must never hang"
+
+
+def test_approximate_answers_only_when_asked(tmp_path):
+    img = box_map(60, 40)
+    img[10:30, 40] = 0
+    img[10, 40:50] = 0
+    img[30, 40:50] = 0
+    img[10:31, 50] = 0
+    m = load_map(write_map(tmp_path, "sealed", img))
+    _, result = run({m.name: m}, map="sealed", start=[0.5, 1.0, 0.0], goal=[2.25, 1.0], planner="rrt",
+                    motion="holonomic", time_limit=0.3, allow_approximate=True)
+    assert result.reply["status"] == "approximate"
+    assert result.reply["goal_distance"] > 0.1
+
+
+def test_unknown_is_free_plans_through_unknown_cells(tmp_path):
+    img = box_map(60, 20)
+    img[1:-1, 30] = 205  # an unknown band cutting the map in two
+    m = load_map(write_map(tmp_path, "band", img))
+    with pytest.raises(PlanningError) as info:
+        run({m.name: m}, map="band", start=[0.5, 0.5, 0.0], goal=[2.5, 0.5], planner="rrt",
+            motion="holonomic", time_limit=0.3)
+    assert info.value.code is ErrorCode.NO_SOLUTION
+    request, result = run({m.name: m}, map="band", start=[0.5, 0.5, 0.0], goal=[2.5, 0.5], planner="rrt",
+                          motion="holonomic", time_limit=0.3, unknown_is_free=True)
+    check_path(result.reply, request, m)

@@ -1,0 +1,123 @@
+"""Pose and motion validity on hand-made grids and on the real map."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from ompl import geometric as og
+
+from planner_service import dubins
+from planner_service.maps import load_map
+from planner_service.motion import make_motion_model
+from planner_service.validity import ArcMotionValidator, ValidityChecker, check_spacing
+from tests.conftest import box_map, write_map
+from tests.exact_geometry import ExactObstacles
+
+MOTIONS = ["holonomic", "dubins", "reeds_shepp"]
+
+
+def make_validator(occupancy_map, motion, radius, turning_radius=0.2):
+    field = occupancy_map.clearance()
+    model = make_motion_model(motion, turning_radius, field.free_bounds)
+    ss = og.SimpleSetup(model.space)
+    checker = ValidityChecker(field, radius, model, occupancy_map.resolution)
+    return model, checker, ArcMotionValidator(ss.getSpaceInformation(), checker), ss
+
+
+@pytest.fixture
+def thin_wall(tmp_path):
+    img = box_map(60, 20)  # 3 m x 1 m
+    img[:, 30] = 0  # a wall one cell (5 cm) thick at x in [1.5, 1.55]
+    return load_map(write_map(tmp_path, "wall", img))
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+@pytest.mark.parametrize("radius", [0.0, 0.0525])
+def test_a_thin_wall_is_never_jumped(thin_wall, motion, radius):
+    model, checker, validator, _ = make_validator(thin_wall, motion, radius)
+    for y in np.linspace(0.2, 0.8, 13):
+        a, b = model.state(0.3, y, 0.0), model.state(2.7, y, 0.0)
+        assert checker(a) and checker(b)
+        assert not validator.checkMotion(a, b)
+        assert not validator.checkMotion(b, a) or motion == "dubins"  # Dubins b->a loops round
+
+
+def test_spacing_is_half_the_radius_and_half_a_cell():
+    assert check_spacing(0.05, 0.0525) == pytest.approx(0.025)
+    assert check_spacing(0.05, 0.02) == pytest.approx(0.01)
+    assert check_spacing(0.05, 0.0) == pytest.approx(0.025)
+
+
+def test_a_disc_touching_a_wall_is_invalid(tmp_path):
+    m = load_map(write_map(tmp_path, "box", box_map(40, 40)))  # walls are the outer cells
+    model, checker, _, _ = make_validator(m, "holonomic", 0.1)
+    # The left wall occupies x in [0, 0.05]: a disc of radius 0.1 at x touches it below x = 0.15.
+    assert not checker(model.state(0.14, 1.0))
+    assert not checker(model.state(0.15, 1.0))
+    assert checker(model.state(0.15 + 0.02, 1.0))  # within the field's one-sub-cell margin
+
+
+def test_passing_a_corner(tmp_path):
+    img = box_map(60, 60)
+    img[30:, 30:] = 0  # a block filling the bottom-right quarter, corner at (1.5, 1.5)
+    m = load_map(write_map(tmp_path, "corner", img))
+    model, _, validator, _ = make_validator(m, "holonomic", 0.1)
+    # A segment along (1, 1) passing the corner at distance d on its free side, (-1, 1).
+    for d, valid in ((0.08, False), (0.099, False), (0.13, True)):
+        off = d / math.sqrt(2)
+        a = model.state(1.5 - off - 0.6, 1.5 + off - 0.6)
+        b = model.state(1.5 - off + 0.6, 1.5 + off + 0.6)
+        assert validator.checkMotion(a, b) is valid, d
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_validator_agrees_with_an_exact_dense_check(tb3, motion):
+    radius = 0.0525
+    model, checker, validator, _ = make_validator(tb3, motion, radius)
+    exact = ExactObstacles(tb3)
+    rng = np.random.default_rng(11)
+    field = tb3.clearance()
+    margin = field.resolution * math.sqrt(2) + 1e-6
+    xmin, ymin, xmax, ymax = field.free_bounds
+    tried = valid_seen = invalid_seen = 0
+    while tried < 600:
+        x, y = rng.uniform(xmin, xmax), rng.uniform(ymin, ymax)
+        if not checker.pose_valid(x, y):
+            continue
+        ang, d = rng.uniform(-math.pi, math.pi), rng.uniform(0.05, 2.0)
+        a = model.state(x, y, rng.uniform(-math.pi, math.pi))
+        b = model.state(x + d * math.cos(ang), y + d * math.sin(ang), rng.uniform(-math.pi, math.pi))
+        if not checker(b):
+            continue
+        tried += 1
+        n = max(2, math.ceil(model.length(a, b) / 0.005))
+        pts = np.array([model.point_at(a, b, t) for t in np.linspace(0, 1, n + 1)])
+        truth = exact.clearance(pts, up_to=radius + margin).min()
+        result = validator.checkMotion(a, b)
+        if result:
+            valid_seen += 1
+            assert truth >= radius, f"accepted a motion that hits an obstacle ({truth:.4f})"
+        else:
+            invalid_seen += 1
+            assert truth < radius + margin, "refused a motion that is clear by more than the field's margin"
+    assert valid_seen > 50 and invalid_seen > 50
+    assert validator.point_checks > 0
+
+
+def test_dubins_closed_form_matches_ompl():
+    rho = 0.2
+    model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        p = rng.uniform([-1, -1, -math.pi, -1, -1, -math.pi], [1, 1, math.pi, 1, 1, math.pi])
+        if rng.random() < 0.3:
+            p[3:5] = p[0:2] + rng.uniform(-0.3, 0.3, 2)  # short motions: the CCC words
+        a, b = model.state(*p[:3]), model.state(*p[3:])
+        xs, ys, ths, length = dubins.sample(*p, rho, 0.05)
+        assert length == pytest.approx(model.length(a, b), abs=1e-9)
+        for t, x, y, th in zip(np.linspace(0, 1, len(xs)), xs, ys, ths):
+            ox, oy = model.point_at(a, b, float(t))
+            assert math.hypot(ox - x, oy - y) < 1e-7
+        assert np.max(np.hypot(np.diff(xs), np.diff(ys))) <= 0.05 + 1e-9
