@@ -10,6 +10,7 @@ measured) and, unless --no-simplify, the simplified path too. Figures are median
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import sys
 import time
@@ -107,8 +108,11 @@ def validator_throughput(occupancy_map, request_dict: dict, motions: int = 3000,
     t0 = time.perf_counter()
     valid = sum(validator.motion_valid(a, b) for a, b in pairs)
     elapsed = time.perf_counter() - t0
+    # What a walk at the fixed spacing would have checked: the skip-ahead's saving.
+    dense = sum(math.ceil(model.length(a, b) / checker.spacing) + 1 for a, b in pairs)
     return {"motion": model.name, "motions": motions, "valid": valid, "point_checks": validator.point_checks,
             "seconds": round(elapsed, 4), "checks_per_second": round(validator.point_checks / elapsed),
+            "fixed_spacing_points_per_second": round(dense / elapsed),
             "us_per_motion": round(elapsed / motions * 1e6, 2)}
 
 
@@ -142,9 +146,10 @@ def run_bench(args) -> int:
           f"{args.runs} runs, time limit {args.time_limit} s, robot radius {args.robot_radius} m\n")
     print(markdown_table(rows))
     for t in throughput:
-        print(f"\nmotion validator ({t['motion']}): {t['checks_per_second'] / 1e6:.2f} M point checks/s, "
-              f"{t['us_per_motion']:.1f} us per motion ({t['motions']} random motions up to 1 m, "
-              f"{t['valid']} valid)")
+        print(f"\nmotion validator ({t['motion']}): {t['us_per_motion']:.1f} us per motion, "
+              f"{t['checks_per_second'] / 1e6:.2f} M point checks/s; a fixed-spacing walk would need "
+              f"{t['fixed_spacing_points_per_second'] / 1e6:.1f} M points/s for the same speed "
+              f"({t['motions']} random motions up to 1 m, {t['valid']} valid)")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"results": rows, "validator": throughput}, f, indent=2)

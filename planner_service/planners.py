@@ -24,14 +24,24 @@ class PlannerConfig:
     def make(self, si, motion: str):
         planner = getattr(og, self.ompl_class)(si)
         for setter, value in {**self.settings.get("*", {}), **self.settings.get(motion, {})}.items():
-            getattr(planner, setter)(value)
+            if setter == "range_fraction":  # the range as a fraction of the space's extent
+                planner.setRange(value * si.getMaximumExtent())
+            else:
+                getattr(planner, setter)(value)
         return planner
 
+
+# Informed RRT* for curvature-bound motion: the cost of an iteration is OMPL's nearest-neighbour
+# search under Dubins / Reeds-Shepp distances, so fewer, longer extensions (range a third of the
+# space's extent rather than OMPL's fifth) and focus search (ordered sampling, pruning) buy more
+# path quality per second. Measured with `planner-service bench` (see the README).
+CURVED = {"range_fraction": 1 / 3, "setFocusSearch": True}
 
 REGISTRY: dict[str, PlannerConfig] = {
     "rrt": PlannerConfig("rrt", "RRT", optimizing=False),
     "rrtstar": PlannerConfig("rrtstar", "RRTstar", optimizing=True),
-    "informed_rrtstar": PlannerConfig("informed_rrtstar", "InformedRRTstar", optimizing=True),
+    "informed_rrtstar": PlannerConfig("informed_rrtstar", "InformedRRTstar", optimizing=True,
+                                      settings={"dubins": CURVED, "reeds_shepp": CURVED}),
 }
 
 # OMPL geometric planners that plan from a start to a goal on their own.
