@@ -71,10 +71,56 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-validator-bench", dest="validator_bench", action="store_false")
     b.set_defaults(run=cmd_bench)
 
+    s = sub.add_parser("serve", help="run the planning service on zenoh until SIGINT / SIGTERM")
+    s.add_argument("--maps", help="folder of map YAML files to load (default: the bundled maps)")
+    s.add_argument("--prefix", default="planner", help="key prefix (default: planner)")
+    add_zenoh_flags(s, default_mode="peer")
+    s.add_argument("--workers", type=int, help="planning processes (default: CPU cores)")
+    s.add_argument("--queue", type=int, help="requests that may wait for a worker (default: 4 x workers)")
+    s.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    s.set_defaults(run=cmd_serve)
+
+    r = sub.add_parser("router", help="run a zenoh router (no separate zenohd needed)")
+    add_zenoh_flags(r, default_mode="router", modes=False)
+    r.set_defaults(run=cmd_router)
+
+    q = sub.add_parser("query", help="ask a running service (prints the reply JSON)")
+    q.add_argument("--prefix", default="planner")
+    q.add_argument("--timeout", type=float, help="seconds to wait (default: time limit + 10)")
+    add_zenoh_flags(q, default_mode="client", listen=False)
+    qsub = q.add_subparsers(dest="query", required=True)
+    qp = qsub.add_parser("plan", help="plan a path")
+    add_request_flags(qp)
+    qp.add_argument("--seed", type=int)
+    qsub.add_parser("maps", help="list the maps")
+    qm = qsub.add_parser("map", help="one map's info")
+    qm.add_argument("name")
+    qsub.add_parser("health", help="the service's health")
+    qu = qsub.add_parser("upload", help="upload a map (YAML + image, or an OccupancyGrid JSON file)")
+    qu.add_argument("--name", required=True)
+    group = qu.add_mutually_exclusive_group(required=True)
+    group.add_argument("--yaml", help="a map_server YAML file (its image is read beside it)")
+    group.add_argument("--grid", help="a JSON file holding a nav_msgs/OccupancyGrid as PROTOCOL.md says")
+    q.set_defaults(run=cmd_query)
+
     d = sub.add_parser("demo", help="plan the classic query and draw it (demo.png)")
     d.add_argument("--out", default="demo.png")
     d.set_defaults(run=cmd_demo)
     return parser
+
+
+def add_zenoh_flags(p: argparse.ArgumentParser, default_mode: str, modes: bool = True,
+                    listen: bool = True) -> None:
+    if modes:
+        p.add_argument("--mode", default=default_mode, choices=["peer", "client", "router"])
+    else:
+        p.set_defaults(mode=default_mode)
+    if listen:
+        p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                       help="zenoh endpoint to listen on, repeatable (default: tcp/127.0.0.1:7447)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT", help="zenoh endpoint to connect to, repeatable")
+    p.add_argument("--config", metavar="FILE.json5", help="a zenoh configuration file (flags override it)")
+    p.add_argument("--scouting", action="store_true", help="turn on multicast scouting (off by default)")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -128,6 +174,48 @@ def cmd_plan(args: argparse.Namespace) -> int:
               f"waypoints, planned in {reply['planning_time']:.3f} s by {reply['planner']} "
               f"({reply['motion']}); {reply['stats']['validity_checks']} validity checks"
               + (f"; picture: {args.plot}" if args.plot else ""))
+    return EXIT_OK
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import logging
+
+    from .service import serve
+
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    return serve(args)
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    from .service import router
+
+    return router(args)
+
+
+def cmd_query(args: argparse.Namespace) -> int:
+    from clients.planner_client import PlannerClient, PlannerError
+
+    client = PlannerClient(connect=args.connect or ["tcp/127.0.0.1:7447"], prefix=args.prefix,
+                           timeout=args.timeout, mode=args.mode, config_file=args.config)
+    try:
+        if args.query == "plan":
+            client.wait_for_service(timeout=min(args.timeout or 5.0, 5.0))
+            body = client.plan_request(request_from_args(args, args.map)).raw
+        elif args.query == "maps":
+            body = {"maps": client.maps()}
+        elif args.query == "map":
+            body = client.map_info(args.name)
+        elif args.query == "health":
+            body = client.health()
+        else:
+            grid = json.loads(open(args.grid).read()) if args.grid else None
+            body = client.upload_map(args.name, args.yaml, occupancy_grid=grid)
+    except PlannerError as e:
+        print(json.dumps({"error": {"code": e.code, "message": e.message}}))
+        return EXIT_NO_SOLUTION if e.code == "no_solution" else EXIT_ERROR
+    finally:
+        client.close()
+    print(json.dumps(body))
     return EXIT_OK
 
 

@@ -36,19 +36,26 @@ class PlanResult:
 
 
 def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: bool = False,
-         should_stop: Callable[[], bool] | None = None) -> PlanResult:
+         should_stop: Callable[[], bool] | None = None, in_this_process: bool = False) -> PlanResult:
     """Plan one request on one of ``maps``; see PROTOCOL.md for the request and the reply.
 
     A seeded request runs in a fresh process when OMPL was already used in this one (OMPL takes
-    its seed only before its first use in a process).
+    its seed only before its first use in a process), unless ``in_this_process`` forbids it.
     """
     occupancy_map = maps.get(request.map)
     if occupancy_map is None:
         known = ", ".join(sorted(maps)) or "none"
         raise PlanningError(ErrorCode.UNKNOWN_MAP, f"no map named {request.map!r} (loaded: {known})")
     if request.seed is not None and not seeding.seed_this_process(request.seed):
+        if in_this_process:
+            raise PlanningError(ErrorCode.INTERNAL, "a seeded request reached a process that already planned")
         return seeding.in_fresh_process(plan, request, {request.map: occupancy_map}, want_tree=want_tree)
     return Planning(request, occupancy_map, should_stop).run(want_tree)
+
+
+def check_request(request: PlanRequest, occupancy_map: OccupancyMap) -> None:
+    """The checks that need no planning: planner and motion names, start and goal. Raises."""
+    Planning(request, occupancy_map)
 
 
 class Planning:

@@ -62,21 +62,17 @@ def parse_plan_request(payload: bytes | str | dict) -> PlanRequest:
         raise invalid_request(describe_validation_error(e)) from None
 
 
-def decode_json_object(payload: bytes | str | dict) -> dict:
+def decode_json_object(payload: bytes | str | dict, limit: int = MAX_REQUEST_BYTES) -> dict:
     """A JSON object from bytes or text (NaN and Infinity refused), or a dict as it is."""
     if isinstance(payload, dict):
         return payload
+    if len(payload) > limit:
+        raise invalid_request(f"request of {len(payload)} bytes is larger than the {limit} allowed")
     if isinstance(payload, (bytes, bytearray, memoryview)):
-        if len(payload) > MAX_REQUEST_BYTES:
-            raise invalid_request(f"request of {len(payload)} bytes is larger than the "
-                                  f"{MAX_REQUEST_BYTES} allowed")
         try:
             payload = bytes(payload).decode("utf-8")
         except UnicodeDecodeError:
             raise invalid_request("request is not UTF-8 text") from None
-    if len(payload) > MAX_REQUEST_BYTES:
-        raise invalid_request(f"request of {len(payload)} characters is larger than the "
-                              f"{MAX_REQUEST_BYTES} allowed")
     try:
         data = json.loads(payload, parse_constant=_refuse_constant)
     except ValueError as e:

@@ -1,0 +1,253 @@
+"""A Python client for the planning service (PROTOCOL.md), with load sharing and failover.
+
+    with PlannerClient(connect=["tcp/127.0.0.1:7447"]) as client:
+        reply = client.plan("turtlebot3_world", start=(-1.5, -1.5, 0), goal=(1.5, 1.5), planner="rrt")
+        reply.path  # (N, 3) numpy array of x, y, yaw
+
+The client watches the service instances' liveliness tokens and published load. Each plan goes
+to the least-loaded live instance on its own key (so exactly one instance answers it); if that
+instance dies before answering, the plan is sent to another. With no instance known it falls back
+to the generic ``<prefix>/plan`` key.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import random
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import zenoh
+
+from planner_service.zenoh_config import DEFAULT_ENDPOINT, make_config
+
+
+class PlannerError(Exception):
+    """An error reply from the service: ``code`` is one of PROTOCOL.md's error codes."""
+
+    def __init__(self, code: str, message: str):
+        super().__init__(f"{code}: {message}")
+        self.code = code
+        self.message = message
+
+
+class PlannerTimeout(PlannerError):
+    """No answer in time (``code`` "timeout")."""
+
+    def __init__(self, message: str):
+        super().__init__("timeout", message)
+
+
+class ServiceUnavailable(PlannerError):
+    """No planning service answered at all (``code`` "unavailable")."""
+
+    def __init__(self, message: str):
+        super().__init__("unavailable", message)
+
+
+@dataclass
+class PlanReply:
+    status: str
+    path: np.ndarray
+    length: float
+    planning_time: float
+    planner: str
+    motion: str
+    map: str
+    stats: dict
+    raw: dict = field(repr=False)
+    instance: str | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict, instance: str | None = None) -> "PlanReply":
+        return cls(d["status"], np.asarray(d["path"], float).reshape(-1, 3), d["length"], d["planning_time"],
+                   d["planner"], d["motion"], d["map"], d.get("stats", {}), d, instance)
+
+    @property
+    def goal_distance(self) -> float | None:
+        return self.raw.get("goal_distance")
+
+
+class PlannerClient:
+    def __init__(self, connect: Sequence[str] | str = (DEFAULT_ENDPOINT,), prefix: str = "planner",
+                 timeout: float | None = None, mode: str = "client", config_file: str | None = None,
+                 session: zenoh.Session | None = None, attempts: int = 3):
+        if isinstance(connect, str):
+            connect = [connect]
+        self.prefix = prefix
+        self.timeout = timeout
+        self.attempts = attempts
+        self._own_session = session is None
+        self.session = session or zenoh.open(make_config(mode=mode, connect=connect, config_file=config_file))
+        self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._instances: dict[str, dict] = {}
+        self._inflight: dict[str, int] = {}
+        self._dead: set[str] = set()
+        self._subs = [
+            self.session.liveliness().declare_subscriber(f"{prefix}/instances/*", self._on_token, history=True),
+            self.session.declare_subscriber(f"{prefix}/instances/*/load", self._on_load),
+        ]
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self._subs = []
+        if self._own_session:
+            self.session.close()
+
+    def __enter__(self) -> "PlannerClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- instances
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        instance = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._instances.setdefault(instance, {"busy": 0, "queued": 0, "workers": 1})
+                self._dead.discard(instance)
+            else:
+                self._instances.pop(instance, None)
+            self._changed.notify_all()
+
+    def _on_load(self, sample: zenoh.Sample) -> None:
+        instance = str(sample.key_expr).split("/")[-2]
+        try:
+            load = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        with self._lock:
+            if instance in self._instances:
+                self._instances[instance] = load
+
+    def instances(self) -> list[str]:
+        """The ids of the live service instances this client knows of."""
+        with self._lock:
+            return sorted(self._instances)
+
+    def wait_for_service(self, count: int = 1, timeout: float = 10.0) -> list[str]:
+        """Block until ``count`` instances are live (their tokens seen); their ids."""
+        end = time.monotonic() + timeout
+        with self._changed:
+            while len(self._instances) < count:
+                left = end - time.monotonic()
+                if left <= 0:
+                    raise ServiceUnavailable(f"{len(self._instances)} of {count} planner instances seen "
+                                             f"under {self.prefix!r} within {timeout:g} s")
+                self._changed.wait(left)
+            return sorted(self._instances)
+
+    def _pick(self, exclude: Iterable[str]) -> str | None:
+        with self._lock:
+            candidates = [i for i in self._instances if i not in exclude and i not in self._dead]
+            if not candidates:
+                return None
+
+            def load(i):
+                info = self._instances[i]
+                return (info.get("busy", 0) + info.get("queued", 0) + self._inflight.get(i, 0)) / \
+                    max(1, info.get("workers", 1))
+
+            best = min(load(i) for i in candidates)
+            choice = random.choice([i for i in candidates if load(i) == best])
+            self._inflight[choice] = self._inflight.get(choice, 0) + 1
+            return choice
+
+    def _done(self, instance: str) -> None:
+        with self._lock:
+            self._inflight[instance] = max(0, self._inflight.get(instance, 1) - 1)
+
+    # ---------------------------------------------------------------- queries
+
+    def _get(self, key: str, payload: bytes | None, timeout: float) -> tuple[bool, Any] | None:
+        """One query: (ok, decoded body), or None when nothing answered."""
+        for reply in self.session.get(key, payload=payload, timeout=timeout):
+            if reply.ok is not None:
+                return True, json.loads(reply.ok.payload.to_bytes())
+            text = reply.err.payload.to_bytes()
+            try:
+                return False, json.loads(text)["error"]
+            except (ValueError, KeyError, TypeError):
+                if text.decode(errors="replace").strip().lower() == "timeout":
+                    raise PlannerTimeout(f"no answer on {key!r} within {timeout:g} s") from None
+                raise PlannerError("internal", text.decode(errors="replace")) from None
+        return None
+
+    def _call(self, key: str, payload: bytes | None = None, timeout: float | None = None) -> Any:
+        result = self._get(key, payload, timeout or self.timeout or 10.0)
+        if result is None:
+            raise ServiceUnavailable(f"no planning service answered on {key!r}")
+        ok, body = result
+        if not ok:
+            raise PlannerError(body.get("code", "internal"), body.get("message", ""))
+        return body
+
+    def plan(self, map: str, start: Sequence[float], goal: Sequence[float], **fields) -> PlanReply:
+        """Plan a path; ``fields`` are any other fields of the plan request (PROTOCOL.md)."""
+        request = {"map": map, "start": [float(v) for v in start], "goal": [float(v) for v in goal], **fields}
+        return self.plan_request(request)
+
+    def plan_request(self, request: dict) -> PlanReply:
+        payload = json.dumps(request).encode()
+        timeout = self.timeout or float(request.get("time_limit", 1.0)) + 10.0
+        tried: list[str] = []
+        for _ in range(self.attempts):
+            instance = self._pick(tried)
+            key = f"{self.prefix}/instances/{instance}/plan" if instance else f"{self.prefix}/plan"
+            try:
+                result = self._get(key, payload, timeout)
+            finally:
+                if instance:
+                    self._done(instance)
+            if result is not None:
+                ok, body = result
+                if not ok:
+                    raise PlannerError(body.get("code", "internal"), body.get("message", ""))
+                return PlanReply.from_dict(body, instance)
+            if instance is None:
+                break
+            tried.append(instance)  # it vanished mid-request: try another
+            with self._lock:
+                self._dead.add(instance)
+        raise ServiceUnavailable(f"no planning instance answered (tried {len(tried) or 'the generic key'})")
+
+    def maps(self) -> list[dict]:
+        return self._call(f"{self.prefix}/maps")["maps"]
+
+    def map_info(self, name: str) -> dict:
+        return self._call(f"{self.prefix}/maps/{name}")
+
+    def health(self, instance: str | None = None) -> dict:
+        key = f"{self.prefix}/instances/{instance}/health" if instance else f"{self.prefix}/health"
+        return self._call(key)
+
+    def upload_map(self, name: str, yaml_path: str | Path | None = None, *, yaml_text: str | None = None,
+                   image: bytes | None = None, occupancy_grid: dict | None = None,
+                   timeout: float = 30.0) -> dict:
+        """Upload a map: a map_server YAML file (its image is read beside it), YAML text plus image
+        bytes, or an OccupancyGrid dict. Returns the map info."""
+        if occupancy_grid is not None:
+            body = {"occupancy_grid": occupancy_grid}
+        else:
+            if yaml_path is not None:
+                yaml_path = Path(yaml_path)
+                yaml_text = yaml_path.read_text()
+                import yaml as pyyaml
+
+                image_name = Path(pyyaml.safe_load(yaml_text)["image"])
+                image = (image_name if image_name.is_absolute() else yaml_path.parent / image_name).read_bytes()
+            if yaml_text is None or image is None:
+                raise ValueError("give yaml_path, or yaml_text and image, or occupancy_grid")
+            body = {"yaml": yaml_text, "image": base64.b64encode(image).decode()}
+        return self._call(f"{self.prefix}/maps/{name}", json.dumps(body).encode(), timeout)

@@ -1,0 +1,145 @@
+"""The service's maps, shared by every worker process without a private copy each.
+
+The service process owns the maps. For each map version it writes the cells and each clearance
+field it needs to files in shared memory (``/dev/shm``, a RAM file system) and from then on
+reads them back memory-mapped, as do the workers: one copy in RAM however many workers there
+are. A :class:`MapHandle` is the small, picklable description of one version that travels with
+each job; an upload makes a new version and swaps it in at once, while jobs already dispatched
+keep the handle (and so the files) of the version they started on. A version's files are removed
+when it is no longer current and no job holds it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import threading
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .clearance import ClearanceField
+from .errors import ErrorCode, PlanningError
+from .maps import OccupancyMap
+
+
+@dataclass(frozen=True)
+class MapHandle:
+    name: str
+    version: int
+    resolution: float
+    origin: tuple[float, float, float]
+    cells_path: str
+    occupancy_path: str
+    fields: dict = field(default_factory=dict)  # unknown_is_free -> (ClearanceField meta, path)
+
+
+def _shared_root() -> Path:
+    base = Path("/dev/shm") if Path("/dev/shm").is_dir() and os.access("/dev/shm", os.W_OK) \
+        else Path(tempfile.gettempdir())
+    return Path(tempfile.mkdtemp(prefix=f"planner-service-{os.getpid()}-", dir=base))
+
+
+def _save(path: Path, array: np.ndarray) -> np.ndarray:
+    np.save(path, array)
+    return np.load(path, mmap_mode="r")
+
+
+def open_map(handle: MapHandle) -> OccupancyMap:
+    """The map of a handle, memory-mapped (what a worker plans on)."""
+    m = OccupancyMap(name=handle.name, resolution=handle.resolution, origin=handle.origin,
+                     cells=np.load(handle.cells_path, mmap_mode="r"),
+                     occupancy=np.load(handle.occupancy_path, mmap_mode="r"), source="shared")
+    for unknown_is_free, (meta, path) in handle.fields.items():
+        m._fields[unknown_is_free] = replace(meta, values=np.load(path, mmap_mode="r"))
+    return m
+
+
+class MapStore:
+    def __init__(self):
+        self.root = _shared_root()
+        self._lock = threading.Lock()
+        self._current: dict[str, tuple[MapHandle, OccupancyMap]] = {}
+        self._holds: dict[tuple[str, int], int] = {}
+        self._version = 0
+
+    # ---------------------------------------------------------------- writing
+
+    def put(self, occupancy_map: OccupancyMap) -> MapHandle:
+        """Add or replace a map (atomically: a lookup sees the old version or the new one)."""
+        with self._lock:
+            self._version += 1
+            version = self._version
+        folder = self.root / f"{occupancy_map.name}.v{version}"
+        folder.mkdir()
+        cells = _save(folder / "cells.npy", np.ascontiguousarray(occupancy_map.cells))
+        occupancy = _save(folder / "occupancy.npy", np.ascontiguousarray(occupancy_map.occupancy))
+        handle = MapHandle(occupancy_map.name, version, occupancy_map.resolution, occupancy_map.origin,
+                           str(folder / "cells.npy"), str(folder / "occupancy.npy"))
+        shared = OccupancyMap(name=occupancy_map.name, resolution=occupancy_map.resolution,
+                              origin=occupancy_map.origin, cells=cells, occupancy=occupancy,
+                              source=occupancy_map.source)
+        handle = self._add_field(handle, shared, False)
+        with self._lock:
+            old = self._current.get(occupancy_map.name)
+            self._current[occupancy_map.name] = (handle, shared)
+        if old is not None:
+            self._maybe_remove(old[0])
+        return handle
+
+    def _add_field(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> MapHandle:
+        built = ClearanceField.from_map(shared, unknown_is_free)
+        path = Path(handle.cells_path).parent / f"clearance-{'unknown-free' if unknown_is_free else 'default'}.npy"
+        values = _save(path, built.values)
+        mapped = replace(built, values=values)
+        shared._fields[unknown_is_free] = mapped
+        return replace(handle, fields={**handle.fields, unknown_is_free: (replace(built, values=None), str(path))})
+
+    # ---------------------------------------------------------------- reading
+
+    def names(self) -> list[str]:
+        with self._lock:
+            return sorted(self._current)
+
+    def get(self, name: str) -> OccupancyMap:
+        with self._lock:
+            entry = self._current.get(name)
+        if entry is None:
+            known = ", ".join(self.names()) or "none"
+            raise PlanningError(ErrorCode.UNKNOWN_MAP, f"no map named {name!r} (loaded: {known})")
+        return entry[1]
+
+    def acquire(self, name: str, unknown_is_free: bool) -> tuple[MapHandle, OccupancyMap]:
+        """The current version of a map, with the field a request needs, held until released."""
+        self.get(name)  # unknown_map if absent
+        with self._lock:
+            handle, shared = self._current[name]
+            if unknown_is_free not in handle.fields:
+                handle = self._add_field(handle, shared, unknown_is_free)
+                self._current[name] = (handle, shared)
+            key = (name, handle.version)
+            self._holds[key] = self._holds.get(key, 0) + 1
+        return handle, shared
+
+    def release(self, handle: MapHandle) -> None:
+        key = (handle.name, handle.version)
+        with self._lock:
+            self._holds[key] -= 1
+            if self._holds[key] == 0:
+                del self._holds[key]
+        self._maybe_remove(handle)
+
+    def _maybe_remove(self, handle: MapHandle) -> None:
+        with self._lock:
+            current = self._current.get(handle.name)
+            if (current and current[0].version == handle.version) or (handle.name, handle.version) in self._holds:
+                return
+        shutil.rmtree(Path(handle.cells_path).parent, ignore_errors=True)
+
+    def shared_bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.root.rglob("*.npy"))
+
+    def close(self) -> None:
+        shutil.rmtree(self.root, ignore_errors=True)

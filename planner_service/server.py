@@ -1,0 +1,202 @@
+"""The zenoh face of the service: a thin adapter from queries to the planning core (PROTOCOL.md).
+
+Callbacks only parse, check and hand over; planning happens in the worker pool and its answer is
+sent from the pool's thread. Every query gets exactly one answer: a reply or an error reply
+(``{"error": {"code", "message"}}``), mapped from ``PlanningError`` in one place (``_fail``).
+
+Keys, with ``P`` the prefix (``planner`` by default) and ``ID`` this instance's zenoh id:
+
+- ``P/plan``: plan requests; declared *complete*, so a generic client's query is answered by one
+  instance, not computed by all of them;
+- ``P/instances/ID/plan``: the same, for this instance only (what the client library uses to
+  share load and to fail over);
+- ``P/maps``, ``P/maps/<name>`` (with a payload: upload), ``P/health``, ``P/instances/ID/health``;
+- liveliness token ``P/instances/ID`` while this instance serves; its load is published on
+  ``P/instances/ID/load`` whenever it changes and every second.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import logging
+import threading
+import time
+
+import zenoh
+
+from . import __version__
+from .errors import ErrorCode, PlanningError, invalid_map
+from .mapstore import MapStore
+from .maps import check_map_name, map_from_occupancy_grid, map_from_upload
+from .planning import check_request
+from .protocol import decode_json_object, parse_plan_request
+from .workers import Job, WorkerPool
+
+log = logging.getLogger("planner_service.server")
+
+MAX_UPLOAD_BYTES = 256 * 1024 * 1024
+LOAD_PERIOD = 1.0
+
+
+class PlannerService:
+    def __init__(self, session: zenoh.Session, store: MapStore, pool: WorkerPool, prefix: str = "planner"):
+        self.session = session
+        self.store = store
+        self.pool = pool
+        self.prefix = prefix
+        self.instance = str(session.zid())
+        self.started = time.time()
+        self._closing = False
+        self.served = 0
+        self._declared: list = []
+        self._token = None
+        self._publisher = None
+        self._stop_load = threading.Event()
+        pool.on_change = self.publish_load
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def start(self) -> None:
+        p, me = self.prefix, f"{self.prefix}/instances/{self.instance}"
+        self._publisher = self.session.declare_publisher(f"{me}/load")
+        for key, handler, complete in ((f"{p}/plan", self.on_plan, True), (f"{me}/plan", self.on_plan, True),
+                                       (f"{p}/maps", self.on_maps, True), (f"{p}/maps/*", self.on_map, True),
+                                       (f"{p}/health", self.on_health, False),
+                                       (f"{me}/health", self.on_health, True)):
+            self._declared.append(self.session.declare_queryable(key, handler, complete=complete))
+        self._token = self.session.liveliness().declare_token(me)
+        threading.Thread(target=self._load_heartbeat, name="planner-load", daemon=True).start()
+
+    def stop(self, grace: float = 1.0) -> None:
+        """Stop taking queries, answer or fail what is in flight, then leave the network."""
+        self._closing = True
+        self._stop_load.set()
+        if self._token is not None:
+            self._token.undeclare()
+        self.pool.close(grace)
+        for q in self._declared:
+            q.undeclare()
+        self._declared.clear()
+
+    # ---------------------------------------------------------------- answers
+
+    @staticmethod
+    def _reply(query: zenoh.Query, body: bytes | dict) -> None:
+        payload = body if isinstance(body, bytes) else json.dumps(body).encode()
+        with query:
+            query.reply(query.key_expr, payload, encoding="application/json")
+
+    @staticmethod
+    def _fail(query: zenoh.Query, error: PlanningError) -> None:
+        with query:
+            query.reply_err(json.dumps(error.to_dict()).encode(), encoding="application/json")
+
+    def _guard(self, query: zenoh.Query, what: str, fn) -> None:
+        """Run one handler; whatever it raises becomes that query's one error reply."""
+        try:
+            fn()
+        except PlanningError as e:
+            log.info("%s -> %s: %s", what, e.code.value, e.message)
+            self._fail(query, e)
+        except Exception as e:  # noqa: BLE001 - the service keeps serving
+            log.exception("%s failed", what)
+            self._fail(query, PlanningError(ErrorCode.INTERNAL, f"{what} failed: {type(e).__name__}: {e}"))
+
+    # ---------------------------------------------------------------- plan
+
+    def on_plan(self, query: zenoh.Query) -> None:
+        self._guard(query, "plan", lambda: self._plan(query))
+
+    def _plan(self, query: zenoh.Query) -> None:
+        if self._closing:
+            raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
+        request = parse_plan_request(_payload(query))
+        handle, shared = self.store.acquire(request.map, request.unknown_is_free)
+        t0 = time.perf_counter()
+
+        def done(result):
+            self.store.release(handle)
+            self.served += 1
+            elapsed = time.perf_counter() - t0
+            if isinstance(result, PlanningError):
+                log.info("plan map=%s planner=%s motion=%s -> %s (%.3f s): %s", request.map, request.planner,
+                         request.motion, result.code.value, elapsed, result.message)
+                self._fail(query, result)
+            else:
+                log.info("plan map=%s planner=%s motion=%s -> ok (%.3f s)", request.map, request.planner,
+                         request.motion, elapsed)
+                self._reply(query, result)
+
+        try:
+            check_request(request, shared)
+            self.pool.submit(Job(request, handle, done))
+        except BaseException:
+            self.store.release(handle)
+            raise
+
+    # ---------------------------------------------------------------- maps and health
+
+    def on_maps(self, query: zenoh.Query) -> None:
+        self._guard(query, "maps", lambda: self._reply(
+            query, {"maps": [self.store.get(name).info() for name in self.store.names()]}))
+
+    def on_map(self, query: zenoh.Query) -> None:
+        name = str(query.key_expr).rsplit("/", 1)[-1]
+        payload = _payload(query)
+        if payload:
+            self._guard(query, f"upload {name}", lambda: self._reply(query, self._upload(name, payload)))
+        else:
+            self._guard(query, f"map {name}", lambda: self._reply(query, self.store.get(name).info()))
+
+    def _upload(self, name: str, payload: bytes) -> dict:
+        check_map_name(name)
+        if len(payload) > MAX_UPLOAD_BYTES:
+            raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} allowed")
+        try:
+            body = decode_json_object(payload, limit=MAX_UPLOAD_BYTES)
+        except PlanningError as e:
+            raise invalid_map(f"uploaded map {name!r}: {e.message}") from None
+        if "occupancy_grid" in body:
+            occupancy_map = map_from_occupancy_grid(body["occupancy_grid"], name)
+        elif isinstance(body.get("yaml"), str) and isinstance(body.get("image"), str):
+            try:
+                image = base64.b64decode(body["image"], validate=True)
+            except (binascii.Error, ValueError):
+                raise invalid_map(f"uploaded map {name!r}: 'image' is not base64") from None
+            occupancy_map = map_from_upload(body["yaml"], image, name)
+        else:
+            raise invalid_map(f"uploaded map {name!r}: give either 'yaml' (text) and 'image' (base64), "
+                              "or 'occupancy_grid'")
+        self.store.put(occupancy_map)
+        log.info("map %s uploaded (%d x %d cells)", name, occupancy_map.width, occupancy_map.height)
+        return self.store.get(name).info()
+
+    def health(self) -> dict:
+        stats = self.pool.stats()
+        return {"status": "ok", "maps": len(self.store.names()), "workers": stats["workers"],
+                "busy": stats["busy"], "queued": stats["queued"], "version": __version__,
+                "instance": self.instance, "served": self.served, "worker_pids": stats["worker_pids"],
+                "uptime": round(time.time() - self.started, 3)}
+
+    def on_health(self, query: zenoh.Query) -> None:
+        self._guard(query, "health", lambda: self._reply(query, self.health()))
+
+    def publish_load(self) -> None:
+        if self._publisher is None or self._closing:
+            return
+        stats = self.pool.stats()
+        try:
+            self._publisher.put(json.dumps({"instance": self.instance, "workers": stats["workers"],
+                                            "busy": stats["busy"], "queued": stats["queued"]}))
+        except zenoh.ZError:
+            pass
+
+    def _load_heartbeat(self) -> None:
+        while not self._stop_load.wait(LOAD_PERIOD):
+            self.publish_load()
+
+
+def _payload(query: zenoh.Query) -> bytes:
+    return query.payload.to_bytes() if query.payload is not None else b""

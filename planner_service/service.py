@@ -1,0 +1,80 @@
+"""``planner-service serve`` and ``planner-service router``: processes that run until signalled."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+
+import zenoh
+
+from .zenoh_config import make_config
+
+log = logging.getLogger("planner_service")
+
+
+def wait_for_signal() -> str:
+    """Block until SIGINT or SIGTERM; the signal's name."""
+    received: list[str] = []
+    stop = threading.Event()
+
+    def handler(signum, _frame):
+        received.append(signal.Signals(signum).name)
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    stop.wait()
+    return received[0]
+
+
+def serve(args) -> int:
+    from .catalog import default_maps_dir
+    from .mapstore import MapStore
+    from .maps import load_maps_dir
+    from .server import PlannerService
+    from .workers import WorkerPool
+
+    maps_dir = args.maps or str(default_maps_dir())
+    store = MapStore()
+    try:
+        maps, problems = load_maps_dir(maps_dir)
+        for problem in problems:
+            log.warning("map not loaded: %s", problem)
+        for m in maps.values():
+            store.put(m)
+        workers = args.workers or os.cpu_count() or 1
+        pool = WorkerPool(workers, args.queue if args.queue is not None else 4 * workers)
+        listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
+        session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
+                                         config_file=args.config, multicast_scouting=args.scouting))
+        try:
+            service = PlannerService(session, store, pool, args.prefix)
+            service.start()
+            print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, {args.mode} "
+                  f"mode, listening on {', '.join(listen) or 'nothing'}"
+                  + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
+                  + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
+            name = wait_for_signal()
+            log.info("%s received: stopping", name)
+            service.stop()
+        finally:
+            session.close()
+    finally:
+        store.close()
+    print("planner-service stopped", flush=True)
+    return 0
+
+
+def router(args) -> int:
+    listen = args.listen or ["tcp/127.0.0.1:7447"]
+    session = zenoh.open(make_config(mode="router", listen=listen, connect=args.connect or [],
+                                     config_file=args.config, multicast_scouting=args.scouting))
+    try:
+        print(f"zenoh router ready: {session.zid()} listening on {', '.join(listen)}", flush=True)
+        wait_for_signal()
+    finally:
+        session.close()
+    print("zenoh router stopped", flush=True)
+    return 0

@@ -1,0 +1,279 @@
+"""A pool of planning processes with a bounded queue, deadlines and replacement of lost workers.
+
+Planning holds the GIL, so it runs in worker processes (started from a ``forkserver`` that never
+plans, so each worker starts with OMPL untouched). One dispatcher thread hands jobs to idle
+workers and collects their answers. Every job ends in exactly one call of its ``done`` callback:
+the reply's JSON bytes, or a ``PlanningError``:
+
+- the queue is full: ``busy`` at once, from ``submit``;
+- a worker overruns its job's deadline, crashes or is killed: ``internal`` with what happened,
+  and a fresh worker takes its place;
+- the pool closes with jobs still pending or running: ``internal`` ("shutting down").
+
+Seeds: OMPL takes a seed only in a process that has not planned yet, so a seeded job goes to a
+worker that has never planned; when none is idle, an idle used one is replaced by a fresh one.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from multiprocessing.connection import wait
+from typing import Callable
+
+from .errors import ErrorCode, PlanningError
+from .mapstore import MapHandle
+from .protocol import PlanRequest
+
+log = logging.getLogger("planner_service.workers")
+
+# Beyond its time limit a job may take this long (simplification, interpolation, process hops).
+DEADLINE_GRACE = 3.0
+
+
+@dataclass
+class Job:
+    request: PlanRequest
+    handle: MapHandle
+    done: Callable[[bytes | PlanningError], None]
+    submitted: float = field(default_factory=time.monotonic)
+
+    @property
+    def budget(self) -> float:
+        from .planning import SIMPLIFY_MAX_TIME
+
+        return self.request.time_limit + (SIMPLIFY_MAX_TIME if self.request.simplify else 0.0) + DEADLINE_GRACE
+
+
+def worker_main(conn) -> None:
+    """The loop of one worker process: a job in, JSON bytes or an error out."""
+    from ompl import util as ou
+
+    from .mapstore import open_map
+    from .planning import plan
+
+    ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+    maps: dict[str, tuple[int, object]] = {}
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        request, handle = message
+        try:
+            cached = maps.get(handle.name)
+            if cached is None or cached[0] != handle.version or \
+                    not set(handle.fields) <= set(cached[1]._fields):
+                maps[handle.name] = (handle.version, open_map(handle))
+            occupancy_map = maps[handle.name][1]
+            reply = plan(request, {handle.name: occupancy_map}, in_this_process=True).reply
+            conn.send(("ok", json.dumps(reply).encode()))
+        except PlanningError as e:
+            conn.send(("error", e.code.value, e.message))
+        except Exception as e:  # noqa: BLE001 - a bug must come back as `internal`, not kill the worker
+            log.exception("planning failed")
+            conn.send(("error", ErrorCode.INTERNAL.value, f"planning failed: {type(e).__name__}: {e}"))
+
+
+class Worker:
+    def __init__(self, context, index: int):
+        self.index = index
+        self.conn, child = context.Pipe()
+        self.process = context.Process(target=worker_main, args=(child,), name=f"planner-worker-{index}",
+                                       daemon=True)
+        self.process.start()
+        child.close()
+        self.job: Job | None = None
+        self.deadline = 0.0
+        self.pristine = True
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def give(self, job: Job) -> None:
+        self.job = job
+        self.deadline = time.monotonic() + job.budget
+        self.pristine = False
+        self.conn.send((job.request, job.handle))
+
+    def stop(self, kill: bool = False) -> None:
+        if kill:
+            self.process.kill()
+        else:
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+        self.process.join(timeout=2.0)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=2.0)
+        self.conn.close()
+
+
+class WorkerPool:
+    def __init__(self, size: int, queue_limit: int, on_change: Callable[[], None] | None = None):
+        from .seeding import fresh_context
+
+        self.context = fresh_context()
+        self.size = size
+        self.queue_limit = queue_limit
+        self.on_change = on_change or (lambda: None)
+        self._lock = threading.Lock()
+        self._pending: deque[Job] = deque()
+        self._next_index = 0
+        self._workers = [self._new_worker() for _ in range(size)]
+        self._wake_r, self._wake_w = os.pipe()
+        self._closing = False
+        self._thread = threading.Thread(target=self._run, name="planner-dispatcher", daemon=True)
+        self._thread.start()
+
+    def _new_worker(self) -> Worker:
+        self._next_index += 1
+        return Worker(self.context, self._next_index)
+
+    # ---------------------------------------------------------------- public
+
+    def submit(self, job: Job) -> None:
+        with self._lock:
+            if self._closing:
+                raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
+            idle = sum(w.job is None for w in self._workers)
+            if len(self._pending) >= self.queue_limit + idle:
+                raise PlanningError(ErrorCode.BUSY, f"all {self.size} workers are busy and "
+                                                    f"{len(self._pending)} requests are queued; try again")
+            self._pending.append(job)
+        self._wake()
+
+    def stats(self) -> dict:
+        with self._lock:
+            return {"workers": self.size, "busy": sum(w.job is not None for w in self._workers),
+                    "queued": len(self._pending), "worker_pids": [w.pid for w in self._workers]}
+
+    def close(self, grace: float = 1.0) -> None:
+        """Finish what runs within ``grace`` seconds, fail the rest, stop the workers."""
+        with self._lock:
+            self._closing = True
+            pending, self._pending = list(self._pending), deque()
+        for job in pending:
+            self._finish(job, PlanningError(ErrorCode.INTERNAL, "the service is shutting down"))
+        end = time.monotonic() + grace
+        while time.monotonic() < end and any(w.job is not None for w in self._workers):
+            time.sleep(0.02)
+        self._wake()
+        self._thread.join(timeout=2.0)
+        with self._lock:
+            workers = list(self._workers)
+        for w in workers:
+            if w.job is not None:
+                job, w.job = w.job, None
+                self._finish(job, PlanningError(ErrorCode.INTERNAL, "the service is shutting down"))
+            w.stop(kill=True)
+        os.close(self._wake_r)
+        os.close(self._wake_w)
+
+    # ---------------------------------------------------------------- dispatcher
+
+    def _wake(self) -> None:
+        try:
+            os.write(self._wake_w, b"x")
+        except OSError:
+            pass
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                if self._closing and not any(w.job for w in self._workers):
+                    return
+                assigned = self._assign()
+                busy = [w for w in self._workers if w.job is not None]
+                watch = [self._wake_r] + [w.conn for w in busy] + [w.process.sentinel for w in self._workers]
+                timeout = max(0.0, min((w.deadline for w in busy), default=time.monotonic() + 1.0)
+                              - time.monotonic())
+            if assigned:
+                self.on_change()
+            ready = wait(watch, timeout=timeout)
+            if self._wake_r in ready:
+                os.read(self._wake_r, 4096)
+            self._collect(ready)
+
+    def _assign(self) -> bool:
+        """Hand pending jobs to idle workers (called with the lock held); True if any was."""
+        assigned = False
+        while self._pending and not self._closing:
+            job = self._pending[0]
+            idle = [w for w in self._workers if w.job is None]
+            if not idle:
+                break
+            if job.request.seed is not None:
+                fresh = [w for w in idle if w.pristine]
+                if not fresh:
+                    self._replace(idle[0])
+                    continue
+                worker = fresh[0]
+            else:
+                used = [w for w in idle if not w.pristine]
+                worker = (used or idle)[0]
+            self._pending.popleft()
+            try:
+                worker.give(job)
+                assigned = True
+            except OSError:
+                worker.job = None
+                self._pending.appendleft(job)
+                self._replace(worker)
+        return assigned
+
+    def _collect(self, ready) -> None:
+        now = time.monotonic()
+        finished: list[tuple[Job, bytes | PlanningError]] = []
+        with self._lock:
+            for w in list(self._workers):
+                if w.job is not None and w.conn in ready:
+                    try:
+                        message = w.conn.recv()
+                    except (EOFError, OSError):
+                        message = None
+                    if message is not None:
+                        finished.append((w.job, message[1] if message[0] == "ok"
+                                         else PlanningError(message[1], message[2])))
+                        w.job = None
+                        continue
+                if not w.process.is_alive():
+                    if w.job is not None:
+                        finished.append((w.job, PlanningError(
+                            ErrorCode.INTERNAL, f"the planning worker died (exit code {w.process.exitcode}) "
+                                                f"during this request; it has been replaced")))
+                        w.job = None
+                    self._replace(w)
+                elif w.job is not None and now > w.deadline:
+                    finished.append((w.job, PlanningError(
+                        ErrorCode.INTERNAL, f"planning overran its deadline of {w.job.budget:.1f} s; "
+                                            f"the worker was stopped and replaced")))
+                    w.job = None
+                    self._replace(w, kill=True)
+        for job, result in finished:
+            self._finish(job, result)
+        if finished:
+            self.on_change()
+
+    def _replace(self, worker: Worker, kill: bool = False) -> None:
+        """Swap a worker for a fresh one (called with the lock held)."""
+        i = self._workers.index(worker)
+        self._workers[i] = self._new_worker()
+        threading.Thread(target=worker.stop, kwargs={"kill": kill}, daemon=True).start()
+
+    @staticmethod
+    def _finish(job: Job, result: bytes | PlanningError) -> None:
+        try:
+            job.done(result)
+        except Exception:  # noqa: BLE001 - one bad callback must not stop the dispatcher
+            log.exception("a job's done callback failed")

@@ -1,0 +1,33 @@
+"""zenoh session configuration shared by the service, the router, the client and the tools.
+
+Multicast scouting is off unless asked for: sessions find each other only through the endpoints
+they are given (``listen`` / ``connect``), so nothing is sent to the local network by surprise.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Iterable
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def make_config(mode: str = "peer", listen: Iterable[str] = (), connect: Iterable[str] = (),
+                config_file: str | None = None, multicast_scouting: bool = False) -> zenoh.Config:
+    config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
+    listen, connect = list(listen), list(connect)
+    if listen:
+        config.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        config.insert_json5("connect/endpoints", json.dumps(connect))
+    if mode == "client" and not connect:
+        config.insert_json5("connect/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+    return config
+
+
+def open_session(**kwargs) -> zenoh.Session:
+    return zenoh.open(make_config(**kwargs))

@@ -1,0 +1,82 @@
+"""Real service, router and client processes on 127.0.0.1, for the tests."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+class Process:
+    """A ``planner-service`` subcommand, started and ready once it prints its ready line."""
+
+    def __init__(self, *args: str, ready: str = "ready"):
+        self.args = args
+        self.proc = subprocess.Popen([sys.executable, "-m", "planner_service", *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._ready = threading.Event()
+        self._marker = ready
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+            if self._marker in line:
+                self._ready.set()
+        self._ready.set()
+
+    def wait_ready(self, timeout: float = 30.0) -> "Process":
+        if not self._ready.wait(timeout) or self.proc.poll() is not None:
+            raise RuntimeError(f"{self.args} did not start:\n" + "\n".join(self.lines))
+        return self
+
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def stop(self, timeout: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise
+
+
+@contextmanager
+def running(*args: str):
+    p = Process(*args).wait_ready()
+    try:
+        yield p
+    finally:
+        p.stop()
+
+
+def service(port: int, *extra: str) -> Process:
+    return Process("serve", "--listen", endpoint(port), *extra)
+
+
+def wait_until(predicate, timeout: float = 10.0, what: str = "condition"):
+    """Poll ``predicate`` until true (for states only visible by asking, such as a new worker)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")

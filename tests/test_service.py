@@ -1,0 +1,315 @@
+"""The service over zenoh, as a real process on 127.0.0.1, asked by the real client library."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from clients.planner_client import PlannerClient, PlannerError
+from planner_service.maps import load_map
+from planner_service.zenoh_config import make_config
+from tests.conftest import CLASSIC, MAPS, box_map
+from tests.exact_geometry import check_path
+from tests.service_process import Process, endpoint, free_port, service, wait_until
+
+RRT = {**CLASSIC, "planner": "rrt"}
+
+
+@pytest.fixture(scope="module")
+def svc():
+    port = free_port()
+    p = service(port, "--workers", "2", "--queue", "8").wait_ready()
+    client = PlannerClient(connect=[endpoint(port)], timeout=20)
+    client.wait_for_service()
+    yield p, client, port
+    client.close()
+    assert p.stop() == 0
+
+
+def raw_get(port: int, key: str, payload: bytes | None = None, timeout: float = 10.0):
+    """A generic zenoh query, as a third-party client would send it: (oks, errors)."""
+    with zenoh.open(make_config(mode="client", connect=[endpoint(port)])) as session:
+        oks, errs = [], []
+        for reply in session.get(key, payload=payload, timeout=timeout):
+            if reply.ok is not None:
+                oks.append(json.loads(reply.ok.payload.to_bytes()))
+            else:
+                errs.append(json.loads(reply.err.payload.to_bytes()))
+        return oks, errs
+
+
+def test_plan_over_zenoh_is_a_valid_path(svc, tb3):
+    _, client, _ = svc
+    reply = client.plan(**{k: v for k, v in RRT.items()}, motion="dubins", waypoint_spacing=0.02)
+    assert reply.status == "exact" and reply.planner == "RRT" and reply.path.shape[1] == 3
+    check_path(reply.raw, {**RRT, "motion": "dubins", "waypoint_spacing": 0.02}, tb3)
+
+
+def test_a_generic_zenoh_client_gets_exactly_one_reply(svc):
+    _, _, port = svc
+    oks, errs = raw_get(port, "planner/plan", json.dumps(RRT).encode())
+    assert len(oks) == 1 and not errs and oks[0]["status"] == "exact"
+    oks, errs = raw_get(port, "planner/plan", b"{broken")
+    assert not oks and errs[0]["error"]["code"] == "invalid_request"
+
+
+def test_maps_map_info_and_health(svc):
+    _, client, _ = svc
+    names = [m["name"] for m in client.maps()]
+    assert "turtlebot3_world" in names and "door" in names
+    info = client.map_info("turtlebot3_world")
+    assert info["width"] == 384 and info["bounds"] == pytest.approx([-10, -10, 9.2, 9.2])
+    assert set(info) >= {"name", "width", "height", "resolution", "origin", "bounds", "free_fraction"}
+    health = client.health()
+    assert health["status"] == "ok" and health["workers"] == 2 and health["maps"] == len(names)
+    assert {"busy", "version"} <= set(health)
+    with pytest.raises(PlannerError) as info:
+        client.map_info("nowhere")
+    assert info.value.code == "unknown_map"
+
+
+@pytest.mark.parametrize("payload, code", [
+    (b"not json at all", "invalid_request"),
+    (b'{"map": "turtlebot3_world", "start": [NaN, 0, 0], "goal": [1, 1]}', "invalid_request"),
+    (json.dumps({"map": "turtlebot3_world", "goal": [1, 1]}).encode(), "invalid_request"),
+    (json.dumps({**RRT, "time_limit": "soon"}).encode(), "invalid_request"),
+    (json.dumps({**RRT, "map": "atlantis"}).encode(), "unknown_map"),
+    (json.dumps({**RRT, "planner": "dijkstra"}).encode(), "unknown_planner"),
+    (json.dumps({**RRT, "motion": "hovercraft"}).encode(), "unknown_planner"),
+    (json.dumps({**RRT, "start": [0.0, 0.0, 0.0]}).encode(), "start_invalid"),
+    (json.dumps({**RRT, "goal": [40.0, 0.0]}).encode(), "goal_invalid"),
+    (b'{"map": "' + b"x" * 5_000_000 + b'"}', "invalid_request"),
+])
+def test_every_bad_request_gets_its_error_code_and_the_service_stays_healthy(svc, payload, code):
+    _, client, port = svc
+    oks, errs = raw_get(port, "planner/plan", payload)
+    assert not oks and len(errs) == 1
+    assert errs[0]["error"]["code"] == code and errs[0]["error"]["message"]
+    assert client.health()["status"] == "ok"
+    assert client.plan(**RRT, motion="holonomic").status == "exact"
+
+
+def test_a_sealed_goal_gives_no_solution(svc, tmp_path):
+    _, client, _ = svc
+    img = box_map(60, 40)
+    img[10:30, 40] = img[10:31, 50] = 0
+    img[10, 40:50] = img[30, 40:50] = 0
+    import cv2
+
+    ok, png = cv2.imencode(".png", img)
+    client.upload_map("sealed", yaml_text="image: x.png\nresolution: 0.05\norigin: [0, 0, 0]\n", image=png.tobytes())
+    t0 = time.monotonic()
+    with pytest.raises(PlannerError) as info:
+        client.plan("sealed", start=(0.5, 1.0, 0.0), goal=(2.25, 1.0), planner="rrt", time_limit=0.5)
+    assert info.value.code == "no_solution" and time.monotonic() - t0 < 5
+
+
+def test_bad_uploads_are_invalid_map_and_change_nothing(svc):
+    _, client, port = svc
+    before = client.map_info("door")
+    corrupt = {"yaml": "image: door.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n",
+               "image": base64.b64encode(b"P5\n120 60\n255\n" + b"\x00" * 100).decode()}
+    for body in (corrupt, {"yaml": "image: a.pgm\n", "image": "!!!not base64"}, {"something": "else"},
+                 {"occupancy_grid": {"width": 2, "height": 2, "resolution": 0.1, "origin": [0, 0, 0], "data": [0]}}):
+        oks, errs = raw_get(port, "planner/maps/door", json.dumps(body).encode())
+        assert not oks and errs[0]["error"]["code"] == "invalid_map", errs
+    oks, errs = raw_get(port, "planner/maps/door", b"{nope")
+    assert errs[0]["error"]["code"] == "invalid_map"
+    assert client.map_info("door") == before
+    assert client.plan("door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt").status == "exact"
+
+
+def test_upload_then_plan_on_it(svc):
+    _, client, _ = svc
+    info = client.upload_map("uploaded_door", MAPS / "door.yaml")
+    assert info["name"] == "uploaded_door" and info["width"] == 120
+    reply = client.plan("uploaded_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", motion="holonomic")
+    assert reply.status == "exact" and reply.map == "uploaded_door"
+    # An OccupancyGrid replaces it: the same room with the door shut.
+    door = load_map(MAPS / "door.yaml")
+    occupancy = np.where(door.cells == 0, 0, 100).astype(int)
+    occupancy[:, 59:62] = 100
+    grid = {"width": 120, "height": 60, "resolution": 0.05, "origin": [0, 0, 0],
+            "data": np.flipud(occupancy).ravel().tolist()}
+    client.upload_map("uploaded_door", occupancy_grid=grid)
+    with pytest.raises(PlannerError) as info:
+        client.plan("uploaded_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", time_limit=0.3)
+    assert info.value.code == "no_solution"
+
+
+def test_eight_concurrent_requests_are_all_answered(svc, tb3):
+    _, client, _ = svc
+    replies, errors = [], []
+
+    def one(i):
+        try:
+            replies.append(client.plan(**RRT, motion="dubins", seed=i))
+        except PlannerError as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors and len(replies) == 8
+    for r in replies:
+        check_path(r.raw, {**RRT, "motion": "dubins"}, tb3)
+
+
+def test_seeded_requests_are_reproducible_in_the_service(svc):
+    _, client, _ = svc
+    a = client.plan(**RRT, motion="reeds_shepp", seed=11)
+    b = client.plan(**RRT, motion="reeds_shepp", seed=11)
+    c = client.plan(**RRT, motion="reeds_shepp", seed=12)
+    assert np.array_equal(a.path, b.path) and not np.array_equal(a.path, c.path)
+
+
+def test_busy_when_every_worker_and_the_queue_are_taken():
+    port = free_port()
+    p = service(port, "--workers", "1", "--queue", "0").wait_ready()
+    try:
+        with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
+            client.wait_for_service()
+            slow = threading.Thread(target=lambda: client.plan(**CLASSIC, planner="rrtstar", time_limit=2.0))
+            slow.start()
+            wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
+            with pytest.raises(PlannerError) as info:
+                client.plan(**RRT)
+            assert info.value.code == "busy"
+            slow.join(30)
+            assert client.plan(**RRT).status == "exact"
+    finally:
+        assert p.stop() == 0
+
+
+def test_a_killed_worker_is_answered_internal_and_replaced():
+    port = free_port()
+    p = service(port, "--workers", "1").wait_ready()
+    try:
+        with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
+            client.wait_for_service()
+            pid = client.health()["worker_pids"][0]
+            result = {}
+
+            def long_plan():
+                try:
+                    client.plan(**CLASSIC, planner="rrtstar", time_limit=10.0)
+                except PlannerError as e:
+                    result["error"] = e
+
+            t = threading.Thread(target=long_plan)
+            t.start()
+            wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
+            os.kill(pid, signal.SIGKILL)
+            t.join(30)
+            assert result["error"].code == "internal" and "died" in result["error"].message
+            assert client.plan(**RRT).status == "exact"
+            assert client.health()["worker_pids"][0] != pid
+    finally:
+        assert p.stop() == 0
+
+
+def test_sigterm_answers_what_is_in_flight_and_exits_cleanly():
+    port = free_port()
+    p = service(port, "--workers", "1").wait_ready()
+    with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
+        client.wait_for_service()
+        result = {}
+
+        def long_plan():
+            try:
+                result["reply"] = client.plan(**CLASSIC, planner="rrtstar", time_limit=20.0)
+            except PlannerError as e:
+                result["error"] = e
+
+        t = threading.Thread(target=long_plan)
+        t.start()
+        wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
+        t0 = time.monotonic()
+        p.proc.send_signal(signal.SIGTERM)
+        assert p.proc.wait(10) == 0
+        assert time.monotonic() - t0 < 4.0
+        t.join(10)
+        assert result["error"].code == "internal" and "shutting down" in result["error"].message
+    assert "stopped" in p.output()
+
+
+def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_load(tb3):
+    router_port = free_port()
+    router = Process("router", "--listen", endpoint(router_port)).wait_ready()
+    instances = [Process("serve", "--mode", "client", "--connect", endpoint(router_port), "--workers", "1")
+                 for _ in range(2)]
+    try:
+        for inst in instances:
+            inst.wait_ready()
+        with PlannerClient(connect=[endpoint(router_port)], timeout=20) as client:
+            ids = client.wait_for_service(count=2)
+            replies, errors = [], []
+
+            def one(i):
+                try:
+                    replies.append(client.plan(**RRT, motion="holonomic", seed=i))
+                except PlannerError as e:
+                    errors.append(e)
+
+            for batch in range(5):
+                threads = [threading.Thread(target=one, args=(batch * 4 + i,)) for i in range(4)]
+                for t in threads:
+                    t.start()
+                for t in threads:
+                    t.join(60)
+            assert not errors and len(replies) == 20
+            served = {i: client.health(i)["served"] for i in ids}
+            assert sum(served.values()) == 20, "each request answered exactly once"
+            assert min(served.values()) >= 4, f"both instances share the work: {served}"
+            # One instance dies: the other carries on.
+            instances[0].proc.kill()
+            instances[0].proc.wait()
+            wait_until(lambda: len(client.instances()) == 1, what="the dead instance's token to go")
+            assert client.plan(**RRT).status == "exact"
+    finally:
+        for inst in instances:
+            inst.stop()
+        router.stop()
+
+
+def test_the_generic_key_still_works_with_two_peer_instances():
+    ports = [free_port(), free_port()]
+    first = service(ports[0], "--workers", "1").wait_ready()
+    second = Process("serve", "--listen", endpoint(ports[1]), "--connect", endpoint(ports[0]),
+                     "--workers", "1").wait_ready()
+    try:
+        with PlannerClient(connect=[endpoint(ports[0])], timeout=20) as client:
+            client.wait_for_service(count=2)
+        oks, errs = raw_get(ports[0], "planner/plan", json.dumps(RRT).encode())
+        assert len(oks) == 1 and not errs
+    finally:
+        second.stop()
+        first.stop()
+
+
+def test_cli_query_prints_the_reply(svc):
+    import subprocess
+    import sys
+
+    _, _, port = svc
+    out = subprocess.run([sys.executable, "-m", "planner_service", "query", "--connect", endpoint(port), "plan",
+                          "--map", "turtlebot3_world", "--start", "-1.5", "-1.5", "0", "--goal", "1.5", "1.5",
+                          "--planner", "rrt"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    reply = json.loads(out.stdout)
+    assert reply["status"] == "exact" and math.isclose(reply["path"][0][0], -1.5)
+    out = subprocess.run([sys.executable, "-m", "planner_service", "query", "--connect", endpoint(port), "plan",
+                          "--map", "turtlebot3_world", "--start", "0", "0", "0", "--goal", "1.5", "1.5"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and json.loads(out.stdout)["error"]["code"] == "start_invalid"
