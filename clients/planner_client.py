@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+import orjson
 import zenoh
 
 from planner_service.zenoh_config import DEFAULT_ENDPOINT, make_config
@@ -124,8 +125,8 @@ class PlannerClient:
     def _on_load(self, sample: zenoh.Sample) -> None:
         instance = str(sample.key_expr).split("/")[-2]
         try:
-            load = json.loads(sample.payload.to_bytes())
-        except ValueError:
+            load = orjson.loads(sample.payload.to_bytes())
+        except orjson.JSONDecodeError:
             return
         with self._lock:
             if instance in self._instances:
@@ -174,10 +175,10 @@ class PlannerClient:
         """One query: (ok, decoded body), or None when nothing answered."""
         for reply in self.session.get(key, payload=payload, timeout=timeout):
             if reply.ok is not None:
-                return True, json.loads(reply.ok.payload.to_bytes())
+                return True, orjson.loads(reply.ok.payload.to_bytes())
             text = reply.err.payload.to_bytes()
             try:
-                return False, json.loads(text)["error"]
+                return False, orjson.loads(text)["error"]
             except (ValueError, KeyError, TypeError):
                 if text.decode(errors="replace").strip().lower() == "timeout":
                     raise PlannerTimeout(f"no answer on {key!r} within {timeout:g} s") from None
@@ -199,7 +200,7 @@ class PlannerClient:
         return self.plan_request(request)
 
     def plan_request(self, request: dict) -> PlanReply:
-        payload = json.dumps(request).encode()
+        payload = orjson.dumps(request)
         timeout = self.timeout or float(request.get("time_limit", 1.0)) + 10.0
         tried: list[str] = []
         for _ in range(self.attempts):

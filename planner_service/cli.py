@@ -10,11 +10,11 @@ import sys
 EXIT_OK, EXIT_NO_SOLUTION, EXIT_ERROR = 0, 1, 2
 
 
-def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True) -> None:
+def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True, required: bool = True) -> None:
     """The flags that make a plan request (shared by ``plan``, ``bench`` and ``query plan``)."""
-    p.add_argument("--map", required=True, help="map name (in --maps) or path of a map YAML file")
-    p.add_argument("--start", required=True, nargs=3, type=float, metavar=("X", "Y", "YAW"))
-    p.add_argument("--goal", required=True, nargs="+", type=float, metavar="X Y [YAW]",
+    p.add_argument("--map", required=required, help="map name (in --maps) or path of a map YAML file")
+    p.add_argument("--start", required=required, nargs=3, type=float, metavar=("X", "Y", "YAW"))
+    p.add_argument("--goal", required=required, nargs="+", type=float, metavar="X Y [YAW]",
                    help="goal position, and heading if it matters")
     if single_planner:
         p.add_argument("--planner", default="informed_rrtstar",
@@ -62,9 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_plan)
 
     b = sub.add_parser("bench", help="the classic exercise's table: many seeded runs per planner")
-    add_request_flags(b, single_planner=False)
+    add_request_flags(b, single_planner=False, required=False)
     b.add_argument("--planners", default="rrt,rrtstar,informed_rrtstar")
-    b.add_argument("--runs", type=int, default=40)
+    b.add_argument("--runs", type=int, default=40, help="runs per planner (with --service: round trips)")
+    b.add_argument("--service", action="store_true",
+                   help="measure the zenoh service instead: overhead, throughput, scale-out, memory")
+    b.add_argument("--requests", type=int, default=200, help="with --service: requests per throughput run")
+    b.add_argument("--clients", type=int, default=8, help="with --service: concurrent clients")
     b.add_argument("--first-seed", type=int, default=0)
     b.add_argument("--maps")
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
@@ -78,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, help="planning processes (default: CPU cores)")
     s.add_argument("--queue", type=int, help="requests that may wait for a worker (default: 4 x workers)")
     s.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    s.add_argument("--id-file", help="write this instance's id to a file (for a container's health check)")
     s.set_defaults(run=cmd_serve)
 
     r = sub.add_parser("router", help="run a zenoh router (no separate zenohd needed)")
@@ -95,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     qsub.add_parser("maps", help="list the maps")
     qm = qsub.add_parser("map", help="one map's info")
     qm.add_argument("name")
-    qsub.add_parser("health", help="the service's health")
+    qh = qsub.add_parser("health", help="the service's health")
+    qh.add_argument("--instance", help="one instance's id (default: any instance)")
     qu = qsub.add_parser("upload", help="upload a map (YAML + image, or an OccupancyGrid JSON file)")
     qu.add_argument("--name", required=True)
     group = qu.add_mutually_exclusive_group(required=True)
@@ -206,7 +212,7 @@ def cmd_query(args: argparse.Namespace) -> int:
         elif args.query == "map":
             body = client.map_info(args.name)
         elif args.query == "health":
-            body = client.health()
+            body = client.health(args.instance)
         else:
             grid = json.loads(open(args.grid).read()) if args.grid else None
             body = client.upload_map(args.name, args.yaml, occupancy_grid=grid)
@@ -220,6 +226,12 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.service:
+        from .service_bench import run_service_bench
+
+        return run_service_bench(args)
+    if not (args.map and args.start and args.goal):
+        raise SystemExit("planner-service bench: --map, --start and --goal are required (or --service)")
     from .bench import run_bench
 
     return run_bench(args)

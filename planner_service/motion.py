@@ -29,18 +29,23 @@ def normalize_angle(a: float) -> float:
     return math.pi if a == -math.pi else a
 
 
-def make_motion_model(name: str, turning_radius: float, bounds: tuple[float, float, float, float]):
+def check_motion_name(name: str) -> str:
+    """Our name for a motion model (``reeds-shepp`` and ``ReedsShepp`` are ``reeds_shepp``)."""
     key = name.strip().lower().replace("-", "_")
-    if key in ("reedsshepp", "reeds-shepp"):
-        key = "reeds_shepp"
+    key = "reeds_shepp" if key == "reedsshepp" else key
+    if key not in MOTIONS:
+        raise PlanningError(ErrorCode.UNKNOWN_PLANNER,
+                            f"unknown motion model {name!r}; known: {', '.join(MOTIONS)}")
+    return key
+
+
+def make_motion_model(name: str, turning_radius: float, bounds: tuple[float, float, float, float]):
+    key = check_motion_name(name)
     if key == "dubins":
         return DubinsModel(turning_radius, bounds)
     if key == "reeds_shepp":
         return ReedsSheppModel(turning_radius, bounds)
-    if key == "holonomic":
-        return HolonomicModel(bounds)
-    raise PlanningError(ErrorCode.UNKNOWN_PLANNER,
-                        f"unknown motion model {name!r}; known: {', '.join(MOTIONS)}")
+    return HolonomicModel(bounds)
 
 
 def _bounds(xmin, ymin, xmax, ymax) -> ob.RealVectorBounds:

@@ -17,7 +17,7 @@ from . import seeding
 from .errors import ErrorCode, PlanningError
 from .goals import PoseGoal
 from .maps import OccupancyMap
-from .motion import make_motion_model, normalize_angle
+from .motion import check_motion_name, make_motion_model, normalize_angle
 from .planners import planner_config
 from .protocol import PlanRequest
 from .validity import ArcMotionValidator, ValidityChecker
@@ -54,8 +54,28 @@ def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: b
 
 
 def check_request(request: PlanRequest, occupancy_map: OccupancyMap) -> None:
-    """The checks that need no planning: planner and motion names, start and goal. Raises."""
-    Planning(request, occupancy_map)
+    """The checks that need no planning (planner and motion names, start, goal), cheaply. Raises."""
+    planner_config(request.planner)
+    check_motion_name(request.motion)
+    field = occupancy_map.clearance(request.unknown_is_free)
+    for what, (x, y), code in (("start", request.start[:2], ErrorCode.START_INVALID),
+                               ("goal", request.goal[:2], ErrorCode.GOAL_INVALID)):
+        check_endpoint(field, occupancy_map.name, request, what, x, y, code)
+
+
+def check_endpoint(field, map_name: str, request: PlanRequest, what: str, x: float, y: float,
+                   code: ErrorCode) -> None:
+    """A start or goal must be inside the map and clear of obstacles."""
+    if not field.is_inside(x, y):
+        xmin, ymin, xmax, ymax = field.map_bounds
+        raise PlanningError(code, f"{what} ({x:g}, {y:g}) is outside map {map_name!r} "
+                                  f"(x in [{xmin:g}, {xmax:g}), y in [{ymin:g}, {ymax:g}))")
+    c = field.at(x, y)
+    if c <= request.robot_radius:
+        raise PlanningError(code, f"{what} ({x:g}, {y:g}) is in collision on map {map_name!r}: "
+                                  f"clearance {c:.3f} m, robot radius {request.robot_radius:g} m"
+                                  + (" (unknown cells count as obstacles unless unknown_is_free)"
+                                     if not request.unknown_is_free else ""))
 
 
 class Planning:
@@ -63,6 +83,7 @@ class Planning:
 
     def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap,
                  should_stop: Callable[[], bool] | None = None):
+        check_request(request, occupancy_map)
         self.request = request
         self.map = occupancy_map
         self.config = planner_config(request.planner)
@@ -70,23 +91,10 @@ class Planning:
         self.field = occupancy_map.clearance(request.unknown_is_free)
         self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
         self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
-        self._check_endpoint("start", request.start[0], request.start[1], ErrorCode.START_INVALID)
-        self._check_endpoint("goal", request.goal[0], request.goal[1], ErrorCode.GOAL_INVALID)
-
-    def _check_endpoint(self, what: str, x: float, y: float, code: ErrorCode) -> None:
-        if not self.field.is_inside(x, y):
-            xmin, ymin, xmax, ymax = self.field.map_bounds
-            raise PlanningError(code, f"{what} ({x:g}, {y:g}) is outside map {self.map.name!r} "
-                                      f"(x in [{xmin:g}, {xmax:g}), y in [{ymin:g}, {ymax:g}))")
-        c = self.checker.clearance(x, y)
-        if c <= self.request.robot_radius:
-            raise PlanningError(code, f"{what} ({x:g}, {y:g}) is in collision on map {self.map.name!r}: "
-                                      f"clearance {c:.3f} m, robot radius {self.request.robot_radius:g} m"
-                                      + (" (unknown cells count as obstacles unless unknown_is_free)"
-                                         if not self.request.unknown_is_free else ""))
 
     def run(self, want_tree: bool = False) -> PlanResult:
         req = self.request
+        started = time.perf_counter()
         seeding.mark_used()
         ss = og.SimpleSetup(self.model.space)
         si = ss.getSpaceInformation()
@@ -136,6 +144,7 @@ class Planning:
             "map": self.map.name,
             "stats": self._stats(ss, planner, validator, raw_length, simplify_time),
         }
+        reply["stats"]["compute_time"] = round(time.perf_counter() - started, 6)
         if not exact:
             reply["goal_distance"] = round(goal_distance, 6)
         if req.seed is not None:

@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import base64
 import binascii
-import json
 import logging
 import threading
 import time
 
+import orjson
 import zenoh
 
 from . import __version__
@@ -37,7 +37,8 @@ from .workers import Job, WorkerPool
 log = logging.getLogger("planner_service.server")
 
 MAX_UPLOAD_BYTES = 256 * 1024 * 1024
-LOAD_PERIOD = 1.0
+LOAD_PERIOD = 1.0  # the load is published at least this often ...
+LOAD_MIN_INTERVAL = 0.05  # ... and at most this often (clients add their own requests in flight)
 
 
 class PlannerService:
@@ -50,6 +51,7 @@ class PlannerService:
         self.started = time.time()
         self._closing = False
         self.served = 0
+        self._last_load = 0.0
         self._declared: list = []
         self._token = None
         self._publisher = None
@@ -84,14 +86,14 @@ class PlannerService:
 
     @staticmethod
     def _reply(query: zenoh.Query, body: bytes | dict) -> None:
-        payload = body if isinstance(body, bytes) else json.dumps(body).encode()
+        payload = body if isinstance(body, bytes) else orjson.dumps(body)
         with query:
             query.reply(query.key_expr, payload, encoding="application/json")
 
     @staticmethod
     def _fail(query: zenoh.Query, error: PlanningError) -> None:
         with query:
-            query.reply_err(json.dumps(error.to_dict()).encode(), encoding="application/json")
+            query.reply_err(orjson.dumps(error.to_dict()), encoding="application/json")
 
     def _guard(self, query: zenoh.Query, what: str, fn) -> None:
         """Run one handler; whatever it raises becomes that query's one error reply."""
@@ -183,19 +185,22 @@ class PlannerService:
     def on_health(self, query: zenoh.Query) -> None:
         self._guard(query, "health", lambda: self._reply(query, self.health()))
 
-    def publish_load(self) -> None:
-        if self._publisher is None or self._closing:
+    def publish_load(self, force: bool = False) -> None:
+        """Publish the load, at most every LOAD_MIN_INTERVAL unless forced (the heartbeat)."""
+        now = time.monotonic()
+        if self._publisher is None or self._closing or (not force and now - self._last_load < LOAD_MIN_INTERVAL):
             return
+        self._last_load = now
         stats = self.pool.stats()
         try:
-            self._publisher.put(json.dumps({"instance": self.instance, "workers": stats["workers"],
-                                            "busy": stats["busy"], "queued": stats["queued"]}))
+            self._publisher.put(orjson.dumps({"instance": self.instance, "workers": stats["workers"],
+                                              "busy": stats["busy"], "queued": stats["queued"]}))
         except zenoh.ZError:
             pass
 
     def _load_heartbeat(self) -> None:
         while not self._stop_load.wait(LOAD_PERIOD):
-            self.publish_load()
+            self.publish_load(force=True)
 
 
 def _payload(query: zenoh.Query) -> bytes:

@@ -52,6 +52,9 @@ def serve(args) -> int:
         try:
             service = PlannerService(session, store, pool, args.prefix)
             service.start()
+            if args.id_file:
+                with open(args.id_file, "w") as f:
+                    f.write(service.instance)
             print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, {args.mode} "
                   f"mode, listening on {', '.join(listen) or 'nothing'}"
                   + (f", connecting to {', '.join(args.connect)}" if args.connect else "")

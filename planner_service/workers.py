@@ -16,15 +16,16 @@ worker that has never planned; when none is idle, an idle used one is replaced b
 
 from __future__ import annotations
 
-import json
 import logging
 import os
+import selectors
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from multiprocessing.connection import wait
 from typing import Callable
+
+import orjson
 
 from .errors import ErrorCode, PlanningError
 from .mapstore import MapHandle
@@ -74,7 +75,7 @@ def worker_main(conn) -> None:
                 maps[handle.name] = (handle.version, open_map(handle))
             occupancy_map = maps[handle.name][1]
             reply = plan(request, {handle.name: occupancy_map}, in_this_process=True).reply
-            conn.send(("ok", json.dumps(reply).encode()))
+            conn.send(("ok", orjson.dumps(reply, option=orjson.OPT_SERIALIZE_NUMPY)))
         except PlanningError as e:
             conn.send(("error", e.code.value, e.message))
         except Exception as e:  # noqa: BLE001 - a bug must come back as `internal`, not kill the worker
@@ -130,15 +131,20 @@ class WorkerPool:
         self._lock = threading.Lock()
         self._pending: deque[Job] = deque()
         self._next_index = 0
-        self._workers = [self._new_worker() for _ in range(size)]
+        self._selector = selectors.DefaultSelector()  # kept, not rebuilt at every wait
         self._wake_r, self._wake_w = os.pipe()
+        self._selector.register(self._wake_r, selectors.EVENT_READ, None)
+        self._workers = [self._new_worker() for _ in range(size)]
         self._closing = False
         self._thread = threading.Thread(target=self._run, name="planner-dispatcher", daemon=True)
         self._thread.start()
 
     def _new_worker(self) -> Worker:
         self._next_index += 1
-        return Worker(self.context, self._next_index)
+        worker = Worker(self.context, self._next_index)
+        self._selector.register(worker.conn, selectors.EVENT_READ, worker)
+        self._selector.register(worker.process.sentinel, selectors.EVENT_READ, worker)
+        return worker
 
     # ---------------------------------------------------------------- public
 
@@ -177,6 +183,7 @@ class WorkerPool:
                 job, w.job = w.job, None
                 self._finish(job, PlanningError(ErrorCode.INTERNAL, "the service is shutting down"))
             w.stop(kill=True)
+        self._selector.close()
         os.close(self._wake_r)
         os.close(self._wake_w)
 
@@ -194,15 +201,16 @@ class WorkerPool:
                 if self._closing and not any(w.job for w in self._workers):
                     return
                 assigned = self._assign()
-                busy = [w for w in self._workers if w.job is not None]
-                watch = [self._wake_r] + [w.conn for w in busy] + [w.process.sentinel for w in self._workers]
-                timeout = max(0.0, min((w.deadline for w in busy), default=time.monotonic() + 1.0)
-                              - time.monotonic())
+                deadline = min((w.deadline for w in self._workers if w.job is not None),
+                               default=time.monotonic() + 1.0)
             if assigned:
                 self.on_change()
-            ready = wait(watch, timeout=timeout)
-            if self._wake_r in ready:
-                os.read(self._wake_r, 4096)
+            ready = set()
+            for key, _ in self._selector.select(max(0.0, deadline - time.monotonic())):
+                if key.data is None:
+                    os.read(self._wake_r, 4096)
+                else:
+                    ready.add(key.fileobj)
             self._collect(ready)
 
     def _assign(self) -> bool:
@@ -247,7 +255,7 @@ class WorkerPool:
                                          else PlanningError(message[1], message[2])))
                         w.job = None
                         continue
-                if not w.process.is_alive():
+                if w.process.sentinel in ready and not w.process.is_alive():
                     if w.job is not None:
                         finished.append((w.job, PlanningError(
                             ErrorCode.INTERNAL, f"the planning worker died (exit code {w.process.exitcode}) "
@@ -267,6 +275,8 @@ class WorkerPool:
 
     def _replace(self, worker: Worker, kill: bool = False) -> None:
         """Swap a worker for a fresh one (called with the lock held)."""
+        self._selector.unregister(worker.conn)
+        self._selector.unregister(worker.process.sentinel)
         i = self._workers.index(worker)
         self._workers[i] = self._new_worker()
         threading.Thread(target=worker.stop, kwargs={"kill": kill}, daemon=True).start()

@@ -19,7 +19,7 @@ from planner_service.maps import load_map
 from planner_service.zenoh_config import make_config
 from tests.conftest import CLASSIC, MAPS, box_map
 from tests.exact_geometry import check_path
-from tests.service_process import Process, endpoint, free_port, service, wait_until
+from planner_service.processes import Process, endpoint, free_port, service, wait_until
 
 RRT = {**CLASSIC, "planner": "rrt"}
 

@@ -1,4 +1,4 @@
-"""Real service, router and client processes on 127.0.0.1, for the tests."""
+"""Service and router processes on 127.0.0.1, started and awaited (for the tests and the benchmarks)."""
 
 from __future__ import annotations
 

@@ -1,0 +1,29 @@
+# A zenoh router, two planner replicas behind it, and (see the controller) the robot side.
+#   docker compose -f docker/compose.yaml up --build
+# Clients connect to the router: tcp/localhost:7447 from the host.
+name: planner
+
+x-image: &image
+  image: planner-service:latest
+  build:
+    context: ..
+    dockerfile: docker/Dockerfile
+
+services:
+  router:
+    <<: *image
+    command: ["router", "--listen", "tcp/0.0.0.0:7447"]
+    ports: ["7447:7447"]
+    healthcheck:
+      disable: true
+
+  planner:
+    <<: *image
+    command: ["serve", "--mode", "client", "--connect", "tcp/router:7447", "--workers", "2",
+              "--id-file", "/tmp/planner-instance"]
+    environment:
+      PLANNER_CONNECT: tcp/router:7447
+    depends_on: [router]
+    deploy:
+      replicas: 2
+    restart: unless-stopped
