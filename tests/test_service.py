@@ -313,3 +313,41 @@ def test_cli_query_prints_the_reply(svc):
                           "--map", "turtlebot3_world", "--start", "0", "0", "0", "--goal", "1.5", "1.5"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and json.loads(out.stdout)["error"]["code"] == "start_invalid"
+
+
+def test_a_client_timeout_is_its_own_error(svc):
+    from clients.planner_client import PlannerTimeout
+
+    _, _, port = svc
+    with PlannerClient(connect=[endpoint(port)], timeout=0.3) as impatient:
+        impatient.wait_for_service()
+        with pytest.raises(PlannerTimeout) as info:
+            impatient.plan(**CLASSIC, planner="rrtstar", time_limit=1.5)
+    assert info.value.code == "timeout"
+
+
+def test_a_request_fails_over_when_its_instance_dies_mid_request():
+    router_port = free_port()
+    router = Process("router", "--listen", endpoint(router_port)).wait_ready()
+    instances = [Process("serve", "--mode", "client", "--connect", endpoint(router_port), "--workers", "1")
+                 for _ in range(2)]
+    try:
+        by_id = {}
+        for inst in instances:
+            inst.wait_ready()
+            by_id[inst.output().split("instance ")[1].split(",")[0]] = inst
+        with PlannerClient(connect=[endpoint(router_port)], timeout=30) as client:
+            client.wait_for_service(count=2)
+            result = {}
+            t = threading.Thread(target=lambda: result.update(
+                reply=client.plan(**CLASSIC, planner="rrtstar", motion="holonomic", time_limit=1.5)))
+            t.start()
+            busy = wait_until(lambda: [i for i in by_id if client.health(i)["busy"]], what="a busy instance")[0]
+            by_id[busy].proc.kill()
+            t.join(30)
+            assert result["reply"].status == "exact"
+            assert result["reply"].instance != busy
+    finally:
+        for inst in instances:
+            inst.stop()
+        router.stop()
