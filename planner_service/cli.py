@@ -109,8 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--grid", help="a JSON file holding a nav_msgs/OccupancyGrid as PROTOCOL.md says")
     q.set_defaults(run=cmd_query)
 
-    d = sub.add_parser("demo", help="plan the classic query and draw it (demo.png)")
+    d = sub.add_parser("demo", help="router, service, simulated robot and controller on loopback: drive "
+                                    "the classic query (demo.png, demo.mcap)")
     d.add_argument("--out", default="demo.png")
+    d.add_argument("--record", default="demo.mcap")
     d.set_defaults(run=cmd_demo)
     return parser
 
@@ -238,9 +240,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    return cmd_plan(build_parser().parse_args(
-        ["plan", "--map", "turtlebot3_world", "--start", "-1.5", "-1.5", "0", "--goal", "1.5", "1.5",
-         "--planner", "informed_rrtstar", "--motion", "dubins", "--seed", "1", "--plot", args.out]))
+    from .demo import run_demo
+
+    return run_demo(args)
 
 
 if __name__ == "__main__":

@@ -21,11 +21,12 @@ def endpoint(port: int) -> str:
 
 
 class Process:
-    """A ``planner-service`` subcommand, started and ready once it prints its ready line."""
+    """A ``planner-service`` subcommand (or another module's command line), ready once it prints
+    its ready line."""
 
-    def __init__(self, *args: str, ready: str = "ready"):
+    def __init__(self, *args: str, ready: str = "ready", module: str = "planner_service"):
         self.args = args
-        self.proc = subprocess.Popen([sys.executable, "-m", "planner_service", *args], stdout=subprocess.PIPE,
+        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         self._ready = threading.Event()

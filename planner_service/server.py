@@ -11,6 +11,7 @@ Keys, with ``P`` the prefix (``planner`` by default) and ``ID`` this instance's 
 - ``P/instances/ID/plan``: the same, for this instance only (what the client library uses to
   share load and to fail over);
 - ``P/maps``, ``P/maps/<name>`` (with a payload: upload), ``P/health``, ``P/instances/ID/health``;
+- ``P/events/maps/<name>``: a publication after each upload of that map;
 - liveliness token ``P/instances/ID`` while this instance serves; its load is published on
   ``P/instances/ID/load`` whenever it changes and every second.
 """
@@ -173,7 +174,10 @@ class PlannerService:
                               "or 'occupancy_grid'")
         self.store.put(occupancy_map)
         log.info("map %s uploaded (%d x %d cells)", name, occupancy_map.width, occupancy_map.height)
-        return self.store.get(name).info()
+        info = self.store.get(name).info()
+        # Tell controllers driving on this map that it changed (so they replan).
+        self.session.put(f"{self.prefix}/events/maps/{name}", orjson.dumps(info))
+        return info
 
     def health(self) -> dict:
         stats = self.pool.stats()

@@ -1,0 +1,344 @@
+"""``planner-controller``: drive a robot to a goal over zenoh, with a plan from the service.
+
+It reads ``robot/<id>/pose``, asks ``planner/plan`` for a path from where the robot is (``path``
+mode) and sends ``robot/<id>/cmd_vel`` at 10 Hz until the robot is within the goal tolerance.
+``field`` mode needs no plan: a potential field on the map's obstacles. It replans when the robot
+strays from the path or the map is replaced (a new upload). Exit 0 at the goal, 1 on failure
+(collision, timeout, no plan, no service or no robot) with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .control import FieldController, FieldSettings, PathTracker, TrackerSettings
+from .geometry import ObstacleGeometry
+from .planner_client import PlannerClient, PlannerError
+from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
+
+CONTROL_RATE = 10.0
+POSE_STALE = 1.0
+
+
+class PoseFeed:
+    """The robot's newest pose, as the simulator (or a real robot) publishes it."""
+
+    def __init__(self, session, robot_id: str, on_pose=None):
+        self._cond = threading.Condition()
+        self.latest: dict | None = None
+        self.received = 0.0
+        self.on_pose = on_pose
+        self.sub = session.declare_subscriber(f"robot/{robot_id}/pose", self._on_pose)
+
+    def _on_pose(self, sample) -> None:
+        try:
+            pose = json.loads(sample.payload.to_bytes())
+            float(pose["x"]), float(pose["y"]), float(pose["yaw"])
+        except (ValueError, KeyError, TypeError):
+            return
+        with self._cond:
+            self.latest, self.received = pose, time.monotonic()
+            self._cond.notify_all()
+        if self.on_pose is not None:
+            self.on_pose(pose)
+
+    def wait_first(self, timeout: float) -> dict | None:
+        with self._cond:
+            self._cond.wait_for(lambda: self.latest is not None, timeout)
+            return self.latest
+
+    def get(self) -> tuple[dict | None, float]:
+        with self._cond:
+            return self.latest, time.monotonic() - self.received
+
+    def close(self) -> None:
+        self.sub.undeclare()
+
+
+@dataclass
+class DriveResult:
+    reached: bool
+    reason: str
+    plans: list[np.ndarray] = field(default_factory=list)
+    trajectory: list[tuple[float, float, float, float]] = field(default_factory=list)  # t, x, y, speed
+    plan_time: float = 0.0
+    path_length: float = 0.0
+    drive_time: float = 0.0
+    max_cross_track: float = 0.0
+    min_clearance: float = math.inf
+    replans: int = 0
+    collision: tuple[float, float] | None = None
+
+    def summary(self) -> dict:
+        return {"reached": self.reached, "reason": self.reason, "plan_time": round(self.plan_time, 4),
+                "path_length": round(self.path_length, 4), "drive_time": round(self.drive_time, 3),
+                "max_cross_track": round(self.max_cross_track, 4),
+                "min_clearance": round(self.min_clearance, 4) if math.isfinite(self.min_clearance) else None,
+                "replans": self.replans}
+
+
+class Controller:
+    def __init__(self, session, args, occupancy_map, client: PlannerClient | None):
+        self.session = session
+        self.args = args
+        self.map = occupancy_map
+        self.geometry = ObstacleGeometry(occupancy_map)
+        self.client = client
+        self.recorder = None
+        if args.record or args.foxglove is not None:
+            from .recording import Recorder
+
+            self.recorder = Recorder(args.record, args.foxglove)
+            self.recorder.log_map(occupancy_map)
+        self.poses = PoseFeed(session, args.robot, on_pose=self._record_pose if self.recorder else None)
+        self.cmd = session.declare_publisher(f"robot/{args.robot}/cmd_vel")
+        self.map_changed = threading.Event()
+        self.events = session.declare_subscriber(f"{args.prefix}/events/maps/{args.map}",
+                                                 lambda _sample: self.map_changed.set())
+        self.log = open(args.log, "w") if args.log else None
+        self.goal = tuple(args.goal)
+
+    def _record_pose(self, pose: dict) -> None:
+        self.recorder.log_pose(pose["x"], pose["y"], pose["yaw"])
+
+    def close(self) -> None:
+        self.send(0.0, 0.0)
+        self.poses.close()  # before the recorder: no pose is logged into a closed file
+        self.events.undeclare()
+        self.cmd.undeclare()
+        if self.recorder:
+            self.recorder.close()
+        if self.log:
+            self.log.close()
+
+    def send(self, v: float, w: float) -> None:
+        self.cmd.put(json.dumps({"v": v, "w": w}))
+        if self.recorder:
+            self.recorder.log_cmd(v, w)
+
+    # ---------------------------------------------------------------- planning
+
+    def plan_from(self, pose: dict, result: DriveResult) -> PathTracker:
+        a = self.args
+        request = {"planner": a.planner, "motion": a.motion, "turning_radius": a.turning_radius,
+                   "robot_radius": a.radius + a.safety_margin, "time_limit": a.time_limit,
+                   "goal_tolerance": a.goal_tolerance * 0.5, "waypoint_spacing": 0.02}
+        if a.seed is not None:
+            request["seed"] = a.seed + result.replans
+        reply = self.client.plan(a.map, (pose["x"], pose["y"], pose["yaw"]), self.goal, **request)
+        result.plans.append(reply.path)
+        result.plan_time += reply.planning_time
+        if len(result.plans) == 1:
+            result.path_length = reply.length
+        if self.recorder:
+            self.recorder.log_plan(reply.path)
+        return PathTracker(reply.path, TrackerSettings(epsilon=a.epsilon, max_speed=a.max_speed,
+                                                       max_turn_rate=a.max_turn_rate))
+
+    # ---------------------------------------------------------------- driving
+
+    def drive(self) -> DriveResult:
+        a = self.args
+        result = DriveResult(False, "")
+        pose = self.poses.wait_first(a.pose_timeout)
+        if pose is None:
+            result.reason = f"no pose from robot {a.robot!r} within {a.pose_timeout:g} s"
+            return result
+        tracker = None
+        field = FieldController(self.geometry, self.goal[:2], FieldSettings(
+            epsilon=a.epsilon, max_speed=a.max_speed, max_turn_rate=a.max_turn_rate), a.radius)
+        if a.mode == "path":
+            try:
+                tracker = self.plan_from(pose, result)
+            except PlannerError as e:
+                result.reason = f"no plan: {e.code}: {e.message}"
+                return result
+        t0 = time.monotonic()
+        next_tick, last_progress = t0, t0
+        while True:
+            pose, age = self.poses.get()
+            now = time.monotonic()
+            elapsed = now - t0
+            x, y, theta = pose["x"], pose["y"], pose["yaw"]
+            clearance = self.geometry.clearance(x, y, up_to=a.radius + 1.0) - a.radius
+            result.min_clearance = min(result.min_clearance, clearance)
+            result.trajectory.append((elapsed, x, y, abs(pose.get("v", 0.0))))
+            if pose.get("collided"):
+                result.collision = (x, y)
+                result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
+                break
+            if age > POSE_STALE:
+                result.reason = f"no pose from robot {a.robot!r} for {age:.1f} s"
+                break
+            if elapsed > a.timeout:
+                result.reason = f"timed out after {a.timeout:g} s, {math.dist((x, y), self.goal):.2f} m from the goal"
+                break
+            if tracker is not None and self.map_changed.is_set():
+                self.map_changed.clear()
+                tracker = self._replan(pose, result, "the map changed") or tracker
+            command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
+            result.max_cross_track = max(result.max_cross_track, command["cross_track"])
+            if tracker is not None and command["cross_track"] > a.replan_distance:
+                tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path") or tracker
+                command = tracker.command(x, y, theta)
+            if command["done"]:
+                self.send(0.0, 0.0)
+                result.drive_time = elapsed
+                error = math.dist((x, y), self.goal)
+                result.reached = error <= a.goal_tolerance
+                result.reason = (f"reached the goal ({error:.3f} m from it) in {elapsed:.1f} s" if result.reached
+                                 else f"stopped {error:.2f} m from the goal, outside its tolerance")
+                break
+            self.send(command["v"], command["w"])
+            self._log_step(elapsed, x, y, theta, command)
+            if now - last_progress >= 1.0:
+                last_progress = now
+                print(f"  {elapsed:5.1f} s  left {command['left']:5.2f} m  v {command['v']:5.2f} m/s  "
+                      f"cross-track {command['cross_track']:.3f} m", file=sys.stderr, flush=True)
+            next_tick += 1.0 / CONTROL_RATE
+            time.sleep(max(0.0, next_tick - time.monotonic()))  # the control period, not synchronisation
+        result.drive_time = result.drive_time or (time.monotonic() - t0)
+        return result
+
+    def _replan(self, pose: dict, result: DriveResult, why: str) -> PathTracker | None:
+        result.replans += 1
+        print(f"  replanning: {why}", file=sys.stderr, flush=True)
+        try:
+            return self.plan_from(pose, result)
+        except PlannerError as e:
+            print(f"  replanning failed ({e.code}); keeping the current path", file=sys.stderr, flush=True)
+            return None
+
+    def _log_step(self, t, x, y, theta, command) -> None:
+        if self.log:
+            self.log.write(json.dumps({"t": round(t, 3), "x": x, "y": y, "yaw": theta, "v": command["v"],
+                                       "w": command["w"], "cross_track": command["cross_track"],
+                                       "left": command["left"], "mode": self.args.mode}) + "\n")
+
+
+def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, radius: float, title: str) -> None:
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    from planner_service.plot import draw_pose, new_axes
+
+    points = [(p[1], p[2]) for p in result.trajectory] + [tuple(goal[:2]), tuple(start[:2])]
+    points += [tuple(p) for plan in result.plans for p in plan[:, :2]]
+    xs, ys = zip(*points)
+    margin = 0.4
+    fig, ax = new_axes(occupancy_map, (min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin))
+    for i, plan in enumerate(result.plans):
+        ax.plot(plan[:, 0], plan[:, 1], "--", color="tab:orange", lw=1.2, alpha=0.95, zorder=5,
+                label="plan" if i == 0 else None)
+    if len(result.trajectory) > 1:
+        traj = np.array([(p[1], p[2]) for p in result.trajectory])
+        speed = np.array([p[3] for p in result.trajectory])
+        lines = LineCollection(np.stack([traj[:-1], traj[1:]], axis=1), cmap="viridis", linewidths=2.5)
+        lines.set_array(speed[1:])
+        ax.add_collection(lines)
+        fig.colorbar(lines, ax=ax, fraction=0.035, pad=0.02, label="speed [m/s]")
+    draw_pose(ax, start[0], start[1], start[2], "tab:green", "start", radius)
+    draw_pose(ax, goal[0], goal[1], goal[2] if len(goal) > 2 else None, "tab:red", "goal", radius)
+    if result.collision:
+        ax.plot(*result.collision, "x", color="red", ms=14, mew=3, label="collision")
+    s = result.summary()
+    ax.set_title(f"{title}\n{result.reason}; max cross-track {s['max_cross_track']:.3f} m, "
+                 f"min clearance {s['min_clearance']} m", fontsize=9)
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
+    fig.tight_layout()
+    fig.savefig(path_png, dpi=110)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="planner-controller", description=__doc__.split("\n")[0])
+    p.add_argument("--robot", default="robot1")
+    p.add_argument("--map", required=True, help="the map's name on the service (and in --maps)")
+    p.add_argument("--maps", help="folder of map YAML files to read the map from (default: bundled)")
+    p.add_argument("--goal", required=True, nargs="+", type=float, metavar="X Y [YAW]")
+    p.add_argument("--planner", default="informed_rrtstar")
+    p.add_argument("--motion", default="dubins")
+    p.add_argument("--turning-radius", type=float, default=0.2)
+    p.add_argument("--time-limit", type=float, default=1.0, help="planning time [s]")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--mode", default="path", choices=["path", "field"])
+    p.add_argument("--epsilon", type=float, default=0.05, help="distance of the controlled point [m]")
+    p.add_argument("--max-speed", type=float, default=BURGER_SPEED)
+    p.add_argument("--max-turn-rate", type=float, default=BURGER_TURN_RATE)
+    p.add_argument("--radius", type=float, default=BURGER_RADIUS, help="robot radius [m]")
+    p.add_argument("--safety-margin", type=float, default=0.03, help="added to the radius when planning [m]")
+    p.add_argument("--goal-tolerance", type=float, default=0.1)
+    p.add_argument("--replan-distance", type=float, default=0.15, help="replan when this far off the path [m]")
+    p.add_argument("--timeout", type=float, default=120.0)
+    p.add_argument("--pose-timeout", type=float, default=10.0)
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--log", metavar="FILE.jsonl")
+    p.add_argument("--record", metavar="FILE.mcap")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="also serve the recording live on ws://127.0.0.1:PORT")
+    p.add_argument("--prefix", default="planner")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT")
+    p.add_argument("--zenoh-mode", default="client", choices=["peer", "client"])
+    return p
+
+
+def run(args) -> DriveResult:
+    import zenoh
+
+    from planner_service.catalog import resolve_map
+    from planner_service.zenoh_config import make_config
+
+    occupancy_map = resolve_map(args.map, args.maps)
+    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or []))
+    client = PlannerClient(session=session, prefix=args.prefix, timeout=args.time_limit + 15.0) \
+        if args.mode == "path" else None
+    controller = Controller(session, args, occupancy_map, client)
+    try:
+        if client is not None:
+            try:
+                client.wait_for_service(timeout=args.pose_timeout)
+            except PlannerError as e:
+                return DriveResult(False, f"no planning service: {e.message}")
+        start = controller.poses.wait_first(args.pose_timeout)
+        result = controller.drive()
+        if args.plot and start is not None:
+            plot_drive(args.plot, occupancy_map, result, (start["x"], start["y"], start["yaw"]), args.goal,
+                       args.radius, f"{args.mode} mode, {args.robot} on {occupancy_map.name}")
+        return result
+    finally:
+        controller.close()
+        if client is not None:
+            client.close()
+        session.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    import os
+
+    args = build_parser().parse_args(argv)
+    if len(args.goal) not in (2, 3):
+        raise SystemExit("planner-controller: --goal takes X Y or X Y YAW")
+    from planner_service.errors import PlanningError
+
+    try:
+        result = run(args)
+    except PlanningError as e:
+        print(f"planner-controller: {e.code.value}: {e.message}", file=sys.stderr)
+        os._exit(1)
+    print(("planner-controller: " if not result.reached else "") + result.reason)
+    print(json.dumps(result.summary()))
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0 if result.reached else 1)
+
+
+if __name__ == "__main__":
+    main()

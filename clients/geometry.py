@@ -1,0 +1,60 @@
+"""Exact disc-against-grid geometry for the robot side: how far a point is from the obstacle cells.
+
+The planner uses a cautious clearance field; the simulated robot must decide contact exactly, so
+it measures the Euclidean distance from the robot's centre to the nearest obstacle square (and to
+the edge of the map) in a small window of cells around it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class ObstacleGeometry:
+    def __init__(self, occupancy_map, unknown_is_free: bool = False):
+        self.blocked = np.ascontiguousarray(occupancy_map.obstacles(unknown_is_free))
+        self.resolution = occupancy_map.resolution
+        self.x0, self.y0 = occupancy_map.origin[0], occupancy_map.origin[1]
+        self.height, self.width = self.blocked.shape
+        self.bounds = occupancy_map.bounds
+
+    def _centres(self, x: float, y: float, up_to: float) -> tuple[np.ndarray, np.ndarray]:
+        """Centres of the obstacle cells in the window of cells within ``up_to`` of (x, y)."""
+        res = self.resolution
+        reach = math.ceil(up_to / res) + 1
+        col = math.floor((x - self.x0) / res)
+        row = self.height - 1 - math.floor((y - self.y0) / res)
+        r0, c0 = max(0, row - reach), max(0, col - reach)
+        rows, cols = np.nonzero(self.blocked[r0:max(0, row + reach + 1), c0:max(0, col + reach + 1)])
+        return self.x0 + (cols + c0 + 0.5) * res, self.y0 + (self.height - (rows + r0) - 0.5) * res
+
+    def clearance(self, x: float, y: float, up_to: float = 0.5) -> float:
+        """Exact distance from (x, y) to the nearest obstacle square or map edge, capped at ``up_to``."""
+        xmin, ymin, xmax, ymax = self.bounds
+        edge = min(x - xmin, xmax - x, y - ymin, ymax - y)
+        if edge <= 0.0:
+            return 0.0
+        best = min(edge, up_to)
+        cx, cy = self._centres(x, y, up_to)
+        if cx.size:
+            half = self.resolution / 2
+            dx = np.maximum(np.abs(cx - x) - half, 0.0)
+            dy = np.maximum(np.abs(cy - y) - half, 0.0)
+            best = min(best, float(np.min(np.hypot(dx, dy))))
+        return best
+
+    def nearest_obstacle(self, x: float, y: float, up_to: float) -> tuple[float, float, float] | None:
+        """(distance, dx, dy) from (x, y) to the nearest obstacle point within ``up_to``, or None."""
+        cx, cy = self._centres(x, y, up_to)
+        if not cx.size:
+            return None
+        half = self.resolution / 2
+        px = np.clip(x, cx - half, cx + half)  # the nearest point of each square
+        py = np.clip(y, cy - half, cy + half)
+        d = np.hypot(px - x, py - y)
+        i = int(np.argmin(d))
+        if d[i] > up_to:
+            return None
+        return float(d[i]), float(px[i] - x), float(py[i] - y)

@@ -1,0 +1,194 @@
+"""``planner-sim``: a simulated differential-drive robot on a map, over zenoh (PROTOCOL.md).
+
+A unicycle integrated exactly (along circular arcs) at ``--rate`` Hz, 100 by default. It takes
+``{"v", "w"}`` on ``robot/<id>/cmd_vel``, clipped to its limits (a TurtleBot3 Burger's by default:
+0.22 m/s, 2.84 rad/s), and publishes ``{"x", "y", "yaw", "v", "w", "t", "collided"}`` on
+``robot/<id>/pose`` at ``--pose-rate`` Hz (50 by default). A command older than 0.5 s stops it, so a
+dead controller never leaves it driving. When its disc would touch an obstacle cell (or leave the
+map) it stays where it was, stops for good and reports ``collided``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import ObstacleGeometry
+
+BURGER_SPEED, BURGER_TURN_RATE = 0.22, 2.84
+BURGER_RADIUS = 0.105 / 2
+STALE_COMMAND = 0.5
+
+
+def integrate(x: float, y: float, yaw: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """Exact unicycle motion for constant (v, w) over dt: along an arc, or a line when w = 0."""
+    if abs(w) < 1e-9:
+        return x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw
+    new_yaw = yaw + w * dt
+    r = v / w
+    return x + r * (math.sin(new_yaw) - math.sin(yaw)), y - r * (math.cos(new_yaw) - math.cos(yaw)), \
+        math.remainder(new_yaw, 2 * math.pi)
+
+
+@dataclass
+class Limits:
+    max_speed: float = BURGER_SPEED
+    max_turn_rate: float = BURGER_TURN_RATE
+
+
+class SimRobot:
+    """The robot's state and physics, without any transport (so it is tested on its own)."""
+
+    def __init__(self, geometry: ObstacleGeometry, x: float, y: float, yaw: float, radius: float = BURGER_RADIUS,
+                 limits: Limits | None = None, noise: float = 0.0, seed: int | None = None):
+        self.geometry = geometry
+        self.x, self.y, self.yaw = x, y, math.remainder(yaw, 2 * math.pi)
+        self.radius = radius
+        self.limits = limits or Limits()
+        self.v = self.w = 0.0
+        self.command_time = -math.inf
+        self.collided = self.touches(x, y)
+        self.noise = noise
+        self.rng = np.random.default_rng(seed)
+        self.lock = threading.Lock()
+
+    def touches(self, x: float, y: float) -> bool:
+        return self.geometry.clearance(x, y, up_to=self.radius + 0.01) <= self.radius
+
+    def command(self, v: float, w: float, now: float) -> None:
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return
+        with self.lock:
+            self.v = max(-self.limits.max_speed, min(self.limits.max_speed, v))
+            self.w = max(-self.limits.max_turn_rate, min(self.limits.max_turn_rate, w))
+            self.command_time = now
+
+    def step(self, dt: float, now: float) -> None:
+        with self.lock:
+            if self.collided or now - self.command_time > STALE_COMMAND:
+                self.v = self.w = 0.0
+            if self.v == 0.0 and self.w == 0.0:
+                return
+            x, y, yaw = integrate(self.x, self.y, self.yaw, self.v, self.w, dt)
+            if self.touches(x, y):
+                self.collided = True
+                self.v = self.w = 0.0
+                return
+            self.x, self.y, self.yaw = x, y, yaw
+
+    def pose(self, now: float) -> dict:
+        with self.lock:
+            x, y, yaw = self.x, self.y, self.yaw
+            if self.noise > 0:
+                x += float(self.rng.normal(0, self.noise))
+                y += float(self.rng.normal(0, self.noise))
+                yaw += float(self.rng.normal(0, self.noise))
+            return {"x": x, "y": y, "yaw": math.remainder(yaw, 2 * math.pi), "v": self.v, "w": self.w, "t": now,
+                    "collided": self.collided}
+
+
+class SimNode:
+    """The robot on zenoh: commands in, poses out, physics at a fixed rate in real time."""
+
+    def __init__(self, session, robot: SimRobot, robot_id: str, rate: float = 100.0, pose_rate: float = 50.0):
+        self.session = session
+        self.robot = robot
+        self.rate = rate
+        self.pose_every = max(1, round(rate / pose_rate))
+        self.t0 = time.monotonic()
+        self.stop_event = threading.Event()
+        self.publisher = session.declare_publisher(f"robot/{robot_id}/pose")
+        self.subscriber = session.declare_subscriber(f"robot/{robot_id}/cmd_vel", self._on_cmd)
+
+    def now(self) -> float:
+        return time.monotonic() - self.t0
+
+    def _on_cmd(self, sample) -> None:
+        try:
+            cmd = json.loads(sample.payload.to_bytes())
+            self.robot.command(float(cmd["v"]), float(cmd["w"]), self.now())
+        except (ValueError, KeyError, TypeError):
+            pass  # a malformed command is ignored; the robot stops when commands go stale
+
+    def run(self) -> None:
+        dt = 1.0 / self.rate
+        tick = 0
+        next_time = time.monotonic()
+        last = self.now()
+        while not self.stop_event.is_set():
+            now = self.now()
+            self.robot.step(now - last, now)  # the actual elapsed time: exact for constant commands
+            last = now
+            if tick % self.pose_every == 0:
+                self.publisher.put(json.dumps(self.robot.pose(now)))
+            tick += 1
+            next_time += dt
+            self.stop_event.wait(max(0.0, next_time - time.monotonic()))
+
+    def close(self) -> None:
+        self.stop_event.set()
+        self.subscriber.undeclare()
+        self.publisher.undeclare()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="planner-sim", description=__doc__.split("\n")[0])
+    p.add_argument("--map", required=True, help="map name (in --maps) or path of a map YAML file")
+    p.add_argument("--maps", help="folder of map YAML files (default: the bundled maps)")
+    p.add_argument("--robot", default="robot1", help="robot id (keys robot/<id>/...)")
+    p.add_argument("--pose", nargs=3, type=float, required=True, metavar=("X", "Y", "YAW"))
+    p.add_argument("--radius", type=float, default=BURGER_RADIUS)
+    p.add_argument("--max-speed", type=float, default=BURGER_SPEED)
+    p.add_argument("--max-turn-rate", type=float, default=BURGER_TURN_RATE)
+    p.add_argument("--rate", type=float, default=100.0, help="physics rate [Hz] (>= 100)")
+    p.add_argument("--pose-rate", type=float, default=50.0, help="pose publication rate [Hz] (>= 20)")
+    p.add_argument("--noise", type=float, default=0.0, help="std-dev of Gaussian pose noise [m, rad]")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--listen", action="append", metavar="ENDPOINT")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT")
+    p.add_argument("--mode", default="peer", choices=["peer", "client"])
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    from planner_service.catalog import resolve_map
+    from planner_service.errors import PlanningError
+    from planner_service.service import wait_for_signal
+    from planner_service.zenoh_config import make_config
+
+    import zenoh
+
+    args = build_parser().parse_args(argv)
+    if args.rate < 100 or args.pose_rate < 20:
+        raise SystemExit("planner-sim: --rate must be >= 100 Hz and --pose-rate >= 20 Hz")
+    try:
+        occupancy_map = resolve_map(args.map, args.maps)
+    except PlanningError as e:
+        raise SystemExit(f"planner-sim: {e.code.value}: {e.message}")
+    robot = SimRobot(ObstacleGeometry(occupancy_map), *args.pose, radius=args.radius,
+                     limits=Limits(args.max_speed, args.max_turn_rate), noise=args.noise, seed=args.seed)
+    if robot.collided:
+        raise SystemExit(f"planner-sim: the start pose {tuple(args.pose)} touches an obstacle of {occupancy_map.name}")
+    session = zenoh.open(make_config(mode=args.mode, listen=args.listen or [], connect=args.connect or []))
+    node = SimNode(session, robot, args.robot, args.rate, args.pose_rate)
+    thread = threading.Thread(target=node.run, name="sim", daemon=True)
+    thread.start()
+    print(f"planner-sim ready: robot {args.robot!r} on {occupancy_map.name} at {tuple(args.pose)}", flush=True)
+    try:
+        wait_for_signal()
+    finally:
+        node.close()
+        thread.join(2.0)
+        session.close()
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()

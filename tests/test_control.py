@@ -1,0 +1,91 @@
+"""Control laws in closed loop with the simulated robot's physics, in simulated time (no network)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clients.control import (FieldController, FieldSettings, PathTracker, TrackerSettings, clip_command,
+                             feedback_linearization)
+from clients.geometry import ObstacleGeometry
+from clients.sim import SimRobot
+
+
+def test_feedback_linearization_gives_the_point_the_wanted_velocity():
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        theta, eps = rng.uniform(-math.pi, math.pi), rng.uniform(0.02, 0.3)
+        want = rng.uniform(-1, 1, 2)
+        u, w = feedback_linearization(*want, theta, eps)
+        # The point at eps ahead of the axle moves with (u cos - eps w sin, u sin + eps w cos).
+        got = (u * math.cos(theta) - eps * w * math.sin(theta), u * math.sin(theta) + eps * w * math.cos(theta))
+        assert got == pytest.approx(tuple(want))
+
+
+def test_clipping_keeps_the_curvature():
+    u, w = clip_command(0.5, 10.0, 0.22, 2.84)
+    assert abs(w) <= 2.84 + 1e-12 and abs(u) <= 0.22 + 1e-12
+    assert w / u == pytest.approx(10.0 / 0.5)
+    assert clip_command(0.1, 1.0, 0.22, 2.84) == (0.1, 1.0)
+
+
+def drive(robot: SimRobot, command, seconds: float, control_rate: float = 10.0, physics_rate: float = 100.0):
+    """Closed loop in simulated time: control at 10 Hz, physics at 100 Hz. Returns the trajectory."""
+    t, trajectory = 0.0, []
+    steps = round(physics_rate / control_rate)
+    while t < seconds:
+        c = command(robot.x, robot.y, robot.yaw)
+        trajectory.append((robot.x, robot.y, robot.yaw, c))
+        if c.get("done"):
+            break
+        robot.command(c["v"], c["w"], t)
+        for _ in range(steps):
+            t += 1 / physics_rate
+            robot.step(1 / physics_rate, t)
+    return trajectory
+
+
+def circle_path(radius=0.5, n=400):
+    a = np.linspace(-math.pi / 2, math.pi, n)
+    return np.column_stack((1.5 + radius * np.cos(a), 1.5 + radius * np.sin(a), a + math.pi / 2))
+
+
+@pytest.fixture(scope="module")
+def open_field(bundled_maps):
+    return ObstacleGeometry(bundled_maps["cylinder_arena"])
+
+
+@pytest.mark.parametrize("path", [
+    np.column_stack((np.linspace(0.5, 3.0, 126), np.full(126, 1.0), np.zeros(126))),
+    circle_path(),
+], ids=["line", "three-quarter circle"])
+def test_path_tracking_follows_closely_and_stops_at_the_end(path, open_field):
+    tracker = PathTracker(path, TrackerSettings())
+    robot = SimRobot(open_field, path[0, 0], path[0, 1], path[0, 2] + 0.3)  # starts 0.3 rad off
+    trajectory = drive(robot, tracker.command, 60.0)
+    assert trajectory[-1][3]["done"], "reaches the end"
+    assert math.dist((robot.x, robot.y), path[-1, :2]) < 0.02
+    errors = [c["cross_track"] for *_, c in trajectory[10:]]
+    assert max(errors) < 0.03
+    # No oscillation at the goal: once done it stays done where it stopped.
+    assert tracker.command(robot.x, robot.y, robot.yaw)["done"]
+    length = float(np.sum(np.hypot(*np.diff(path[:, :2], axis=0).T)))
+    assert len(trajectory) / 10.0 <= 1.3 * length / 0.22 + 1.0
+
+
+@pytest.mark.parametrize("name", ["cylinder_arena", "two_cylinders"])
+def test_the_rotated_field_reaches_the_goal_past_cylinders_on_the_line(bundled_maps, name):
+    geometry = ObstacleGeometry(bundled_maps[name])
+    robot = SimRobot(geometry, 1.0, 2.0, 0.0)
+    drive(robot, FieldController(geometry, (5.0, 2.0), FieldSettings(), 0.0525).command, 60.0)
+    assert not robot.collided
+    assert math.dist((robot.x, robot.y), (5.0, 2.0)) < 0.1
+
+
+def test_without_the_rotation_the_cylinder_on_the_line_stalls_the_robot(bundled_maps):
+    geometry = ObstacleGeometry(bundled_maps["cylinder_arena"])
+    robot = SimRobot(geometry, 1.0, 2.0, 0.0)
+    drive(robot, FieldController(geometry, (5.0, 2.0), FieldSettings(rotation=0.0), 0.0525).command, 40.0)
+    assert robot.x < 3.0 - 0.3 and abs(robot.y - 2.0) < 0.05, "stuck in front of the cylinder"

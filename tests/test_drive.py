@@ -1,0 +1,117 @@
+"""End to end on loopback: router, planning service, simulated robot and controller as processes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+
+import pytest
+import zenoh
+from mcap.reader import make_reader
+
+from clients.planner_client import PlannerClient
+from planner_service.processes import Process, endpoint, free_port
+from planner_service.zenoh_config import make_config
+from tests.conftest import MAPS
+
+
+@pytest.fixture(scope="module")
+def network():
+    port = free_port()
+    router = Process("router", "--listen", endpoint(port)).wait_ready()
+    service = Process("serve", "--mode", "client", "--connect", endpoint(port), "--workers", "2").wait_ready()
+    yield endpoint(port)
+    service.stop()
+    router.stop()
+
+
+def sim(connect, map_name, pose, *extra):
+    return Process("--map", map_name, "--pose", *map(str, pose), "--mode", "client", "--connect", connect, *extra,
+                   module="clients.sim").wait_ready()
+
+
+def controller(connect, *args, timeout=120):
+    return subprocess.Popen([sys.executable, "-m", "clients.controller", "--connect", connect, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc, timeout=120):
+    out, err = proc.communicate(timeout=timeout)
+    lines = out.strip().splitlines()
+    return proc.returncode, lines[0], json.loads(lines[-1]), err
+
+
+def test_drive_the_classic_query_on_turtlebot3_world(network, tmp_path):
+    robot = sim(network, "turtlebot3_world", (-1.5, -1.5, 0.0))
+    try:
+        png, mcap, log = tmp_path / "drive.png", tmp_path / "drive.mcap", tmp_path / "drive.jsonl"
+        code, first, summary, err = finish(controller(
+            network, "--map", "turtlebot3_world", "--goal", "1.5", "1.5", "--seed", "3", "--plot", str(png),
+            "--record", str(mcap), "--log", str(log)))
+    finally:
+        robot.stop()
+    assert code == 0, err
+    assert summary["reached"] and "reached the goal" in first
+    assert summary["max_cross_track"] <= 0.05
+    assert summary["min_clearance"] >= 0.01
+    assert summary["drive_time"] <= 1.3 * summary["path_length"] / 0.22
+    assert "left" in err and "cross-track" in err, "a progress line while driving"
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    steps = [json.loads(line) for line in log.read_text().splitlines()]
+    assert len(steps) >= 8 * summary["drive_time"] and {"t", "x", "y", "v", "w", "cross_track"} <= set(steps[0])
+    with open(mcap, "rb") as f:
+        summary_section = make_reader(f).get_summary()
+    topics = {c.id: c.topic for c in summary_section.channels.values()}
+    counts = {topics[k]: v for k, v in summary_section.statistics.channel_message_counts.items()}
+    schemas = {c.topic: summary_section.schemas[c.schema_id].name for c in summary_section.channels.values()}
+    assert schemas == {"/map": "foxglove.Grid", "/plan": "foxglove.PosesInFrame",
+                       "/robot/pose": "foxglove.PoseInFrame", "/cmd_vel": "cmd_vel"}
+    assert counts["/map"] == 1 and counts["/plan"] == 1 + summary["replans"]
+    assert counts["/cmd_vel"] >= 8 * summary["drive_time"]
+    assert counts["/robot/pose"] >= 20 * summary["drive_time"]
+
+
+def test_through_the_door_and_replanning_when_the_map_is_replaced(network):
+    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
+    commands = threading.Event()
+    try:
+        with zenoh.open(make_config(mode="client", connect=[network])) as session:
+            session.declare_subscriber("robot/robot1/cmd_vel", lambda _s: commands.set())
+            proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4",
+                              "--planner", "rrtstar", "--time-limit", "0.5")
+            assert commands.wait(30), "the controller starts driving"
+            with PlannerClient(session=session) as client:
+                client.wait_for_service()
+                client.upload_map("door", MAPS / "door.yaml")
+            code, first, summary, err = finish(proc)
+    finally:
+        robot.stop()
+    assert code == 0, err
+    assert summary["replans"] >= 1 and "the map changed" in err
+    assert summary["min_clearance"] >= 0.01
+
+
+def test_field_mode_over_zenoh_slides_round_the_cylinder(network):
+    robot = sim(network, "cylinder_arena", (1.0, 2.0, 0.0), "--max-speed", "0.4")
+    try:
+        code, first, summary, err = finish(controller(
+            network, "--map", "cylinder_arena", "--goal", "5", "2", "--mode", "field", "--max-speed", "0.4"))
+    finally:
+        robot.stop()
+    assert code == 0, err
+    assert summary["reached"] and summary["min_clearance"] > 0.0
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--map", "door", "--goal", "3.0", "1.0", "--pose-timeout", "3"], "no plan: goal_invalid"),
+    (["--map", "door", "--goal", "5", "1.5", "--robot", "nobody", "--pose-timeout", "1"], "no pose from robot"),
+])
+def test_the_controller_fails_with_a_one_line_reason(network, args, words):
+    robot = sim(network, "door", (1.0, 1.5, 0.0))
+    try:
+        code, first, summary, err = finish(controller(network, *args))
+    finally:
+        robot.stop()
+    assert code == 1 and words in first and not summary["reached"]
