@@ -27,3 +27,21 @@ services:
     deploy:
       replicas: 2
     restart: unless-stopped
+
+  sim:
+    <<: *image
+    command: ["sim", "--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0",
+              "--mode", "client", "--connect", "tcp/router:7447"]
+    depends_on: [router]
+    healthcheck:
+      disable: true
+
+  controller:
+    <<: *image
+    command: ["controller", "--map", "turtlebot3_world", "--goal", "1.5", "1.5",
+              "--connect", "tcp/router:7447", "--plot", "/data/drive.png", "--record", "/data/drive.mcap"]
+    depends_on: [planner, sim]
+    volumes: ["./out:/data"]
+    restart: "no"
+    healthcheck:
+      disable: true

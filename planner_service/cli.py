@@ -50,8 +50,12 @@ def request_from_args(args: argparse.Namespace, map_name: str, **override) -> di
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="planner-service", description=__doc__.split(":")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(prog="planner-service", description="Motion planning for mobile robots: "
+                                     "plan, benchmark, serve over zenoh, drive a simulated robot.",
+                                     epilog="`sim` and `controller` are planner-sim and planner-controller "
+                                            "(see their --help).")
+    sub = parser.add_subparsers(dest="command", required=True,
+                                metavar="{plan,bench,serve,router,query,demo,sim,controller}")
 
     p = sub.add_parser("plan", help="plan one path, in this process")
     add_request_flags(p)
@@ -131,7 +135,16 @@ def add_zenoh_flags(p: argparse.ArgumentParser, default_mode: str, modes: bool =
     p.add_argument("--scouting", action="store_true", help="turn on multicast scouting (off by default)")
 
 
+ROBOT_COMMANDS = {"sim": "clients.sim", "controller": "clients.controller"}
+
+
 def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in ROBOT_COMMANDS:  # `planner-service sim ...` is `planner-sim ...` (one image entry point)
+        import importlib
+
+        importlib.import_module(ROBOT_COMMANDS[argv[0]]).main(argv[1:])
+        return
     args = build_parser().parse_args(argv)
     quiet_ompl()
     code = args.run(args)

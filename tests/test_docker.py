@@ -42,13 +42,24 @@ def test_the_health_check_is_a_valid_query():
     assert args.command == "query" and args.query == "health" and args.instance == "abc"
 
 
+def parse_command(command: list[str]):
+    from clients import controller, sim
+
+    robot = {"sim": sim.build_parser, "controller": controller.build_parser}
+    if command[0] in robot:
+        return command[0], robot[command[0]]().parse_args(command[1:])
+    args = build_parser().parse_args(command)
+    return args.command, args
+
+
 def test_compose_services_run_commands_that_exist():
     compose = yaml.safe_load((DOCKER / "compose.yaml").read_text())
     services = compose["services"]
-    assert {"router", "planner"} <= set(services)
+    assert set(services) == {"router", "planner", "sim", "controller"}
     assert services["planner"]["deploy"]["replicas"] == 2
     for name, service in services.items():
-        args = build_parser().parse_args(service["command"])
-        assert args.command in ("router", "serve", "sim", "controller"), name
-        if args.command == "serve":
-            assert args.mode == "client" and args.connect == ["tcp/router:7447"]
+        command, args = parse_command(service["command"])
+        assert command == {"planner": "serve"}.get(name, name)
+        if name != "router":
+            assert args.connect == ["tcp/router:7447"], name
+    assert services["controller"]["volumes"] == ["./out:/data"]
