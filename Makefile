@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo bench maps clean
+.PHONY: install test demo demo-explore bench maps clean
 
 install: $(STAMP)
 
@@ -18,6 +18,9 @@ test: install
 
 demo: install
 	$(BIN)/planner-service demo
+
+demo-explore: install
+	$(BIN)/planner-service demo --explore
 
 bench: install
 	$(BIN)/planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 \

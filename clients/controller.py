@@ -89,15 +89,16 @@ class Controller:
     def __init__(self, session, args, occupancy_map, client: PlannerClient | None):
         self.session = session
         self.args = args
-        self.map = occupancy_map
-        self.geometry = ObstacleGeometry(occupancy_map)
+        self.map = occupancy_map  # the robot's own copy of the world, if it has one (None when exploring)
+        self.geometry = ObstacleGeometry(occupancy_map) if occupancy_map is not None else None
         self.client = client
         self.recorder = None
         if args.record or args.foxglove is not None:
             from .recording import Recorder
 
             self.recorder = Recorder(args.record, args.foxglove)
-            self.recorder.log_map(occupancy_map)
+            if occupancy_map is not None:
+                self.recorder.log_map(occupancy_map)
         self.poses = PoseFeed(session, args.robot, on_pose=self._record_pose if self.recorder else None)
         self.cmd = session.declare_publisher(f"robot/{args.robot}/cmd_vel")
         self.map_changed = threading.Event()
@@ -130,10 +131,21 @@ class Controller:
         a = self.args
         request = {"planner": a.planner, "motion": a.motion, "turning_radius": a.turning_radius,
                    "robot_radius": a.radius + a.safety_margin, "time_limit": a.time_limit,
-                   "goal_tolerance": a.goal_tolerance * 0.5, "waypoint_spacing": 0.02}
+                   "goal_tolerance": a.goal_tolerance * 0.5, "waypoint_spacing": 0.02,
+                   "unknown_is_free": a.unknown_is_free}
         if a.seed is not None:
             request["seed"] = a.seed + result.replans
-        reply = self.client.plan(a.map, (pose["x"], pose["y"], pose["yaw"]), self.goal, **request)
+        start = (pose["x"], pose["y"], pose["yaw"])
+        end = time.monotonic() + a.map_timeout
+        while True:
+            try:
+                reply = self.client.plan(a.map, start, self.goal, **request)
+                break
+            except PlannerError as e:
+                # A map being built (by a mapper) may not be on the service yet: wait for its upload.
+                if e.code != "unknown_map" or not self.map_changed.wait(max(0.0, end - time.monotonic())):
+                    raise
+                self.map_changed.clear()
         result.plans.append(reply.path)
         result.plan_time += reply.planning_time
         if len(result.plans) == 1:
@@ -154,7 +166,8 @@ class Controller:
             return result
         tracker = None
         field = FieldController(self.geometry, self.goal[:2], FieldSettings(
-            epsilon=a.epsilon, max_speed=a.max_speed, max_turn_rate=a.max_turn_rate), a.radius)
+            epsilon=a.epsilon, max_speed=a.max_speed, max_turn_rate=a.max_turn_rate), a.radius) \
+            if self.geometry is not None else None
         if a.mode == "path":
             try:
                 tracker = self.plan_from(pose, result)
@@ -168,8 +181,9 @@ class Controller:
             now = time.monotonic()
             elapsed = now - t0
             x, y, theta = pose["x"], pose["y"], pose["yaw"]
-            clearance = self.geometry.clearance(x, y, up_to=a.radius + 1.0) - a.radius
-            result.min_clearance = min(result.min_clearance, clearance)
+            if self.geometry is not None:
+                clearance = self.geometry.clearance(x, y, up_to=a.radius + 1.0) - a.radius
+                result.min_clearance = min(result.min_clearance, clearance)
             result.trajectory.append((elapsed, x, y, abs(pose.get("v", 0.0))))
             if pose.get("collided"):
                 result.collision = (x, y)
@@ -183,7 +197,8 @@ class Controller:
                 break
             if tracker is not None and self.map_changed.is_set():
                 self.map_changed.clear()
-                tracker = self._replan(pose, result, "the map changed") or tracker
+                if not self._still_valid(tracker):
+                    tracker = self._replan(pose, result, "the new map blocks the path") or tracker
             command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > a.replan_distance:
@@ -207,6 +222,14 @@ class Controller:
             time.sleep(max(0.0, next_tick - time.monotonic()))  # the control period, not synchronisation
         result.drive_time = result.drive_time or (time.monotonic() - t0)
         return result
+
+    def _still_valid(self, tracker: PathTracker) -> bool:
+        """Is the rest of the path clear on the service's newest map? (asked after each upload)"""
+        rest = tracker.xy[tracker.index:-1]
+        try:
+            return self.client.validate(self.args.map, rest, self.args.radius, self.args.unknown_is_free)["valid"]
+        except PlannerError:
+            return False
 
     def _replan(self, pose: dict, result: DriveResult, why: str) -> PathTracker | None:
         result.replans += 1
@@ -261,8 +284,13 @@ def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, r
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-controller", description=__doc__.split("\n")[0])
     p.add_argument("--robot", default="robot1")
-    p.add_argument("--map", required=True, help="the map's name on the service (and in --maps)")
+    p.add_argument("--map", required=True, help="the map's name on the service")
+    p.add_argument("--local-map", help="the robot's own copy of the map, a name in --maps or a YAML path "
+                                       "(default: --map; field mode and clearance figures need it)")
     p.add_argument("--maps", help="folder of map YAML files to read the map from (default: bundled)")
+    p.add_argument("--unknown-is-free", action="store_true", help="plan through unknown cells (exploring)")
+    p.add_argument("--map-timeout", type=float, default=30.0,
+                   help="how long to wait for the map to appear on the service (when a mapper builds it)")
     p.add_argument("--goal", required=True, nargs="+", type=float, metavar="X Y [YAW]")
     p.add_argument("--planner", default="informed_rrtstar")
     p.add_argument("--motion", default="dubins")
@@ -296,7 +324,12 @@ def run(args) -> DriveResult:
     from planner_service.catalog import resolve_map
     from planner_service.zenoh_config import make_config
 
-    occupancy_map = resolve_map(args.map, args.maps)
+    try:
+        occupancy_map = resolve_map(args.local_map or args.map, args.maps)
+    except PlanningError:
+        if args.mode == "field" or args.local_map:
+            raise
+        occupancy_map = None  # the map exists only on the service (being built by a mapper)
     session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or []))
     client = PlannerClient(session=session, prefix=args.prefix, timeout=args.time_limit + 15.0) \
         if args.mode == "path" else None
@@ -309,7 +342,7 @@ def run(args) -> DriveResult:
                 return DriveResult(False, f"no planning service: {e.message}")
         start = controller.poses.wait_first(args.pose_timeout)
         result = controller.drive()
-        if args.plot and start is not None:
+        if args.plot and start is not None and occupancy_map is not None:
             plot_drive(args.plot, occupancy_map, result, (start["x"], start["y"], start["yaw"]), args.goal,
                        args.radius, f"{args.mode} mode, {args.robot} on {occupancy_map.name}")
         return result

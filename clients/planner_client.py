@@ -223,6 +223,12 @@ class PlannerClient:
                 self._dead.add(instance)
         raise ServiceUnavailable(f"no planning instance answered (tried {len(tried) or 'the generic key'})")
 
+    def validate(self, map: str, path, robot_radius: float, unknown_is_free: bool = False) -> dict:
+        """Whether a path is still clear on the service's current map: ``{"valid", "first_invalid"}``."""
+        body = {"map": map, "path": np.asarray(path, float).tolist(), "robot_radius": robot_radius,
+                "unknown_is_free": unknown_is_free}
+        return self._call(f"{self.prefix}/validate", orjson.dumps(body))
+
     def maps(self) -> list[dict]:
         return self._call(f"{self.prefix}/maps")["maps"]
 

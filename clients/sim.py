@@ -3,7 +3,8 @@
 A unicycle integrated exactly (along circular arcs) at ``--rate`` Hz, 100 by default. It takes
 ``{"v", "w"}`` on ``robot/<id>/cmd_vel``, clipped to its limits (a TurtleBot3 Burger's by default:
 0.22 m/s, 2.84 rad/s), and publishes ``{"x", "y", "yaw", "v", "w", "t", "collided"}`` on
-``robot/<id>/pose`` at ``--pose-rate`` Hz (50 by default). A command older than 0.5 s stops it, so a
+``robot/<id>/pose`` at ``--pose-rate`` Hz (50 by default); with ``--lidar``, laser scans on
+``robot/<id>/scan`` (see :mod:`clients.lidar`). A command older than 0.5 s stops it, so a
 dead controller never leaves it driving. When its disc would touch an obstacle cell (or leave the
 map) it stays where it was, stops for good and reports ``collided``.
 """
@@ -97,11 +98,15 @@ class SimRobot:
 class SimNode:
     """The robot on zenoh: commands in, poses out, physics at a fixed rate in real time."""
 
-    def __init__(self, session, robot: SimRobot, robot_id: str, rate: float = 100.0, pose_rate: float = 50.0):
+    def __init__(self, session, robot: SimRobot, robot_id: str, rate: float = 100.0, pose_rate: float = 50.0,
+                 lidar=None):
         self.session = session
         self.robot = robot
         self.rate = rate
         self.pose_every = max(1, round(rate / pose_rate))
+        self.lidar = lidar
+        self.scan_every = max(1, round(rate / lidar.settings.rate)) if lidar else 0
+        self.scans = session.declare_publisher(f"robot/{robot_id}/scan") if lidar else None
         self.t0 = time.monotonic()
         self.stop_event = threading.Event()
         self.publisher = session.declare_publisher(f"robot/{robot_id}/pose")
@@ -128,6 +133,10 @@ class SimNode:
             last = now
             if tick % self.pose_every == 0:
                 self.publisher.put(json.dumps(self.robot.pose(now)))
+            if self.lidar and tick % self.scan_every == 0:
+                with self.robot.lock:
+                    x, y, yaw = self.robot.x, self.robot.y, self.robot.yaw
+                self.scans.put(json.dumps(self.lidar.scan(x, y, yaw, now)))
             tick += 1
             next_time += dt
             self.stop_event.wait(max(0.0, next_time - time.monotonic()))
@@ -136,6 +145,8 @@ class SimNode:
         self.stop_event.set()
         self.subscriber.undeclare()
         self.publisher.undeclare()
+        if self.scans is not None:
+            self.scans.undeclare()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -151,6 +162,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose-rate", type=float, default=50.0, help="pose publication rate [Hz] (>= 20)")
     p.add_argument("--noise", type=float, default=0.0, help="std-dev of Gaussian pose noise [m, rad]")
     p.add_argument("--seed", type=int)
+    p.add_argument("--lidar", action="store_true", help="publish laser scans on robot/<id>/scan")
+    p.add_argument("--lidar-beams", type=int, default=360)
+    p.add_argument("--lidar-range", nargs=2, type=float, default=(0.12, 3.5), metavar=("MIN", "MAX"))
+    p.add_argument("--lidar-rate", type=float, default=5.0, help="scans per second")
+    p.add_argument("--lidar-noise", type=float, default=0.0, help="std-dev of range noise [m]")
     p.add_argument("--listen", action="append", metavar="ENDPOINT")
     p.add_argument("--connect", action="append", metavar="ENDPOINT")
     p.add_argument("--mode", default="peer", choices=["peer", "client"])
@@ -176,8 +192,15 @@ def main(argv: list[str] | None = None) -> None:
                      limits=Limits(args.max_speed, args.max_turn_rate), noise=args.noise, seed=args.seed)
     if robot.collided:
         raise SystemExit(f"planner-sim: the start pose {tuple(args.pose)} touches an obstacle of {occupancy_map.name}")
+    lidar = None
+    if args.lidar:
+        from .lidar import Lidar, LidarSettings
+
+        lidar = Lidar(occupancy_map.obstacles(), occupancy_map.resolution, occupancy_map.origin[:2],
+                      LidarSettings(args.lidar_beams, args.lidar_range[0], args.lidar_range[1], args.lidar_rate,
+                                    args.lidar_noise), seed=args.seed)
     session = zenoh.open(make_config(mode=args.mode, listen=args.listen or [], connect=args.connect or []))
-    node = SimNode(session, robot, args.robot, args.rate, args.pose_rate)
+    node = SimNode(session, robot, args.robot, args.rate, args.pose_rate, lidar)
     thread = threading.Thread(target=node.run, name="sim", daemon=True)
     thread.start()
     print(f"planner-sim ready: robot {args.robot!r} on {occupancy_map.name} at {tuple(args.pose)}", flush=True)

@@ -52,10 +52,10 @@ def request_from_args(args: argparse.Namespace, map_name: str, **override) -> di
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="planner-service", description="Motion planning for mobile robots: "
                                      "plan, benchmark, serve over zenoh, drive a simulated robot.",
-                                     epilog="`sim` and `controller` are planner-sim and planner-controller "
-                                            "(see their --help).")
+                                     epilog="`sim`, `controller` and `mapper` are planner-sim, planner-controller "
+                                            "and planner-mapper (see their --help).")
     sub = parser.add_subparsers(dest="command", required=True,
-                                metavar="{plan,bench,serve,router,query,demo,sim,controller}")
+                                metavar="{plan,bench,serve,router,query,demo,sim,controller,mapper}")
 
     p = sub.add_parser("plan", help="plan one path, in this process")
     add_request_flags(p)
@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "the classic query (demo.png, demo.mcap)")
     d.add_argument("--out", default="demo.png")
     d.add_argument("--record", default="demo.mcap")
+    d.add_argument("--explore", action="store_true",
+                   help="start with no map: map with the simulated lidar while driving (writes to --explore-dir)")
+    d.add_argument("--explore-dir", default="explore")
     d.set_defaults(run=cmd_demo)
     return parser
 
@@ -135,7 +138,7 @@ def add_zenoh_flags(p: argparse.ArgumentParser, default_mode: str, modes: bool =
     p.add_argument("--scouting", action="store_true", help="turn on multicast scouting (off by default)")
 
 
-ROBOT_COMMANDS = {"sim": "clients.sim", "controller": "clients.controller"}
+ROBOT_COMMANDS = {"sim": "clients.sim", "controller": "clients.controller", "mapper": "clients.mapper"}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -253,9 +256,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
+    from .demo import run_demo, run_explore_demo
 
-    return run_demo(args)
+    return run_explore_demo(args) if args.explore else run_demo(args)
 
 
 if __name__ == "__main__":

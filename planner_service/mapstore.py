@@ -67,8 +67,12 @@ class MapStore:
 
     # ---------------------------------------------------------------- writing
 
-    def put(self, occupancy_map: OccupancyMap) -> MapHandle:
-        """Add or replace a map (atomically: a lookup sees the old version or the new one)."""
+    def put(self, occupancy_map: OccupancyMap, fields: tuple[bool, ...] = (False,)) -> MapHandle:
+        """Add or replace a map (atomically: a lookup sees the old version or the new one).
+
+        ``fields`` are the clearance fields built now (by ``unknown_is_free``); any other is built
+        on the first request that needs it.
+        """
         with self._lock:
             self._version += 1
             version = self._version
@@ -81,7 +85,8 @@ class MapStore:
         shared = OccupancyMap(name=occupancy_map.name, resolution=occupancy_map.resolution,
                               origin=occupancy_map.origin, cells=cells, occupancy=occupancy,
                               source=occupancy_map.source)
-        handle = self._add_field(handle, shared, False)
+        for unknown_is_free in fields:
+            handle = self._add_field(handle, shared, unknown_is_free)
         with self._lock:
             old = self._current.get(occupancy_map.name)
             self._current[occupancy_map.name] = (handle, shared)

@@ -21,13 +21,8 @@ def map_rgb(occupancy_map: OccupancyMap) -> np.ndarray:
     return rgb
 
 
-def new_axes(occupancy_map: OccupancyMap, view: Sequence[float] | None = None, size: float = 7.0):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(size, size))
+def draw_map(ax, occupancy_map: OccupancyMap, view: Sequence[float] | None = None) -> None:
+    """The map in world coordinates (row 0 at the top), optionally zoomed to ``view``."""
     xmin, ymin, xmax, ymax = occupancy_map.bounds
     ax.imshow(map_rgb(occupancy_map), extent=(xmin, xmax, ymin, ymax), origin="upper",
               interpolation="nearest")
@@ -37,6 +32,21 @@ def new_axes(occupancy_map: OccupancyMap, view: Sequence[float] | None = None, s
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
+
+
+def figure(columns: int = 1, size: float = 7.0):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, columns, figsize=(size * columns, size), squeeze=False)
+    return fig, list(axes[0])
+
+
+def new_axes(occupancy_map: OccupancyMap, view: Sequence[float] | None = None, size: float = 7.0):
+    fig, (ax,) = figure(1, size)
+    draw_map(ax, occupancy_map, view)
     return fig, ax
 
 

@@ -11,6 +11,8 @@ Keys, with ``P`` the prefix (``planner`` by default) and ``ID`` this instance's 
 - ``P/instances/ID/plan``: the same, for this instance only (what the client library uses to
   share load and to fail over);
 - ``P/maps``, ``P/maps/<name>`` (with a payload: upload), ``P/health``, ``P/instances/ID/health``;
+- ``P/validate``: is a path (``{"map", "path", "robot_radius", "unknown_is_free"}``) still clear
+  on the current map? ``{"valid", "first_invalid"}``;
 - ``P/events/maps/<name>``: a publication after each upload of that map;
 - liveliness token ``P/instances/ID`` while this instance serves; its load is published on
   ``P/instances/ID/load`` whenever it changes and every second.
@@ -24,15 +26,17 @@ import logging
 import threading
 import time
 
+import numpy as np
 import orjson
 import zenoh
 
 from . import __version__
-from .errors import ErrorCode, PlanningError, invalid_map
+from .errors import ErrorCode, PlanningError, invalid_map, invalid_request
 from .mapstore import MapStore
 from .maps import check_map_name, map_from_occupancy_grid, map_from_upload
 from .planning import check_request
 from .protocol import decode_json_object, parse_plan_request
+from .validity import check_spacing, first_invalid_waypoint
 from .workers import Job, WorkerPool
 
 log = logging.getLogger("planner_service.server")
@@ -66,6 +70,7 @@ class PlannerService:
         self._publisher = self.session.declare_publisher(f"{me}/load")
         for key, handler, complete in ((f"{p}/plan", self.on_plan, True), (f"{me}/plan", self.on_plan, True),
                                        (f"{p}/maps", self.on_maps, True), (f"{p}/maps/*", self.on_map, True),
+                                       (f"{p}/validate", self.on_validate, True),
                                        (f"{p}/health", self.on_health, False),
                                        (f"{me}/health", self.on_health, True)):
             self._declared.append(self.session.declare_queryable(key, handler, complete=complete))
@@ -172,12 +177,37 @@ class PlannerService:
         else:
             raise invalid_map(f"uploaded map {name!r}: give either 'yaml' (text) and 'image' (base64), "
                               "or 'occupancy_grid'")
-        self.store.put(occupancy_map)
+        self.store.put(occupancy_map, fields=())  # built for the first request, for the variant it needs
         log.info("map %s uploaded (%d x %d cells)", name, occupancy_map.width, occupancy_map.height)
         info = self.store.get(name).info()
         # Tell controllers driving on this map that it changed (so they replan).
         self.session.put(f"{self.prefix}/events/maps/{name}", orjson.dumps(info))
         return info
+
+    def on_validate(self, query: zenoh.Query) -> None:
+        self._guard(query, "validate", lambda: self._reply(query, self._validate(_payload(query))))
+
+    def _validate(self, payload: bytes) -> dict:
+        """Is this path still clear on the current map? (for controllers, after an upload)"""
+        body = decode_json_object(payload, limit=16 * 1024 * 1024)
+        usage = 'validate takes {"map", "path": [[x, y, yaw], ...], "robot_radius", "unknown_is_free"}'
+        try:
+            path = np.asarray(body["path"], float)
+            radius = float(body.get("robot_radius", 0.0525))
+            unknown_is_free = body.get("unknown_is_free", False)
+            name = body["map"]
+        except (KeyError, TypeError, ValueError):
+            raise invalid_request(usage) from None
+        if path.ndim != 2 or path.shape[1] not in (2, 3) or not len(path) or not np.all(np.isfinite(path)) \
+                or not 0 <= radius < 1e3 or not isinstance(unknown_is_free, bool) or not isinstance(name, str):
+            raise invalid_request(usage)
+        handle, shared = self.store.acquire(name, unknown_is_free)
+        try:
+            bad = first_invalid_waypoint(shared.clearance(unknown_is_free), path, radius,
+                                         check_spacing(shared.resolution, radius))
+        finally:
+            self.store.release(handle)
+        return {"map": name, "valid": bad is None, "first_invalid": bad}
 
     def health(self) -> dict:
         stats = self.pool.stats()

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import numpy as np
 from ompl import base as ob
 
 from .clearance import ClearanceField
@@ -26,6 +27,22 @@ def check_spacing(resolution: float, radius: float) -> float:
     """The coarsest spacing allowed between checked points: half the radius and half a cell."""
     half_cell = 0.5 * resolution
     return min(half_cell, 0.5 * radius) if radius > 0 else half_cell
+
+
+def first_invalid_waypoint(field: ClearanceField, path: np.ndarray, radius: float, spacing: float) -> int | None:
+    """Index of the first waypoint whose stretch of the path (from the previous waypoint, checked
+    every ``spacing``) is not clear for a disc of ``radius``; None if the whole path is clear."""
+    xy = np.asarray(path, float)[:, :2]
+    if len(xy) == 0:
+        return None
+    seg = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
+    steps = np.maximum(1, np.ceil(seg / spacing)).astype(int)
+    owner = np.concatenate(([0], np.repeat(np.arange(1, len(xy)), steps)))
+    t = np.concatenate(([0.0], np.concatenate([np.arange(1, n + 1) / n for n in steps]) if len(steps) else []))
+    start = xy[np.maximum(owner - 1, 0)]
+    points = start + (xy[owner] - start) * t[:, None]
+    bad = np.flatnonzero(field.at_many(points[:, 0], points[:, 1]) <= radius)
+    return int(owner[bad[0]]) if bad.size else None
 
 
 class ValidityChecker:

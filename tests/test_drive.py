@@ -7,11 +7,13 @@ import subprocess
 import sys
 import threading
 
+import numpy as np
 import pytest
 import zenoh
 from mcap.reader import make_reader
 
 from clients.planner_client import PlannerClient
+from planner_service.maps import FREE, load_map
 from planner_service.processes import Process, endpoint, free_port
 from planner_service.zenoh_config import make_config
 from tests.conftest import MAPS
@@ -73,7 +75,16 @@ def test_drive_the_classic_query_on_turtlebot3_world(network, tmp_path):
     assert counts["/robot/pose"] >= 20 * summary["drive_time"]
 
 
-def test_through_the_door_and_replanning_when_the_map_is_replaced(network):
+def door_with_a_box() -> dict:
+    """The door map as an OccupancyGrid, with a box in the second room on the line to the goal."""
+    door = load_map(MAPS / "door.yaml")
+    occupancy = np.where(door.cells == FREE, 0, 100)
+    occupancy[25:35, 75:85] = 100  # x in [3.75, 4.25], y in [1.25, 1.75]
+    return {"width": door.width, "height": door.height, "resolution": door.resolution, "origin": [0, 0, 0],
+            "data": np.flipud(occupancy).ravel().tolist()}
+
+
+def test_through_the_door_and_replanning_when_an_upload_blocks_the_path(network):
     robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
     commands = threading.Event()
     try:
@@ -84,12 +95,14 @@ def test_through_the_door_and_replanning_when_the_map_is_replaced(network):
             assert commands.wait(30), "the controller starts driving"
             with PlannerClient(session=session) as client:
                 client.wait_for_service()
-                client.upload_map("door", MAPS / "door.yaml")
-            code, first, summary, err = finish(proc)
+                client.upload_map("door", MAPS / "door.yaml")  # the same map: the path stays valid
+                client.upload_map("door", occupancy_grid=door_with_a_box())
+                code, first, summary, err = finish(proc)
+                client.upload_map("door", MAPS / "door.yaml")  # leave the module's service as it was
     finally:
         robot.stop()
     assert code == 0, err
-    assert summary["replans"] >= 1 and "the map changed" in err
+    assert summary["replans"] == 1 and "the new map blocks the path" in err
     assert summary["min_clearance"] >= 0.01
 
 

@@ -1,0 +1,126 @@
+"""Occupancy-grid mapping with known poses: a log-odds grid updated from laser scans.
+
+For each scan, the cells crossed by a beam are observed free and the cell at a beam's end (when it
+returned something) observed occupied; a cell is updated once per scan (occupied wins over free).
+Log-odds are clamped, so a cell can change its mind when the world does. The grid converts to a
+nav_msgs/OccupancyGrid (row-major from the bottom-left cell, -1 for never observed) and saves as
+a map_server YAML + PGM that the planner's loader reads back.
+
+Poses come from the simulator, so this is mapping, not SLAM: pose correction by scan matching
+(what slam_toolbox or Cartographer add) would plug in where ``update`` takes the scan's pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+L_FREE, L_OCCUPIED = -0.85, 1.2  # one observation: p = 0.30 free, 0.77 occupied
+L_MIN, L_MAX = -4.0, 4.0
+
+
+@dataclass
+class GridSpec:
+    width: int
+    height: int
+    resolution: float
+    origin: tuple[float, float]
+
+
+class OccupancyGridMapper:
+    def __init__(self, spec: GridSpec):
+        self.spec = spec
+        self.log_odds = np.zeros((spec.height, spec.width), np.float32)  # row 0 at the bottom (y = origin)
+        self.observed = np.zeros((spec.height, spec.width), bool)
+        self._scratch = np.zeros(spec.height * spec.width, bool)
+        self.scans = 0
+
+    def _cells(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = self.spec.resolution
+        cols = np.floor((xs - self.spec.origin[0]) / res).astype(np.intp)
+        rows = np.floor((ys - self.spec.origin[1]) / res).astype(np.intp)
+        inside = (cols >= 0) & (cols < self.spec.width) & (rows >= 0) & (rows < self.spec.height)
+        return rows[inside] * self.spec.width + cols[inside], inside
+
+    def update(self, scan: dict, pose: tuple[float, float, float]) -> None:
+        """Fold one scan (sensor_msgs/LaserScan fields) taken at ``pose`` into the grid."""
+        x, y, yaw = pose
+        ranges = np.asarray(scan["ranges"], float)
+        angles = yaw + scan["angle_min"] + np.arange(len(ranges)) * scan["angle_increment"]
+        valid = (ranges >= scan["range_min"]) & np.isfinite(ranges)
+        returned = valid & (ranges < scan["range_max"])
+        reach = np.where(returned, ranges, np.where(valid, scan["range_max"], 0.0))
+        step = self.spec.resolution / 2
+        # Free: points along each beam, up to half a cell before its end.
+        t = np.arange(0.0, float(reach.max(initial=0.0)), step)
+        along = t[None, :] < (reach[:, None] - step)
+        px = x + np.cos(angles)[:, None] * t[None, :]
+        py = y + np.sin(angles)[:, None] * t[None, :]
+        free, _ = self._cells(px[along], py[along])
+        hit, _ = self._cells(x + np.cos(angles[returned]) * ranges[returned],
+                             y + np.sin(angles[returned]) * ranges[returned])
+        # Once per cell and scan, occupied over free: marks in a scratch mask instead of sorting.
+        mask = self._scratch
+        mask[:] = False
+        mask[free] = True
+        mask[hit] = False
+        flat = self.log_odds.ravel()
+        flat[mask] += L_FREE
+        seen = self.observed.ravel()
+        seen |= mask
+        mask[:] = False
+        mask[hit] = True
+        flat[mask] += L_OCCUPIED
+        seen |= mask
+        np.clip(flat, L_MIN, L_MAX, out=flat)
+        self.scans += 1
+
+    def occupancy(self) -> np.ndarray:
+        """OccupancyGrid values (-1 never observed, 0..100 percent), row 0 at the bottom."""
+        p = 1.0 - 1.0 / (1.0 + np.exp(self.log_odds.astype(np.float64)))
+        return np.where(self.observed, np.rint(p * 100), -1).astype(np.int8)
+
+    def occupancy_grid(self) -> dict:
+        s = self.spec
+        return {"width": s.width, "height": s.height, "resolution": s.resolution,
+                "origin": [s.origin[0], s.origin[1], 0.0], "data": self.occupancy().ravel().tolist()}
+
+    def save(self, folder: str | Path, name: str) -> Path:
+        """Write ``name.yaml`` + ``name.pgm`` as map_saver does (254 free, 0 occupied, 205 unknown)."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        occ = self.occupancy()
+        pixels = np.full(occ.shape, 205, np.uint8)
+        pixels[(occ >= 0) & (occ <= 19)] = 254
+        pixels[occ >= 65] = 0
+        pixels = np.flipud(pixels)  # image row 0 is the top of the map
+        header = f"P5\n# CREATOR: planner-mapper {self.spec.resolution:.3f} m/pix\n" \
+                 f"{self.spec.width} {self.spec.height}\n255\n".encode()
+        (folder / f"{name}.pgm").write_bytes(header + pixels.tobytes())
+        yaml_path = folder / f"{name}.yaml"
+        yaml_path.write_text(f"image: {name}.pgm\nresolution: {self.spec.resolution}\n"
+                             f"origin: [{self.spec.origin[0]}, {self.spec.origin[1]}, 0.0]\nnegate: 0\n"
+                             "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+        return yaml_path
+
+
+def agreement_with(built, truth) -> tuple[float, int]:
+    """Of the cells the built map decided (free or occupied), the fraction on which the true map,
+    looked up at the same place, agrees about free / not free; and how many cells that is."""
+    from planner_service.maps import FREE, UNKNOWN
+
+    rows, cols = np.nonzero(built.cells != UNKNOWN)
+    if not rows.size:
+        return 0.0, 0
+    res = built.resolution
+    xs = built.origin[0] + (cols + 0.5) * res
+    ys = built.origin[1] + (built.height - rows - 0.5) * res
+    tc = np.floor((xs - truth.origin[0]) / truth.resolution).astype(int)
+    tr = truth.height - 1 - np.floor((ys - truth.origin[1]) / truth.resolution).astype(int)
+    inside = (tc >= 0) & (tc < truth.width) & (tr >= 0) & (tr < truth.height)
+    built_free = built.cells[rows[inside], cols[inside]] == FREE
+    true_free = truth.cells[tr[inside], tc[inside]] == FREE
+    return float(np.mean(built_free == true_free)), int(inside.sum())
+
