@@ -22,6 +22,8 @@ import numpy as np
 
 # Sub-cells are made this small at most (metres) ...
 TARGET_SUBCELL = 0.0125
+# ... or this, for maps uploaded at run time (a mapper sends one a second: speed over tightness).
+UPLOAD_SUBCELL = 0.025
 # ... unless the field would then hold more cells than this.
 MAX_FIELD_CELLS = 16_000_000
 
@@ -37,16 +39,20 @@ class ClearanceField:
     free_bounds: tuple[float, float, float, float]  # bounding box of the points with clearance > 0
 
     @classmethod
-    def from_map(cls, occupancy_map, unknown_is_free: bool = False) -> "ClearanceField":
+    def from_map(cls, occupancy_map, unknown_is_free: bool = False,
+                 target_subcell: float = TARGET_SUBCELL) -> "ClearanceField":
         obstacles = occupancy_map.obstacles(unknown_is_free)
-        factor = choose_factor(occupancy_map.resolution, obstacles.shape)
+        factor = choose_factor(occupancy_map.resolution, obstacles.shape, target_subcell)
         sub = occupancy_map.resolution / factor
-        values = round_down_float32(clearance_grid(obstacles, factor).astype(np.float64) * sub)
+        # The distance transform is exact to float32 rounding; shaving a millionth keeps every value
+        # at or below the true distance.
+        values = clearance_grid(obstacles, factor) * np.float32(sub * (1.0 - 1e-6))
         xmin, ymin, xmax, ymax = occupancy_map.bounds
         x0, y_top = xmin - sub, ymax + sub
-        rows, cols = np.nonzero(values > 0)
-        free_bounds = (float(x0 + cols.min() * sub), float(y_top - (rows.max() + 1) * sub),
-                       float(x0 + (cols.max() + 1) * sub), float(y_top - rows.min() * sub)) if rows.size else \
+        free = values > 0
+        rows, cols = np.flatnonzero(free.any(axis=1)), np.flatnonzero(free.any(axis=0))
+        free_bounds = (float(x0 + cols[0] * sub), float(y_top - (rows[-1] + 1) * sub),
+                       float(x0 + (cols[-1] + 1) * sub), float(y_top - rows[0] * sub)) if rows.size else \
             (xmin, ymin, xmax, ymax)
         values.setflags(write=False)
         return cls(values, sub, factor, x0, y_top, (xmin, ymin, xmax, ymax), free_bounds)
@@ -81,20 +87,11 @@ class ClearanceField:
         return xmin <= x < xmax and ymin <= y < ymax
 
 
-def choose_factor(resolution: float, shape: tuple[int, int]) -> int:
-    factor = max(1, math.ceil(resolution / TARGET_SUBCELL - 1e-9))
+def choose_factor(resolution: float, shape: tuple[int, int], target_subcell: float = TARGET_SUBCELL) -> int:
+    factor = max(1, math.ceil(resolution / target_subcell - 1e-9))
     while factor > 1 and (shape[0] * factor + 2) * (shape[1] * factor + 2) > MAX_FIELD_CELLS:
         factor -= 1
     return factor
-
-
-def round_down_float32(values: np.ndarray) -> np.ndarray:
-    """float32 copies that are never above the float64 values (the field must not be optimistic)."""
-    values = values * (1.0 - 1e-6)  # also covers the distance transform's own float32 rounding
-    out = values.astype(np.float32)
-    over = out > values
-    out[over] = np.nextafter(out[over], np.float32(-np.inf))
-    return out
 
 
 def clearance_grid(obstacles: np.ndarray, factor: int) -> np.ndarray:

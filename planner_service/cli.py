@@ -71,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--runs", type=int, default=40, help="runs per planner (with --service: round trips)")
     b.add_argument("--service", action="store_true",
                    help="measure the zenoh service instead: overhead, throughput, scale-out, memory")
+    b.add_argument("--mapping", action="store_true",
+                   help="measure mapping instead: ray casting, grid updates, uploads")
     b.add_argument("--requests", type=int, default=200, help="with --service: requests per throughput run")
     b.add_argument("--clients", type=int, default=8, help="with --service: concurrent clients")
     b.add_argument("--first-seed", type=int, default=0)
@@ -248,8 +250,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .service_bench import run_service_bench
 
         return run_service_bench(args)
+    if args.mapping:
+        from .mapping_bench import run_mapping_bench
+
+        return run_mapping_bench(args)
     if not (args.map and args.start and args.goal):
-        raise SystemExit("planner-service bench: --map, --start and --goal are required (or --service)")
+        raise SystemExit("planner-service bench: --map, --start and --goal are required "
+                         "(or --service, or --mapping)")
     from .bench import run_bench
 
     return run_bench(args)

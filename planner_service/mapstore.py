@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .clearance import ClearanceField
+from .clearance import TARGET_SUBCELL, ClearanceField
 from .errors import ErrorCode, PlanningError
 from .maps import OccupancyMap
 
@@ -63,15 +63,17 @@ class MapStore:
         self._lock = threading.Lock()
         self._current: dict[str, tuple[MapHandle, OccupancyMap]] = {}
         self._holds: dict[tuple[str, int], int] = {}
+        self._subcell: dict[tuple[str, int], float] = {}
         self._version = 0
 
     # ---------------------------------------------------------------- writing
 
-    def put(self, occupancy_map: OccupancyMap, fields: tuple[bool, ...] = (False,)) -> MapHandle:
+    def put(self, occupancy_map: OccupancyMap, fields: tuple[bool, ...] = (False,),
+            subcell: float = TARGET_SUBCELL) -> MapHandle:
         """Add or replace a map (atomically: a lookup sees the old version or the new one).
 
         ``fields`` are the clearance fields built now (by ``unknown_is_free``); any other is built
-        on the first request that needs it.
+        on the first request that needs it. ``subcell`` is the fields' finest sub-cell.
         """
         with self._lock:
             self._version += 1
@@ -85,6 +87,7 @@ class MapStore:
         shared = OccupancyMap(name=occupancy_map.name, resolution=occupancy_map.resolution,
                               origin=occupancy_map.origin, cells=cells, occupancy=occupancy,
                               source=occupancy_map.source)
+        self._subcell[occupancy_map.name, version] = subcell
         for unknown_is_free in fields:
             handle = self._add_field(handle, shared, unknown_is_free)
         with self._lock:
@@ -95,7 +98,7 @@ class MapStore:
         return handle
 
     def _add_field(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> MapHandle:
-        built = ClearanceField.from_map(shared, unknown_is_free)
+        built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[handle.name, handle.version])
         path = Path(handle.cells_path).parent / f"clearance-{'unknown-free' if unknown_is_free else 'default'}.npy"
         values = _save(path, built.values)
         mapped = replace(built, values=values)
@@ -141,6 +144,8 @@ class MapStore:
             current = self._current.get(handle.name)
             if (current and current[0].version == handle.version) or (handle.name, handle.version) in self._holds:
                 return
+        with self._lock:
+            self._subcell.pop((handle.name, handle.version), None)
         shutil.rmtree(Path(handle.cells_path).parent, ignore_errors=True)
 
     def shared_bytes(self) -> int:

@@ -10,6 +10,7 @@ import json
 import math
 from typing import Annotated, Any, Optional
 
+import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .errors import invalid_request
@@ -62,8 +63,11 @@ def parse_plan_request(payload: bytes | str | dict) -> PlanRequest:
         raise invalid_request(describe_validation_error(e)) from None
 
 
-def decode_json_object(payload: bytes | str | dict, limit: int = MAX_REQUEST_BYTES) -> dict:
-    """A JSON object from bytes or text (NaN and Infinity refused), or a dict as it is."""
+def decode_json_object(payload: bytes | str | dict, limit: int = MAX_REQUEST_BYTES, fast: bool = False) -> dict:
+    """A JSON object from bytes or text (NaN and Infinity refused), or a dict as it is.
+
+    ``fast`` parses with orjson (for big payloads such as map uploads; its messages are terser).
+    """
     if isinstance(payload, dict):
         return payload
     if len(payload) > limit:
@@ -74,7 +78,7 @@ def decode_json_object(payload: bytes | str | dict, limit: int = MAX_REQUEST_BYT
         except UnicodeDecodeError:
             raise invalid_request("request is not UTF-8 text") from None
     try:
-        data = json.loads(payload, parse_constant=_refuse_constant)
+        data = orjson.loads(payload) if fast else json.loads(payload, parse_constant=_refuse_constant)
     except ValueError as e:
         raise invalid_request(f"request is not valid JSON: {e}") from None
     if not isinstance(data, dict):

@@ -31,6 +31,7 @@ import orjson
 import zenoh
 
 from . import __version__
+from .clearance import UPLOAD_SUBCELL
 from .errors import ErrorCode, PlanningError, invalid_map, invalid_request
 from .mapstore import MapStore
 from .maps import check_map_name, map_from_occupancy_grid, map_from_upload
@@ -163,7 +164,7 @@ class PlannerService:
         if len(payload) > MAX_UPLOAD_BYTES:
             raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} allowed")
         try:
-            body = decode_json_object(payload, limit=MAX_UPLOAD_BYTES)
+            body = decode_json_object(payload, limit=MAX_UPLOAD_BYTES, fast=True)
         except PlanningError as e:
             raise invalid_map(f"uploaded map {name!r}: {e.message}") from None
         if "occupancy_grid" in body:
@@ -177,7 +178,9 @@ class PlannerService:
         else:
             raise invalid_map(f"uploaded map {name!r}: give either 'yaml' (text) and 'image' (base64), "
                               "or 'occupancy_grid'")
-        self.store.put(occupancy_map, fields=())  # built for the first request, for the variant it needs
+        # Fields are built for the first request, for the variant it needs, a little coarser than
+        # for maps loaded at start-up: a mapper uploads every second.
+        self.store.put(occupancy_map, fields=(), subcell=UPLOAD_SUBCELL)
         log.info("map %s uploaded (%d x %d cells)", name, occupancy_map.width, occupancy_map.height)
         info = self.store.get(name).info()
         # Tell controllers driving on this map that it changed (so they replan).

@@ -351,3 +351,19 @@ def test_a_request_fails_over_when_its_instance_dies_mid_request():
         for inst in instances:
             inst.stop()
         router.stop()
+
+
+def test_validate_says_whether_a_path_is_still_clear(svc):
+    _, client, port = svc
+    reply = client.plan(**RRT, motion="holonomic", waypoint_spacing=0.05)
+    assert client.validate("turtlebot3_world", reply.path, 0.0525) == {
+        "map": "turtlebot3_world", "valid": True, "first_invalid": None}
+    through_a_pillar = [[-1.5, 0.0, 0.0], [0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]
+    answer = client.validate("turtlebot3_world", through_a_pillar, 0.0525)
+    assert answer["valid"] is False and answer["first_invalid"] == 1
+    for body in ({"map": "turtlebot3_world"}, {"map": "turtlebot3_world", "path": [[0, "x"]]},
+                 {"map": "turtlebot3_world", "path": [[0.0, 0.0]], "robot_radius": -1}):
+        oks, errs = raw_get(port, "planner/validate", json.dumps(body).encode())
+        assert errs[0]["error"]["code"] == "invalid_request"
+    oks, errs = raw_get(port, "planner/validate", json.dumps({"map": "nowhere", "path": [[0, 0]]}).encode())
+    assert errs[0]["error"]["code"] == "unknown_map"

@@ -1,0 +1,107 @@
+"""``planner-service bench --mapping``: the costs of mapping as you go, measured here.
+
+1. Per 360-beam scan: ray casting on turtlebot3_world and the log-odds update of a 400 x 400 grid,
+   at poses along the classic query's diagonal (medians and p99).
+2. Uploading a 400 x 400 OccupancyGrid and planning on it, against planning on a preloaded map:
+   the same world (turtlebot3_world, padded to 400 x 400) and the same ``rrt`` request, so the
+   difference is what the upload costs (transfer, parsing, the clearance field).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .catalog import resolve_map
+from .processes import Process, endpoint, free_port
+
+REQUEST = {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt", "motion": "holonomic"}
+
+
+def padded_grid(occupancy_map, size: int = 400) -> dict:
+    """The map as an OccupancyGrid of size x size cells, unknown around it."""
+    pad = (size - occupancy_map.width) // 2
+    occ = np.full((size, size), -1, np.int8)
+    rows = slice(pad, pad + occupancy_map.height)
+    cols = slice(pad, pad + occupancy_map.width)
+    occ[rows, cols] = np.flipud(np.asarray(occupancy_map.occupancy))  # grid rows start at the bottom
+    res = occupancy_map.resolution
+    return {"width": size, "height": size, "resolution": res,
+            "origin": [occupancy_map.origin[0] - pad * res, occupancy_map.origin[1] - pad * res, 0.0],
+            "data": occ.ravel().tolist()}
+
+
+def scan_costs(runs: int) -> dict:
+    from clients.lidar import Lidar
+    from clients.mapping import GridSpec, OccupancyGridMapper
+
+    truth = resolve_map("turtlebot3_world")
+    lidar = Lidar(truth.obstacles(), truth.resolution, truth.origin[:2])
+    mapper = OccupancyGridMapper(GridSpec(400, 400, 0.05, (-10.0, -10.0)))
+    cast, update = [], []
+    for t in np.linspace(0.0, 1.0, runs):
+        x, y = -1.5 + 3.0 * t, -1.5 + 3.0 * t + 0.3 * np.sin(6 * t)  # between the pillars, roughly
+        t0 = time.perf_counter()
+        scan = lidar.scan(float(x), float(y), 0.8, 0.0)
+        t1 = time.perf_counter()
+        mapper.update(scan, (float(x), float(y), 0.8))
+        t2 = time.perf_counter()
+        cast.append((t1 - t0) * 1e3)
+        update.append((t2 - t1) * 1e3)
+    total = np.add(cast, update)
+    return {"scans": runs, "cast_median_ms": round(float(np.median(cast)), 3),
+            "update_median_ms": round(float(np.median(update)), 3),
+            "total_median_ms": round(float(np.median(total)), 3), "total_p99_ms": round(float(np.percentile(total, 99)), 3)}
+
+
+def upload_costs(runs: int) -> dict:
+    from clients.planner_client import PlannerClient
+
+    grid = padded_grid(resolve_map("turtlebot3_world"))
+    port = free_port()
+    proc = Process("serve", "--listen", endpoint(port), "--workers", "1", "--log-level", "warning").wait_ready()
+    preloaded, uploaded, upload_only = [], [], []
+    try:
+        with PlannerClient(connect=[endpoint(port)], timeout=30) as client:
+            client.wait_for_service()
+            for _ in range(5):
+                client.plan("turtlebot3_world", **REQUEST)
+            for i in range(runs):
+                t0 = time.perf_counter()
+                client.plan("turtlebot3_world", **REQUEST)
+                t1 = time.perf_counter()
+                client.upload_map("uploaded", occupancy_grid=grid)
+                t2 = time.perf_counter()
+                client.plan("uploaded", **REQUEST)
+                t3 = time.perf_counter()
+                preloaded.append((t1 - t0) * 1e3)
+                upload_only.append((t2 - t1) * 1e3)
+                uploaded.append((t3 - t1) * 1e3)
+    finally:
+        proc.stop()
+    return {"runs": runs, "plan_preloaded_median_ms": round(float(np.median(preloaded)), 2),
+            "upload_median_ms": round(float(np.median(upload_only)), 2),
+            "upload_and_plan_median_ms": round(float(np.median(uploaded)), 2),
+            "extra_median_ms": round(float(np.median(uploaded) - np.median(preloaded)), 2)}
+
+
+def run_mapping_bench(args) -> int:
+    print("  ray casting and grid updates ...", file=sys.stderr, flush=True)
+    scans = scan_costs(max(args.runs, 50))
+    print("  uploads ...", file=sys.stderr, flush=True)
+    uploads = upload_costs(min(args.runs, 40))
+    print("\n| measure | value | target |\n|---|---|---|")
+    print(f"| ray casting, 360 beams (median) | {scans['cast_median_ms']:.2f} ms | |")
+    print(f"| log-odds update, 400 x 400 grid (median) | {scans['update_median_ms']:.2f} ms | |")
+    print(f"| both, per scan: median / p99 | {scans['total_median_ms']:.2f} / {scans['total_p99_ms']:.2f} ms | 5 ms |")
+    print(f"| plan on the preloaded map (median round trip) | {uploads['plan_preloaded_median_ms']:.1f} ms | |")
+    print(f"| upload of a 400 x 400 grid (median round trip) | {uploads['upload_median_ms']:.1f} ms | |")
+    print(f"| upload + plan on it (median) | {uploads['upload_and_plan_median_ms']:.1f} ms | |")
+    print(f"| extra over the preloaded map | {uploads['extra_median_ms']:.1f} ms | 50 ms |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"scans": scans, "uploads": uploads}, indent=2))
+    return 0
