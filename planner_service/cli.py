@@ -75,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure mapping instead: ray casting, grid updates, uploads")
     b.add_argument("--requests", type=int, default=200, help="with --service: requests per throughput run")
     b.add_argument("--clients", type=int, default=8, help="with --service: concurrent clients")
+    b.add_argument("--repeats", type=int, default=7, help="with --service: throughput runs per service")
     b.add_argument("--first-seed", type=int, default=0)
     b.add_argument("--maps")
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 import yaml
 
+from .clearance import ClearanceField
 from .errors import invalid_map
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
@@ -68,10 +69,11 @@ class OccupancyMap:
             return self.cells == OCCUPIED
         return self.cells != FREE
 
-    def clearance(self, unknown_is_free: bool = False):
+    def clearance(self, unknown_is_free: bool = False) -> ClearanceField:
         """The clearance field of this map, built once per setting and then shared."""
-        from .clearance import ClearanceField
-
+        field = self._fields.get(unknown_is_free)
+        if field is not None:
+            return field
         with self._lock:
             if unknown_is_free not in self._fields:
                 self._fields[unknown_is_free] = ClearanceField.from_map(self, unknown_is_free)

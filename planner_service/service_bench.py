@@ -3,7 +3,8 @@
 1. Round-trip overhead over in-process planning: for each request, the client's round trip minus
    the worker's own compute time (reported by the reply), p50 and p99.
 2. Throughput: ``requests`` plans from ``clients`` threads at once, ``--workers 1`` against
-   ``--workers 2``, in the same run; every reply checked.
+   ``--workers 2``, both services up at once and their runs alternated ``repeats`` times; medians
+   and their ratio; every reply checked.
 3. Two instances behind a router: each request answered once, and each instance's share.
 4. Memory: proportional set size (PSS, shared pages split between the processes that map them)
    of the service and all its processes, with the bundled maps and with a 2000 x 2000 map.
@@ -126,29 +127,40 @@ def run_service_bench(args) -> int:
     results: dict = {}
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
 
-    for workers in (1, 2):
-        say(f"  service with --workers {workers} ...")
-        proc, port = start_service("--workers", str(workers))
-        try:
-            with PlannerClient(connect=[endpoint(port)], timeout=30) as client:
+    say("  services with --workers 1 and --workers 2 ...")
+    (one, port1), (two, port2) = start_service("--workers", "1"), start_service("--workers", "2")
+    try:
+        with PlannerClient(connect=[endpoint(port1)], timeout=30) as c1, \
+                PlannerClient(connect=[endpoint(port2)], timeout=30) as c2:
+            for client in (c1, c2):
                 client.wait_for_service()
                 for _ in range(10):  # warm up: workers import, maps get mapped
                     client.plan(**RRT)
-                if workers == 1:
-                    results["overhead"] = overhead(client, args.runs)
-                results[f"throughput_workers_{workers}"] = throughput(client, args.requests, args.clients)
-                if workers == 2:
-                    results["memory_bundled_maps"] = tree_memory(proc.proc.pid)
-                    big_map_upload(client)
-                    for _ in range(4):  # let both workers plan on it, so they map it
-                        try:
-                            client.plan("big", start=(2.0, 2.0, 0.0), goal=(98.0, 98.0), planner="rrt",
-                                        motion="holonomic", time_limit=2.0)
-                        except PlannerError:
-                            pass
-                    results["memory_with_2000x2000_map"] = tree_memory(proc.proc.pid)
-        finally:
-            proc.stop()
+            results["overhead"] = overhead(c1, args.runs)
+            # Alternate the two services, several times, and compare medians: one short run each
+            # would mostly measure the machine's noise.
+            runs = {1: [], 2: []}
+            for _ in range(args.repeats):
+                for workers, client in ((1, c1), (2, c2)):
+                    runs[workers].append(throughput(client, args.requests, args.clients))
+            for workers in (1, 2):
+                rates = [r["per_second"] for r in runs[workers]]
+                results[f"throughput_workers_{workers}"] = {
+                    "requests": args.requests, "clients": args.clients, "repeats": args.repeats,
+                    "per_second": round(float(np.median(rates)), 1), "per_second_runs": rates,
+                    "ok": sum(r["ok"] for r in runs[workers]), "errors": sum(r["errors"] for r in runs[workers])}
+            results["memory_bundled_maps"] = tree_memory(two.proc.pid)
+            big_map_upload(c2)
+            for _ in range(4):  # let both workers plan on it, so they map it
+                try:
+                    c2.plan("big", start=(2.0, 2.0, 0.0), goal=(98.0, 98.0), planner="rrt", motion="holonomic",
+                            time_limit=2.0)
+                except PlannerError:
+                    pass
+            results["memory_with_2000x2000_map"] = tree_memory(two.proc.pid)
+    finally:
+        one.stop()
+        two.stop()
     t1, t2 = results["throughput_workers_1"], results["throughput_workers_2"]
     results["throughput_ratio"] = round(t2["per_second"] / t1["per_second"], 2)
 
@@ -185,10 +197,13 @@ def report(r: dict) -> str:
         "", "| measure | value |", "|---|---|",
         f"| round trip, rrt on the classic query (p50) | {o['rtt_p50_ms']:.2f} ms |",
         f"| overhead over in-process planning, p50 / p99 | {o['overhead_p50_ms']:.2f} / {o['overhead_p99_ms']:.2f} ms |",
-        f"| throughput, --workers 1 ({t1['requests']} requests, {t1['clients']} clients) | "
-        f"{t1['per_second']:.0f} /s, {t1['ok']} ok, {t1['errors']} errors |",
-        f"| throughput, --workers 2 | {t2['per_second']:.0f} /s, {t2['ok']} ok, {t2['errors']} errors |",
-        f"| throughput ratio, 2 workers / 1 | {r['throughput_ratio']:.2f}x |",
+        f"| throughput, --workers 1 ({t1['requests']} requests, {t1['clients']} clients, median of "
+        f"{t1['repeats']} runs) | {t1['per_second']:.0f} /s, {t1['ok']} ok, {t1['errors']} errors |",
+        f"| throughput, --workers 2 (same, runs alternated) | {t2['per_second']:.0f} /s, {t2['ok']} ok, "
+        f"{t2['errors']} errors |",
+        f"| throughput ratio, 2 workers / 1 (medians) | {r['throughput_ratio']:.2f}x "
+        f"(runs: {min(t2['per_second_runs']) / max(t1['per_second_runs']):.2f}x to "
+        f"{max(t2['per_second_runs']) / min(t1['per_second_runs']):.2f}x) |",
         f"| two instances behind a router | {two['per_second']:.0f} /s, served {two['served_by_instance']}, "
         f"answered once: {two['answered_once']}, smallest share {two['smallest_share']:.0%} |",
         f"| memory, bundled maps ({m1['processes']} processes) | PSS {m1['pss_mib']:.0f} MiB "
