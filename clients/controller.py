@@ -322,6 +322,7 @@ def run(args) -> DriveResult:
     import zenoh
 
     from planner_service.catalog import resolve_map
+    from planner_service.errors import PlanningError
     from planner_service.zenoh_config import make_config
 
     try:

@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         occupancy_map = resolve_map(args.map, args.maps)
     except PlanningError as e:
-        raise SystemExit(f"planner-sim: {e.code.value}: {e.message}")
+        raise SystemExit(f"planner-sim: {e.code.value}: {e.message}") from None
     robot = SimRobot(ObstacleGeometry(occupancy_map), *args.pose, radius=args.radius,
                      limits=Limits(args.max_speed, args.max_turn_rate), noise=args.noise, seed=args.seed)
     if robot.collided:

@@ -70,7 +70,7 @@ def upload_costs(runs: int) -> dict:
             client.wait_for_service()
             for _ in range(5):
                 client.plan("turtlebot3_world", **REQUEST)
-            for i in range(runs):
+            for _ in range(runs):
                 t0 = time.perf_counter()
                 client.plan("turtlebot3_world", **REQUEST)
                 t1 = time.perf_counter()

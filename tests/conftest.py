@@ -46,3 +46,11 @@ def box_map(width: int = 40, height: int = 30) -> np.ndarray:
     img = np.full((height, width), 254, np.uint8)
     img[0, :] = img[-1, :] = img[:, 0] = img[:, -1] = 0
     return img
+
+
+def sealed_room_pixels() -> np.ndarray:
+    """A 3 m x 2 m box holding a closed room around (2.25, 1.0); the rest is free."""
+    img = box_map(60, 40)
+    img[10:31, 40] = img[10:31, 50] = 0
+    img[10, 40:51] = img[30, 40:51] = 0
+    return img

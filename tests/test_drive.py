@@ -128,3 +128,17 @@ def test_the_controller_fails_with_a_one_line_reason(network, args, words):
     finally:
         robot.stop()
     assert code == 1 and words in first and not summary["reached"]
+
+
+def test_driving_on_a_map_only_the_service_has(network):
+    with PlannerClient(connect=[network]) as client:
+        client.wait_for_service()
+        client.upload_map("door_from_slam", MAPS / "door.yaml")
+    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
+    try:
+        code, first, summary, err = finish(controller(network, "--map", "door_from_slam", "--goal", "5.0", "1.5",
+                                                      "--max-speed", "0.4", "--planner", "rrt"))
+    finally:
+        robot.stop()
+    assert code == 0, err
+    assert summary["reached"] and summary["min_clearance"] is None  # no local copy to measure it on

@@ -12,7 +12,7 @@ from planner_service.errors import ErrorCode, PlanningError
 from planner_service.maps import load_map
 from planner_service.planning import plan
 from planner_service.protocol import parse_plan_request
-from tests.conftest import CLASSIC, box_map, write_map
+from tests.conftest import CLASSIC, box_map, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 
 MOTIONS = ["holonomic", "dubins", "reeds_shepp"]
@@ -130,12 +130,7 @@ def test_planner_names_are_accepted_case_insensitively(tb3):
 
 
 def test_a_sealed_off_goal_gives_no_solution_within_the_time_limit(tmp_path):
-    img = box_map(60, 40)
-    img[10:30, 40] = 0
-    img[10, 40:50] = 0
-    img[30, 40:50] = 0
-    img[10:31, 50] = 0  # a closed room around (2.25, 1.0)
-    m = load_map(write_map(tmp_path, "sealed", img))
+    m = load_map(write_map(tmp_path, "sealed", sealed_room_pixels()))
     for planner in ("rrt", "informed_rrtstar"):
         t0 = time.perf_counter()
         with pytest.raises(PlanningError) as info:
@@ -146,12 +141,7 @@ def test_a_sealed_off_goal_gives_no_solution_within_the_time_limit(tmp_path):
 
 
 def test_approximate_answers_only_when_asked(tmp_path):
-    img = box_map(60, 40)
-    img[10:30, 40] = 0
-    img[10, 40:50] = 0
-    img[30, 40:50] = 0
-    img[10:31, 50] = 0
-    m = load_map(write_map(tmp_path, "sealed", img))
+    m = load_map(write_map(tmp_path, "sealed", sealed_room_pixels()))
     _, result = run({m.name: m}, map="sealed", start=[0.5, 1.0, 0.0], goal=[2.25, 1.0], planner="rrt",
                     motion="holonomic", time_limit=0.3, allow_approximate=True)
     assert result.reply["status"] == "approximate"

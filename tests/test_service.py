@@ -17,7 +17,7 @@ import zenoh
 from clients.planner_client import PlannerClient, PlannerError
 from planner_service.maps import load_map
 from planner_service.zenoh_config import make_config
-from tests.conftest import CLASSIC, MAPS, box_map
+from tests.conftest import CLASSIC, MAPS, sealed_room_pixels
 from tests.exact_geometry import check_path
 from planner_service.processes import Process, endpoint, free_port, service, wait_until
 
@@ -100,12 +100,9 @@ def test_every_bad_request_gets_its_error_code_and_the_service_stays_healthy(svc
 
 def test_a_sealed_goal_gives_no_solution(svc, tmp_path):
     _, client, _ = svc
-    img = box_map(60, 40)
-    img[10:30, 40] = img[10:31, 50] = 0
-    img[10, 40:50] = img[30, 40:50] = 0
     import cv2
 
-    ok, png = cv2.imencode(".png", img)
+    ok, png = cv2.imencode(".png", sealed_room_pixels())
     client.upload_map("sealed", yaml_text="image: x.png\nresolution: 0.05\norigin: [0, 0, 0]\n", image=png.tobytes())
     t0 = time.monotonic()
     with pytest.raises(PlannerError) as info:

@@ -100,8 +100,8 @@ def test_the_simulator_process_drives_on_commands_and_stops_without_them():
             for _ in range(10):
                 cmd.put(json.dumps({"v": 0.2, "w": 0.0}))
                 with got:
-                    n = len(poses)
-                    got.wait_for(lambda: len(poses) >= n + 5, 5)  # 5 poses at 50 Hz = 0.1 s
+                    target = len(poses) + 5
+                    got.wait_for(lambda target=target: len(poses) >= target, 5)  # 5 poses at 50 Hz = 0.1 s
             with got:
                 moving = dict(poses[-1])
             assert moving["x"] > first["x"] + 0.1 and moving["v"] == pytest.approx(0.2)

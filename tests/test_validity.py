@@ -115,9 +115,9 @@ def test_dubins_closed_form_matches_ompl():
         if rng.random() < 0.3:
             p[3:5] = p[0:2] + rng.uniform(-0.3, 0.3, 2)  # short motions: the CCC words
         a, b = model.state(*p[:3]), model.state(*p[3:])
-        xs, ys, ths, length = dubins.sample(*p, rho, 0.05)
+        xs, ys, _, length = dubins.sample(*p, rho, 0.05)
         assert length == pytest.approx(model.length(a, b), abs=1e-9)
-        for t, x, y, th in zip(np.linspace(0, 1, len(xs)), xs, ys, ths):
+        for t, x, y in zip(np.linspace(0, 1, len(xs)), xs, ys):
             ox, oy = model.point_at(a, b, float(t))
             assert math.hypot(ox - x, oy - y) < 1e-7
         assert np.max(np.hypot(np.diff(xs), np.diff(ys))) <= 0.05 + 1e-9
