@@ -79,10 +79,6 @@ class _SE2Model:
     def xy(s) -> tuple[float, float]:
         return s.getX(), s.getY()
 
-    @staticmethod
-    def pose(s) -> tuple[float, float, float]:
-        return s.getX(), s.getY(), s.getYaw()
-
     def length(self, s1, s2) -> float:
         return self.space.distance(s1, s2)
 
@@ -177,9 +173,6 @@ class HolonomicModel:
     @staticmethod
     def xy(s) -> tuple[float, float]:
         return s[0], s[1]
-
-    def pose(self, s) -> tuple[float, float, float]:
-        return s[0], s[1], 0.0
 
     @staticmethod
     def length(s1, s2) -> float:

@@ -7,8 +7,8 @@ and raises ``PlanningError`` (with a contract code) for anything that cannot be 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 from ompl import base as ob, geometric as og
@@ -30,13 +30,12 @@ class PlanResult:
     """The reply of PROTOCOL.md (``reply``) plus what a picture or a benchmark wants."""
 
     reply: dict
-    raw_states: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # planner's own vertices
     tree_edges: np.ndarray | None = None  # (N, 2, 2) segments, when asked for
     time_to_target: float | None = None
 
 
 def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: bool = False,
-         should_stop: Callable[[], bool] | None = None, in_this_process: bool = False) -> PlanResult:
+         in_this_process: bool = False) -> PlanResult:
     """Plan one request on one of ``maps``; see PROTOCOL.md for the request and the reply.
 
     A seeded request runs in a fresh process when OMPL was already used in this one (OMPL takes
@@ -46,11 +45,12 @@ def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: b
     if occupancy_map is None:
         known = ", ".join(sorted(maps)) or "none"
         raise PlanningError(ErrorCode.UNKNOWN_MAP, f"no map named {request.map!r} (loaded: {known})")
+    check_request(request, occupancy_map)  # before any fork: a bad request fails here, at once
     if request.seed is not None and not seeding.seed_this_process(request.seed):
         if in_this_process:
             raise PlanningError(ErrorCode.INTERNAL, "a seeded request reached a process that already planned")
         return seeding.in_fresh_process(plan, request, {request.map: occupancy_map}, want_tree=want_tree)
-    return Planning(request, occupancy_map, should_stop).run(want_tree)
+    return Planning(request, occupancy_map).run(want_tree)
 
 
 def check_request(request: PlanRequest, occupancy_map: OccupancyMap) -> None:
@@ -81,13 +81,11 @@ def check_endpoint(field, map_name: str, request: PlanRequest, what: str, x: flo
 class Planning:
     """The objects of one planning problem, built in the order OMPL wants them."""
 
-    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap,
-                 should_stop: Callable[[], bool] | None = None):
+    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
         check_request(request, occupancy_map)
         self.request = request
         self.map = occupancy_map
         self.config = planner_config(request.planner)
-        self.should_stop = should_stop
         self.field = occupancy_map.clearance(request.unknown_is_free)
         self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
         self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
@@ -119,7 +117,6 @@ class Planning:
                                 f"no path found in {req.time_limit:g} s ({self.config.name}, {self.model.name} "
                                 f"motion, robot radius {req.robot_radius:g} m): the goal may be unreachable")
         path = ss.getSolutionPath()
-        raw_states = self._states(path)
         exact = ss.haveExactSolutionPath()
         goal_distance = goal.distanceGoal(path.getState(path.getStateCount() - 1))
         if not exact and not req.allow_approximate:
@@ -149,7 +146,7 @@ class Planning:
             reply["goal_distance"] = round(goal_distance, 6)
         if req.seed is not None:
             reply["seed"] = req.seed
-        return PlanResult(reply, raw_states, self._tree(ss) if want_tree else None,
+        return PlanResult(reply, self._tree(ss) if want_tree else None,
                           planning_time if reached_target else None)
 
     def _goal(self, si):
@@ -165,23 +162,15 @@ class Planning:
     def _termination(self):
         req = self.request
         ptc = ob.timedPlannerTerminationCondition(req.time_limit)
-        extra = []
-        if req.max_iterations is not None:
-            budget = [req.max_iterations]
+        if req.max_iterations is None:
+            return ptc
+        budget = [req.max_iterations]
 
-            def out_of_iterations() -> bool:
-                budget[0] -= 1
-                return budget[0] < 0
+        def out_of_iterations() -> bool:  # OMPL evaluates it once per iteration
+            budget[0] -= 1
+            return budget[0] < 0
 
-            extra.append(out_of_iterations)
-        if self.should_stop is not None:
-            extra.append(self.should_stop)
-        for fn in extra:
-            ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(fn))
-        return ptc
-
-    def _states(self, path) -> np.ndarray:
-        return np.array([self.model.pose(path.getState(i)) for i in range(path.getStateCount())])
+        return ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(out_of_iterations))
 
     def _length(self, path) -> float:
         states = [path.getState(i) for i in range(path.getStateCount())]

@@ -268,6 +268,8 @@ class WorkerPool:
                                             f"the worker was stopped and replaced")))
                     w.job = None
                     self._replace(w, kill=True)
+            if finished:
+                self._assign()  # the freed workers start their next jobs before the replies go out
         for job, result in finished:
             self._finish(job, result)
         if finished:
