@@ -142,3 +142,18 @@ def test_driving_on_a_map_only_the_service_has(network):
         robot.stop()
     assert code == 0, err
     assert summary["reached"] and summary["min_clearance"] is None  # no local copy to measure it on
+
+
+def test_the_live_foxglove_server_listens_on_loopback():
+    import socket
+
+    from clients.recording import Recorder
+
+    port = free_port()
+    recorder = Recorder(None, live_port=port)
+    try:
+        recorder.log_pose(1.0, 2.0, 0.5)
+        with socket.create_connection(("127.0.0.1", port), timeout=5):
+            pass
+    finally:
+        recorder.close()
