@@ -132,12 +132,7 @@ def test_upload_then_plan_on_it(svc):
     reply = client.plan("uploaded_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", motion="holonomic")
     assert reply.status == "exact" and reply.map == "uploaded_door"
     # An OccupancyGrid replaces it: the same room with the door shut.
-    door = load_map(MAPS / "door.yaml")
-    occupancy = np.where(door.cells == 0, 0, 100).astype(int)
-    occupancy[:, 59:62] = 100
-    grid = {"width": 120, "height": 60, "resolution": 0.05, "origin": [0, 0, 0],
-            "data": np.flipud(occupancy).ravel().tolist()}
-    client.upload_map("uploaded_door", occupancy_grid=grid)
+    client.upload_map("uploaded_door", occupancy_grid=shut_door_grid())
     with pytest.raises(PlannerError) as info:
         client.plan("uploaded_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", time_limit=0.3)
     assert info.value.code == "no_solution"
@@ -364,3 +359,53 @@ def test_validate_says_whether_a_path_is_still_clear(svc):
         assert errs[0]["error"]["code"] == "invalid_request"
     oks, errs = raw_get(port, "planner/validate", json.dumps({"map": "nowhere", "path": [[0, 0]]}).encode())
     assert errs[0]["error"]["code"] == "unknown_map"
+
+
+def shut_door_grid() -> dict:
+    door = load_map(MAPS / "door.yaml")
+    occupancy = np.where(door.cells == 0, 0, 100).astype(int)
+    occupancy[:, 59:62] = 100
+    return {"width": door.width, "height": door.height, "resolution": door.resolution, "origin": [0, 0, 0],
+            "data": np.flipud(occupancy).ravel().tolist()}
+
+
+def test_a_plan_running_during_an_upload_finishes_on_the_old_map(svc):
+    _, client, _ = svc
+    client.upload_map("atomic_door", MAPS / "door.yaml")
+    result = {}
+    t = threading.Thread(target=lambda: result.update(reply=client.plan(
+        "atomic_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrtstar", motion="holonomic",
+        time_limit=1.5)))
+    t.start()
+    wait_until(lambda: client.health()["busy"] >= 1, what="the plan to be running")
+    client.upload_map("atomic_door", occupancy_grid=shut_door_grid())
+    t.join(30)
+    assert result["reply"].status == "exact", "planned through the door of the map it started on"
+    with pytest.raises(PlannerError) as info:
+        client.plan("atomic_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", time_limit=0.3)
+    assert info.value.code == "no_solution", "the next plan sees the new map"
+
+
+def test_cli_query_uploads_and_reads_maps(svc, tmp_path):
+    import subprocess
+    import sys
+
+    _, _, port = svc
+
+    def query(*args):
+        out = subprocess.run([sys.executable, "-m", "planner_service", "query", "--connect", endpoint(port), *args],
+                             capture_output=True, text=True, timeout=60)
+        return out.returncode, json.loads(out.stdout)
+
+    code, info = query("upload", "--name", "cli_door", "--yaml", str(MAPS / "door.yaml"))
+    assert code == 0 and info["name"] == "cli_door" and info["width"] == 120
+    grid = tmp_path / "grid.json"
+    grid.write_text(json.dumps(shut_door_grid()))
+    code, info = query("upload", "--name", "cli_grid", "--grid", str(grid))
+    assert code == 0 and info["name"] == "cli_grid"
+    code, info = query("map", "cli_door")
+    assert code == 0 and info["height"] == 60
+    code, body = query("maps")
+    assert {"cli_door", "cli_grid"} <= {m["name"] for m in body["maps"]}
+    code, body = query("health")
+    assert code == 0 and body["status"] == "ok"
