@@ -9,9 +9,9 @@ produce exactly (feedback linearization): for a wanted velocity (xp', yp') of P,
   further along the path (feed-forward along the path's tangent at the commanded speed plus a
   proportional pull onto it), slow down for curvature and near the goal, stop at the end.
 - :func:`field_velocity` (``field`` mode): attraction to the goal capped at the speed, plus
-  repulsion from the nearest obstacle within reach, rotated (pi/8 by default) so that a robot
-  heading straight at an obstacle slides round it instead of stalling. It is computed from
-  positions relative to the robot, in the robot's own frame.
+  repulsion from the nearest obstacle point in each of 16 directions within reach, rotated (pi/8
+  by default) so that a robot heading straight at an obstacle slides round it instead of
+  stalling. It is computed from positions relative to the robot, in the robot's own frame.
 """
 
 from __future__ import annotations
@@ -136,32 +136,36 @@ class FieldSettings:
     repulsion: float = 0.02  # strength of the repulsive potential
     reach: float = 0.45  # metres: obstacles farther than this from the robot's disc are ignored
     rotation: float = math.pi / 8  # radians the repulsion is turned by
+    sectors: int = 16  # directions in which the nearest obstacle repels
     arrive: float = 0.02  # metres: the controlled point is at the goal
 
 
-def field_velocity(goal_rel: tuple[float, float], obstacle_rel: tuple[float, float] | None, radius: float,
+def field_velocity(goal_rel: tuple[float, float], obstacles_rel: list[tuple[float, float]], radius: float,
                    settings: FieldSettings) -> tuple[float, float]:
     """Wanted velocity of the controlled point, in the robot's frame.
 
-    ``goal_rel`` is the goal and ``obstacle_rel`` the nearest obstacle point, both relative to the
-    controlled point and expressed in the robot's frame (x forwards, y to the left).
+    ``goal_rel`` is the goal relative to the controlled point, ``obstacles_rel`` the nearest
+    obstacle points seen from the robot (one per direction, as a range sensor reports them), all in
+    the robot's frame (x forwards, y to the left). Each obstacle pushes away, the push turned by
+    ``settings.rotation``.
     """
     gx, gy = goal_rel
     vx, vy = settings.attraction * gx, settings.attraction * gy
     norm = math.hypot(vx, vy)
     if norm > settings.max_speed:
         vx, vy = vx * settings.max_speed / norm, vy * settings.max_speed / norm
-    if obstacle_rel is not None:
-        ox, oy = obstacle_rel
+    c, s = math.cos(settings.rotation), math.sin(settings.rotation)
+    rx = ry = 0.0
+    for ox, oy in obstacles_rel:
         d = math.hypot(ox, oy)
         gap = max(d - radius, 1e-3)  # distance from the disc's edge
         if gap < settings.reach:
             magnitude = settings.repulsion * (1.0 / gap - 1.0 / settings.reach) / gap
-            rx, ry = -ox / d * magnitude, -oy / d * magnitude  # away from the obstacle
-            c, s = math.cos(settings.rotation), math.sin(settings.rotation)
-            vx += c * rx - s * ry
-            vy += s * rx + c * ry
-    return vx, vy
+            rx -= ox / d * magnitude  # away from the obstacle
+            ry -= oy / d * magnitude
+    if obstacles_rel:  # the mean over directions: an obstacle seen in many directions counts once
+        rx, ry = rx / len(obstacles_rel), ry / len(obstacles_rel)
+    return vx + c * rx - s * ry, vy + s * rx + c * ry
 
 
 def to_robot_frame(dx: float, dy: float, theta: float) -> tuple[float, float]:
@@ -187,9 +191,9 @@ class FieldController:
         if math.hypot(self.goal[0] - px, self.goal[1] - py) <= st.arrive:
             return {"v": 0.0, "w": 0.0, "done": True, "cross_track": 0.0, "left": left}
         goal_rel = to_robot_frame(self.goal[0] - px, self.goal[1] - py, theta)
-        nearest = self.geometry.nearest_obstacle(x, y, self.radius + st.reach)
-        obstacle_rel = to_robot_frame(nearest[1], nearest[2], theta) if nearest else None
-        vx, vy = field_velocity(goal_rel, obstacle_rel, self.radius, st)
+        obstacles = [to_robot_frame(dx, dy, theta)
+                     for dx, dy in self.geometry.nearby_obstacles(x, y, self.radius + st.reach, st.sectors)]
+        vx, vy = field_velocity(goal_rel, obstacles, self.radius, st)
         # In the robot's own frame theta is 0.
         u, w = clip_command(*feedback_linearization(vx, vy, 0.0, st.epsilon), st.max_speed, st.max_turn_rate)
         return {"v": u, "w": w, "done": False, "cross_track": 0.0, "left": left}

@@ -257,7 +257,10 @@ def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, r
     points += [tuple(p) for plan in result.plans for p in plan[:, :2]]
     xs, ys = zip(*points)
     margin = 0.4
-    fig, ax = new_axes(occupancy_map, (min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin))
+    view = (min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin)
+    fig, ax = new_axes(occupancy_map, view)
+    aspect = (view[3] - view[1]) / (view[2] - view[0])
+    fig.set_size_inches(8.0, min(9.0, max(3.6, 7.0 * aspect + 1.6)))  # the picture's shape follows the drive's
     for i, plan in enumerate(result.plans):
         ax.plot(plan[:, 0], plan[:, 1], "--", color="tab:orange", lw=1.2, alpha=0.95, zorder=5,
                 label="plan" if i == 0 else None)
@@ -273,8 +276,10 @@ def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, r
     if result.collision:
         ax.plot(*result.collision, "x", color="red", ms=14, mew=3, label="collision")
     s = result.summary()
-    ax.set_title(f"{title}\n{result.reason}; max cross-track {s['max_cross_track']:.3f} m, "
-                 f"min clearance {s['min_clearance']} m", fontsize=9)
+    figures = [f"min clearance {s['min_clearance']:.3f} m" if s["min_clearance"] is not None else ""]
+    if result.plans:
+        figures.insert(0, f"max cross-track {s['max_cross_track']:.3f} m")
+    ax.set_title(f"{title}\n{result.reason}\n{', '.join(f for f in figures if f)}", fontsize=9)
     ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
     fig.tight_layout()
     fig.savefig(path_png, dpi=110)

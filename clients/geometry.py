@@ -45,16 +45,22 @@ class ObstacleGeometry:
             best = min(best, float(np.min(np.hypot(dx, dy))))
         return best
 
-    def nearest_obstacle(self, x: float, y: float, up_to: float) -> tuple[float, float, float] | None:
-        """(distance, dx, dy) from (x, y) to the nearest obstacle point within ``up_to``, or None."""
+    def nearby_obstacles(self, x: float, y: float, up_to: float, sectors: int = 16) -> list[tuple[float, float]]:
+        """What a range sensor at (x, y) would report: in each of ``sectors`` directions, the offset
+        (dx, dy) to the nearest obstacle point within ``up_to``."""
         cx, cy = self._centres(x, y, up_to)
         if not cx.size:
-            return None
+            return []
         half = self.resolution / 2
-        px = np.clip(x, cx - half, cx + half)  # the nearest point of each square
-        py = np.clip(y, cy - half, cy + half)
-        d = np.hypot(px - x, py - y)
-        i = int(np.argmin(d))
-        if d[i] > up_to:
-            return None
-        return float(d[i]), float(px[i] - x), float(py[i] - y)
+        px = np.clip(x, cx - half, cx + half) - x  # the nearest point of each square
+        py = np.clip(y, cy - half, cy + half) - y
+        d = np.hypot(px, py)
+        near = d <= up_to
+        px, py, d = px[near], py[near], d[near]
+        sector = ((np.arctan2(py, px) + np.pi) / (2 * np.pi) * sectors).astype(int) % sectors
+        found = []
+        for k in np.unique(sector):
+            i = np.flatnonzero(sector == k)
+            j = i[np.argmin(d[i])]
+            found.append((float(px[j]), float(py[j])))
+        return found
