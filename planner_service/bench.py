@@ -5,6 +5,10 @@ process, so runs are independent and reproducible. Times: for ``rrt`` the time t
 solution; for optimising planners the budget they used (or, with --target-length, the time until
 the path was that short: ``time_to_target``). Lengths are the planner's raw path (as the exercise
 measured) and, unless --no-simplify, the simplified path too. Figures are medians and means.
+
+``--baseline`` also runs every planner with OMPL's own motion validator calling the Python state
+check at each point at the same spacing (the naive way), in the same run, and prints the ratios:
+figures from one machine at one time, comparable with each other.
 """
 
 from __future__ import annotations
@@ -17,16 +21,22 @@ import time
 
 import numpy as np
 
+from . import seeding
 from .catalog import resolve_map
 from .errors import PlanningError
-from .planning import plan
+from .planning import Planning, plan
 from .protocol import parse_plan_request
 
 
-def one_run(request_dict: dict, occupancy_map) -> dict:
+def one_run(request_dict: dict, occupancy_map, per_state_baseline: bool = False) -> dict:
+    """One seeded plan, in a process that has not planned yet (``in_fresh_process``)."""
     request = parse_plan_request(request_dict)
     try:
-        result = plan(request, {occupancy_map.name: occupancy_map})
+        if per_state_baseline:
+            seeding.seed_this_process(request.seed)
+            result = Planning(request, occupancy_map, per_state_baseline=True).run()
+        else:
+            result = plan(request, {occupancy_map.name: occupancy_map})
     except PlanningError as e:
         return {"ok": False, "code": e.code.value}
     reply = result.reply
@@ -55,7 +65,26 @@ def summarize(planner: str, motion: str, request: dict, runs: list[dict]) -> dic
         row["target_reached"] = len(reached)
         row["time_to_target"] = stat("time_to_target", statistics.median)
     row["checks_median"] = stat("checks", statistics.median)
+    row["iterations_median"] = stat("iterations", statistics.median)
     return row
+
+
+def baseline_ratios(rows: list[dict]) -> list[str]:
+    """One line per planner run both ways: how the arc validator compares with per-state checks."""
+    lines = []
+    by_key = {(r["planner"], r["motion"]): r for r in rows}
+    for (planner, motion), ours in by_key.items():
+        base = by_key.get((f"{planner} (per-state)", motion))
+        if base is None or not ours["time_median"] or not base["time_median"]:
+            continue
+        if ours["time_median"] < 0.9 * ours["time_limit"]:  # stopped early: compare times
+            lines.append(f"- {planner}, {motion}: {base['time_median'] / ours['time_median']:.2f}x faster than "
+                         "per-state checks (median time, same run)")
+        elif ours.get("iterations_median") and base.get("iterations_median"):
+            lines.append(f"- {planner}, {motion}: {ours['iterations_median'] / base['iterations_median']:.2f}x the "
+                         f"iterations of per-state checks in the same budget; median length "
+                         f"{ours['length_median']:.3f} m against {base['length_median']:.3f} m")
+    return (["", "Against the naive per-state validity callback:"] + lines) if lines else []
 
 
 def markdown_table(rows: list[dict]) -> str:
@@ -117,7 +146,6 @@ def validator_throughput(occupancy_map, request_dict: dict, motions: int = 3000,
 
 
 def run_bench(args) -> int:
-    from . import seeding
     from .cli import request_from_args
 
     occupancy_map = resolve_map(args.map, args.maps)
@@ -129,22 +157,26 @@ def run_bench(args) -> int:
         for planner in planners:
             request = request_from_args(args, occupancy_map.name, planner=planner, motion=motion)
             parse_plan_request(request)  # a bad flag fails here, once
-            runs = []
-            t0 = time.perf_counter()
-            for i in range(args.runs):
-                seeded = dict(request, seed=args.first_seed + i)
-                runs.append(seeding.in_fresh_process(one_run, seeded, occupancy_map))
-                ok = sum(r["ok"] for r in runs)
-                print(f"\r  {planner:<18} {motion:<12} run {i + 1:>3}/{args.runs}  ok {ok:>3}  "
-                      f"elapsed {time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
-            print(file=sys.stderr)
-            rows.append(summarize(planner, motion, request, runs))
+            for baseline in (False, True) if args.baseline else (False,):
+                label = f"{planner} (per-state)" if baseline else planner
+                runs = []
+                t0 = time.perf_counter()
+                for i in range(args.runs):
+                    seeded = dict(request, seed=args.first_seed + i)
+                    runs.append(seeding.in_fresh_process(one_run, seeded, occupancy_map, baseline))
+                    ok = sum(r["ok"] for r in runs)
+                    print(f"\r  {label:<30} {motion:<12} run {i + 1:>3}/{args.runs}  ok {ok:>3}  "
+                          f"elapsed {time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
+                print(file=sys.stderr)
+                rows.append(summarize(label, motion, request, runs))
         if args.validator_bench:
             throughput.append(validator_throughput(occupancy_map, request_from_args(args, occupancy_map.name,
                                                                                     motion=motion)))
     print(f"\n{occupancy_map.name}: start {tuple(args.start)}, goal {tuple(args.goal)}, "
           f"{args.runs} runs, time limit {args.time_limit} s, robot radius {args.robot_radius} m\n")
     print(markdown_table(rows))
+    for line in baseline_ratios(rows):
+        print(line)
     for t in throughput:
         print(f"\nmotion validator ({t['motion']}): {t['us_per_motion']:.1f} us per motion, "
               f"{t['checks_per_second'] / 1e6:.2f} M point checks/s; a fixed-spacing walk would need "

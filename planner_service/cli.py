@@ -80,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--maps")
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     b.add_argument("--no-validator-bench", dest="validator_bench", action="store_false")
+    b.add_argument("--baseline", action="store_true",
+                   help="also run each planner with a naive per-state Python validity callback, for a ratio")
     b.set_defaults(run=cmd_bench)
 
     s = sub.add_parser("serve", help="run the planning service on zenoh until SIGINT / SIGTERM")

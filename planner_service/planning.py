@@ -81,8 +81,11 @@ def check_endpoint(field, map_name: str, request: PlanRequest, what: str, x: flo
 class Planning:
     """The objects of one planning problem, built in the order OMPL wants them."""
 
-    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
+    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap, per_state_baseline: bool = False):
+        """``per_state_baseline`` swaps our motion validator for OMPL's own, which calls the Python
+        state check at every point (the naive way; only the benchmark uses it, for comparison)."""
         check_request(request, occupancy_map)
+        self.per_state_baseline = per_state_baseline
         self.request = request
         self.map = occupancy_map
         self.config = planner_config(request.planner)
@@ -98,7 +101,10 @@ class Planning:
         si = ss.getSpaceInformation()
         ss.setStateValidityChecker(self.checker)
         validator = ArcMotionValidator(si, self.checker)
-        si.setMotionValidator(validator)
+        if self.per_state_baseline:
+            si.setStateValidityCheckingResolution(self.checker.spacing / si.getMaximumExtent())
+        else:
+            si.setMotionValidator(validator)
         ss.setStartState(self.model.state(*req.start))
         goal = self._goal(si)
         ss.setGoal(goal)

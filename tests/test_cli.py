@@ -72,15 +72,19 @@ def test_plot_writes_a_png(tmp_path):
 def test_bench_prints_the_table_and_writes_json(tmp_path):
     result = tmp_path / "bench.json"
     out = cli("bench", *CLASSIC, "--planners", "rrt,informed_rrtstar", "--motion", "holonomic", "--runs", "3",
-              "--time-limit", "0.2", "--target-length", "4.6", "--json", str(result), timeout=120)
+              "--time-limit", "0.2", "--target-length", "4.6", "--baseline", "--json", str(result), timeout=120)
     assert out.returncode == 0, out.stderr
     assert "| planner | motion | success |" in out.stdout
     assert "point checks/s" in out.stdout
+    assert "- rrt, holonomic:" in out.stdout and "than per-state checks" in out.stdout
     rows = json.loads(result.read_text())["results"]
-    assert [r["planner"] for r in rows] == ["rrt", "informed_rrtstar"]
+    assert [r["planner"] for r in rows] == ["rrt", "rrt (per-state)", "informed_rrtstar",
+                                            "informed_rrtstar (per-state)"]
+    # The same seeds and the same spacing: on straight segments both validators decide alike.
+    assert rows[0]["length_median"] == rows[1]["length_median"]
     for r in rows:
         assert {"planner", "motion", "time_limit", "runs", "success", "time_mean", "time_median",
                 "length_mean", "length_median"} <= set(r)
         assert r["runs"] == 3 and r["success"] == 3
-    assert rows[1]["target_reached"] >= 1 and rows[1]["time_to_target"] is not None
+    assert rows[2]["target_reached"] >= 1 and rows[2]["time_to_target"] is not None
     assert "3/3" in out.stderr  # progress
