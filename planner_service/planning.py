@@ -45,10 +45,10 @@ def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: b
     if occupancy_map is None:
         known = ", ".join(sorted(maps)) or "none"
         raise PlanningError(ErrorCode.UNKNOWN_MAP, f"no map named {request.map!r} (loaded: {known})")
-    check_request(request, occupancy_map)  # before any fork: a bad request fails here, at once
     if request.seed is not None and not seeding.seed_this_process(request.seed):
         if in_this_process:
             raise PlanningError(ErrorCode.INTERNAL, "a seeded request reached a process that already planned")
+        check_request(request, occupancy_map)  # a bad request fails here, before any fork
         return seeding.in_fresh_process(plan, request, {request.map: occupancy_map}, want_tree=want_tree)
     return Planning(request, occupancy_map).run(want_tree)
 

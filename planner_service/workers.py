@@ -29,6 +29,7 @@ import orjson
 
 from .errors import ErrorCode, PlanningError
 from .mapstore import MapHandle
+from .planning import SIMPLIFY_MAX_TIME
 from .protocol import PlanRequest
 
 log = logging.getLogger("planner_service.workers")
@@ -46,8 +47,6 @@ class Job:
 
     @property
     def budget(self) -> float:
-        from .planning import SIMPLIFY_MAX_TIME
-
         return self.request.time_limit + (SIMPLIFY_MAX_TIME if self.request.simplify else 0.0) + DEADLINE_GRACE
 
 
