@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -61,14 +62,24 @@ class ClearanceField:
     def shape(self) -> tuple[int, int]:
         return self.values.shape
 
+    @cached_property
+    def _lookup(self) -> tuple:
+        """What ``at`` needs, gathered once: it is called for every point a validator checks."""
+        rows, cols = self.values.shape
+        return memoryview(self.values.ravel()), rows, cols, 1.0 / self.resolution, self.x0, self.y_top
+
+    def __getstate__(self):  # the memoryview is rebuilt after pickling, not pickled
+        state = dict(self.__dict__)
+        state.pop("_lookup", None)
+        return state
+
     def at(self, x: float, y: float) -> float:
         """Clearance of one point (0 outside the map)."""
-        inv = 1.0 / self.resolution
-        col = math.floor((x - self.x0) * inv)
-        row = math.floor((self.y_top - y) * inv)
-        rows, cols = self.values.shape
+        flat, rows, cols, inv, x0, y_top = self._lookup
+        col = math.floor((x - x0) * inv)
+        row = math.floor((y_top - y) * inv)
         if 0 <= row < rows and 0 <= col < cols:
-            return float(self.values[row, col])
+            return flat[row * cols + col]
         return 0.0
 
     def at_many(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:

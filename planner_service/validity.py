@@ -14,7 +14,6 @@ jumped. The first point found in collision ends the check.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 
 import numpy as np
@@ -54,18 +53,7 @@ class ValidityChecker:
         self.model = model
         self.spacing = check_spacing(map_resolution, radius)
         self.state_checks = 0
-        rows, cols = field.values.shape
-        self._flat = memoryview(field.values.ravel())
-        self._cols, self._rows = cols, rows
-        self._inv = 1.0 / field.resolution
-        self._x0, self._y_top = field.x0, field.y_top
-
-    def clearance(self, x: float, y: float) -> float:
-        col = math.floor((x - self._x0) * self._inv)
-        row = math.floor((self._y_top - y) * self._inv)
-        if 0 <= row < self._rows and 0 <= col < self._cols:
-            return self._flat[row * self._cols + col]
-        return 0.0
+        self.clearance = field.at  # bound once: the lookup of every checked point
 
     def pose_valid(self, x: float, y: float) -> bool:
         return self.clearance(x, y) > self.radius
