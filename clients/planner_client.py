@@ -25,6 +25,7 @@ import numpy as np
 import orjson
 import zenoh
 
+from planner_service.maps import read_map_files
 from planner_service.zenoh_config import DEFAULT_ENDPOINT, make_config
 
 
@@ -243,17 +244,13 @@ class PlannerClient:
                    image: bytes | None = None, occupancy_grid: dict | None = None,
                    timeout: float = 30.0) -> dict:
         """Upload a map: a map_server YAML file (its image is read beside it), YAML text plus image
-        bytes, or an OccupancyGrid dict. Returns the map info."""
+        bytes, or an OccupancyGrid dict. Returns the map info. A YAML file that cannot be read
+        raises ``planner_service.errors.PlanningError`` (``invalid_map``) before anything is sent."""
         if occupancy_grid is not None:
             body = {"occupancy_grid": occupancy_grid}
         else:
             if yaml_path is not None:
-                yaml_path = Path(yaml_path)
-                yaml_text = yaml_path.read_text()
-                import yaml as pyyaml
-
-                image_name = Path(pyyaml.safe_load(yaml_text)["image"])
-                image = (image_name if image_name.is_absolute() else yaml_path.parent / image_name).read_bytes()
+                yaml_text, _, _, image = read_map_files(yaml_path)
             if yaml_text is None or image is None:
                 raise ValueError("give yaml_path, or yaml_text and image, or occupancy_grid")
             body = {"yaml": yaml_text, "image": base64.b64encode(image).decode()}

@@ -224,6 +224,8 @@ def cmd_router(args: argparse.Namespace) -> int:
 def cmd_query(args: argparse.Namespace) -> int:
     from clients.planner_client import PlannerClient, PlannerError
 
+    from .errors import PlanningError
+
     client = PlannerClient(connect=args.connect or ["tcp/127.0.0.1:7447"], prefix=args.prefix,
                            timeout=args.timeout, mode=args.mode, config_file=args.config)
     try:
@@ -242,6 +244,9 @@ def cmd_query(args: argparse.Namespace) -> int:
     except PlannerError as e:
         print(json.dumps({"error": {"code": e.code, "message": e.message}}))
         return EXIT_NO_SOLUTION if e.code == "no_solution" else EXIT_ERROR
+    except PlanningError as e:  # found here before anything was sent (a map file that cannot be read)
+        print(json.dumps(e.to_dict()))
+        return EXIT_ERROR
     finally:
         client.close()
     print(json.dumps(body))

@@ -97,6 +97,13 @@ class OccupancyMap:
 def load_map(yaml_path: str | os.PathLike, name: str | None = None) -> OccupancyMap:
     """Load a map_server YAML file and the image it names (relative to the YAML's folder)."""
     path = Path(yaml_path)
+    _, meta, image_path, image_bytes = read_map_files(path)
+    return map_from_image(meta, image_bytes, name or path.stem, f"{path} (image {image_path.name})")
+
+
+def read_map_files(yaml_path: str | os.PathLike) -> tuple[str, dict[str, Any], Path, bytes]:
+    """A map YAML's text, its checked keys, and the path and bytes of the image it names."""
+    path = Path(yaml_path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
@@ -111,7 +118,7 @@ def load_map(yaml_path: str | os.PathLike, name: str | None = None) -> Occupancy
         image_bytes = image_path.read_bytes()
     except OSError as e:
         raise invalid_map(f"{path}: cannot read its image {image_path} ({e.strerror or e})") from None
-    return map_from_image(meta, image_bytes, name or path.stem, f"{path} (image {image_path.name})")
+    return text, meta, image_path, image_bytes
 
 
 def load_maps_dir(folder: str | os.PathLike) -> tuple[dict[str, OccupancyMap], list[str]]:
