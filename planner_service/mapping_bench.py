@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .catalog import resolve_map
+from .maps import occupancy_grid
 from .processes import Process, endpoint, free_port
 
 REQUEST = {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt", "motion": "holonomic"}
@@ -26,13 +27,9 @@ def padded_grid(occupancy_map, size: int = 400) -> dict:
     """The map as an OccupancyGrid of size x size cells, unknown around it."""
     pad = (size - occupancy_map.width) // 2
     occ = np.full((size, size), -1, np.int8)
-    rows = slice(pad, pad + occupancy_map.height)
-    cols = slice(pad, pad + occupancy_map.width)
-    occ[rows, cols] = np.flipud(np.asarray(occupancy_map.occupancy))  # grid rows start at the bottom
+    occ[pad:pad + occupancy_map.height, pad:pad + occupancy_map.width] = occupancy_map.occupancy
     res = occupancy_map.resolution
-    return {"width": size, "height": size, "resolution": res,
-            "origin": [occupancy_map.origin[0] - pad * res, occupancy_map.origin[1] - pad * res, 0.0],
-            "data": occ.ravel().tolist()}
+    return occupancy_grid(occ, res, (occupancy_map.origin[0] - pad * res, occupancy_map.origin[1] - pad * res))
 
 
 def scan_costs(runs: int) -> dict:

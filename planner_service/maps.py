@@ -274,6 +274,14 @@ def map_from_occupancy_grid(grid: Any, name: str) -> OccupancyMap:
     return _finish(name, resolution, origin, cells, occupancy, where)
 
 
+def occupancy_grid(occupancy: np.ndarray, resolution: float, origin) -> dict:
+    """OccupancyGrid values with row 0 at the top (as in ``OccupancyMap.occupancy``) as the
+    nav_msgs/OccupancyGrid dict of PROTOCOL.md (row-major from the bottom-left cell)."""
+    occupancy = np.asarray(occupancy)
+    return {"width": int(occupancy.shape[1]), "height": int(occupancy.shape[0]), "resolution": float(resolution),
+            "origin": [float(origin[0]), float(origin[1]), 0.0], "data": np.flipud(occupancy).ravel().tolist()}
+
+
 # ---------------------------------------------------------------- helpers
 
 

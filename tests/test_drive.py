@@ -7,13 +7,12 @@ import subprocess
 import sys
 import threading
 
-import numpy as np
 import pytest
 import zenoh
 from mcap.reader import make_reader
 
 from clients.planner_client import PlannerClient
-from planner_service.maps import FREE, load_map
+from planner_service.maps import load_map, occupancy_grid
 from planner_service.processes import Process, endpoint, free_port
 from planner_service.zenoh_config import make_config
 from tests.conftest import MAPS
@@ -78,10 +77,9 @@ def test_drive_the_classic_query_on_turtlebot3_world(network, tmp_path):
 def door_with_a_box() -> dict:
     """The door map as an OccupancyGrid, with a box in the second room on the line to the goal."""
     door = load_map(MAPS / "door.yaml")
-    occupancy = np.where(door.cells == FREE, 0, 100)
-    occupancy[25:35, 75:85] = 100  # x in [3.75, 4.25], y in [1.25, 1.75]
-    return {"width": door.width, "height": door.height, "resolution": door.resolution, "origin": [0, 0, 0],
-            "data": np.flipud(occupancy).ravel().tolist()}
+    occupancy = door.occupancy.copy()
+    occupancy[25:35, 75:85] = 100  # x in [3.75, 4.25], y in [1.25, 1.75] (row 0 is the top)
+    return occupancy_grid(occupancy, door.resolution, door.origin)
 
 
 def test_through_the_door_and_replanning_when_an_upload_blocks_the_path(network):

@@ -10,7 +10,7 @@ import pytest
 
 from planner_service.errors import ErrorCode, PlanningError
 from planner_service.maps import (FREE, OCCUPIED, UNKNOWN, load_map, load_maps_dir, map_from_occupancy_grid,
-                                  map_from_upload)
+                                  map_from_upload, occupancy_grid)
 from tests.conftest import MAPS, box_map, write_map
 
 
@@ -171,6 +171,7 @@ def test_occupancy_grid_rows_start_at_the_bottom_left():
     assert m.cells.tolist() == [[FREE, OCCUPIED, UNKNOWN], [FREE, OCCUPIED, UNKNOWN]]
     assert m.occupancy.tolist() == [[19, 65, 50], [0, 100, -1]]
     assert m.bounds == (1.0, 2.0, 2.5, 3.0)
+    assert occupancy_grid(m.occupancy, m.resolution, m.origin) == {**grid, "origin": [1.0, 2.0, 0.0]}
 
 
 @pytest.mark.parametrize("grid, expected", [

@@ -15,7 +15,7 @@ import pytest
 import zenoh
 
 from clients.planner_client import PlannerClient, PlannerError
-from planner_service.maps import load_map
+from planner_service.maps import load_map, occupancy_grid
 from planner_service.zenoh_config import make_config
 from tests.conftest import CLASSIC, MAPS, sealed_room_pixels
 from tests.exact_geometry import check_path
@@ -363,10 +363,9 @@ def test_validate_says_whether_a_path_is_still_clear(svc):
 
 def shut_door_grid() -> dict:
     door = load_map(MAPS / "door.yaml")
-    occupancy = np.where(door.cells == 0, 0, 100).astype(int)
+    occupancy = door.occupancy.copy()
     occupancy[:, 59:62] = 100
-    return {"width": door.width, "height": door.height, "resolution": door.resolution, "origin": [0, 0, 0],
-            "data": np.flipud(occupancy).ravel().tolist()}
+    return occupancy_grid(occupancy, door.resolution, door.origin)
 
 
 def test_a_plan_running_during_an_upload_finishes_on_the_old_map(svc):
