@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .processes import Process, endpoint, free_port
+from .processes import Processes, router_and_instances
 
 START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
 
@@ -18,25 +18,17 @@ START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
 def run_demo(args) -> int:
     from clients.controller import build_parser, run
 
-    router_port = free_port()
-    connect = endpoint(router_port)
-    started: list[Process] = []
     say = lambda text: print(text, flush=True)  # noqa: E731
-    try:
-        say(f"starting a zenoh router on {connect}, the planning service and the simulated robot ...")
-        started.append(Process("router", "--listen", connect).wait_ready())
-        started.append(Process("serve", "--mode", "client", "--connect", connect, "--workers", "2",
-                               "--log-level", "warning").wait_ready())
-        started.append(Process("--map", "turtlebot3_world", "--pose", *map(str, START), "--mode", "client",
-                               "--connect", connect, module="clients.sim").wait_ready())
+    with Processes() as group:
+        say("starting a zenoh router, the planning service and the simulated robot ...")
+        connect, _ = router_and_instances(group, 1, "--workers", "2", "--log-level", "warning")
+        group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--mode", "client",
+                    "--connect", connect, module="clients.sim")
         say(f"driving from {START[:2]} to {GOAL} (path mode, Informed RRT*, Dubins) ...")
         controller_args = build_parser().parse_args(
             ["--map", "turtlebot3_world", "--goal", *map(str, GOAL), "--connect", connect, "--seed", "1",
              "--plot", args.out, "--record", args.record, "--timeout", "50"])
         result = run(controller_args)
-    finally:
-        for p in reversed(started):
-            p.stop()
     s = result.summary()
     say("")
     say(f"  {result.reason}")
@@ -65,32 +57,21 @@ def run_explore_demo(args) -> int:
 
     out = Path(args.explore_dir)
     out.mkdir(parents=True, exist_ok=True)
-    router_port = free_port()
-    connect = endpoint(router_port)
-    started: list[Process] = []
     say = lambda text: print(text, flush=True)  # noqa: E731
-    with tempfile.TemporaryDirectory() as no_maps:
-        try:
-            say(f"starting a router on {connect}, a service with no map, the robot with a lidar and the mapper ...")
-            started.append(Process("router", "--listen", connect).wait_ready())
-            started.append(Process("serve", "--mode", "client", "--connect", connect, "--maps", no_maps,
-                                   "--workers", "2", "--log-level", "warning").wait_ready())
-            started.append(Process("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", "--mode",
-                                   "client", "--connect", connect, module="clients.sim").wait_ready())
-            mapper = Process("--name", "explored", "--size", "6", "6", "--origin", "-3", "-3", "--save", str(out),
-                             "--connect", connect, module="clients.mapper").wait_ready()
-            started.append(mapper)
-            say(f"exploring from {START[:2]} to {GOAL} through unknown space ...")
-            controller_args = build_parser().parse_args(
-                ["--map", "explored", "--local-map", "turtlebot3_world", "--unknown-is-free", "--goal",
-                 *map(str, GOAL), "--connect", connect, "--seed", "1", "--time-limit", "0.5", "--timeout", "110",
-                 "--plot", str(out / "drive.png")])
-            result = run(controller_args)
-            mapper.stop()
-            started.remove(mapper)
-        finally:
-            for p in reversed(started):
-                p.stop()
+    with tempfile.TemporaryDirectory() as no_maps, Processes() as group:
+        say("starting a router, a service with no map, the robot with a lidar and the mapper ...")
+        connect, _ = router_and_instances(group, 1, "--maps", no_maps, "--workers", "2", "--log-level", "warning")
+        group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", "--mode", "client",
+                    "--connect", connect, module="clients.sim")
+        mapper = group.start("--name", "explored", "--size", "6", "6", "--origin", "-3", "-3", "--save", str(out),
+                             "--connect", connect, module="clients.mapper")
+        say(f"exploring from {START[:2]} to {GOAL} through unknown space ...")
+        controller_args = build_parser().parse_args(
+            ["--map", "explored", "--local-map", "turtlebot3_world", "--unknown-is-free", "--goal",
+             *map(str, GOAL), "--connect", connect, "--seed", "1", "--time-limit", "0.5", "--timeout", "110",
+             "--plot", str(out / "drive.png")])
+        result = run(controller_args)
+        group.stop(mapper)  # it saves the map as it stops
     built = load_map(out / "explored.yaml")
     truth = resolve_map("turtlebot3_world")
     score, observed = agreement_with(built, truth)

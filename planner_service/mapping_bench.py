@@ -18,7 +18,7 @@ import numpy as np
 
 from .catalog import resolve_map
 from .maps import occupancy_grid
-from .processes import Process, endpoint, free_port
+from .processes import Processes, endpoint, free_port
 
 REQUEST = {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt", "motion": "holonomic"}
 
@@ -59,11 +59,11 @@ def upload_costs(runs: int) -> dict:
     from clients.planner_client import PlannerClient
 
     grid = padded_grid(resolve_map("turtlebot3_world"))
-    port = free_port()
-    proc = Process("serve", "--listen", endpoint(port), "--workers", "1", "--log-level", "warning").wait_ready()
     preloaded, uploaded, upload_only = [], [], []
-    try:
-        with PlannerClient(connect=[endpoint(port)], timeout=30) as client:
+    with Processes() as group:
+        connect = endpoint(free_port())
+        group.start("serve", "--listen", connect, "--workers", "1", "--log-level", "warning")
+        with PlannerClient(connect=[connect], timeout=30) as client:
             client.wait_for_service()
             for _ in range(5):
                 client.plan("turtlebot3_world", **REQUEST)
@@ -78,8 +78,6 @@ def upload_costs(runs: int) -> dict:
                 preloaded.append((t1 - t0) * 1e3)
                 upload_only.append((t2 - t1) * 1e3)
                 uploaded.append((t3 - t1) * 1e3)
-    finally:
-        proc.stop()
     return {"runs": runs, "plan_preloaded_median_ms": round(float(np.median(preloaded)), 2),
             "upload_median_ms": round(float(np.median(upload_only)), 2),
             "upload_and_plan_median_ms": round(float(np.median(uploaded)), 2),

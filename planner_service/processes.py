@@ -7,7 +7,6 @@ import subprocess
 import sys
 import threading
 import time
-from contextlib import contextmanager
 
 
 def free_port() -> int:
@@ -59,13 +58,38 @@ class Process:
             raise
 
 
-@contextmanager
-def running(*args: str):
-    p = Process(*args).wait_ready()
-    try:
-        yield p
-    finally:
-        p.stop()
+class Processes:
+    """Processes started together and stopped together, last first, whatever happens."""
+
+    def __init__(self):
+        self.running: list[Process] = []
+
+    def start(self, *args: str, module: str = "planner_service") -> Process:
+        process = Process(*args, module=module)
+        self.running.append(process)
+        return process.wait_ready()
+
+    def stop(self, process: Process) -> int:
+        self.running.remove(process)
+        return process.stop()
+
+    def __enter__(self) -> "Processes":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        while self.running:
+            self.running.pop().stop()
+
+
+def router_and_instances(group: Processes, count: int, *serve_args: str) -> tuple[str, list[Process]]:
+    """A router on a free port and ``count`` service instances connected to it (started at once)."""
+    connect = endpoint(free_port())
+    group.start("router", "--listen", connect)
+    instances = [Process("serve", "--mode", "client", "--connect", connect, *serve_args) for _ in range(count)]
+    group.running.extend(instances)
+    for instance in instances:
+        instance.wait_ready()
+    return connect, instances
 
 
 def service(port: int, *extra: str) -> Process:

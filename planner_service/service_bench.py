@@ -21,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .processes import Process, endpoint, free_port
+from .processes import Process, Processes, endpoint, free_port, router_and_instances
 
 RRT = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt"}
 
@@ -57,9 +57,10 @@ def tree_memory(root_pid: int) -> dict:
     return {"processes": len(pids), "rss_mib": round(rss / 1024, 1), "pss_mib": round(pss / 1024, 1)}
 
 
-def start_service(*extra: str) -> tuple[Process, int]:
-    port = free_port()
-    return Process("serve", "--listen", endpoint(port), "--log-level", "warning", "--queue", "64", *extra).wait_ready(), port
+def start_service(group: Processes, *extra: str) -> tuple[Process, str]:
+    """A service listening on a free port of 127.0.0.1 (a queue long enough for the clients)."""
+    connect = endpoint(free_port())
+    return group.start("serve", "--listen", connect, "--log-level", "warning", "--queue", "64", *extra), connect
 
 
 def overhead(client, runs: int) -> dict:
@@ -127,10 +128,9 @@ def run_service_bench(args) -> int:
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
 
     say("  services with --workers 1 and --workers 2 ...")
-    (one, port1), (two, port2) = start_service("--workers", "1"), start_service("--workers", "2")
-    try:
-        with PlannerClient(connect=[endpoint(port1)], timeout=30) as c1, \
-                PlannerClient(connect=[endpoint(port2)], timeout=30) as c2:
+    with Processes() as group:
+        (_, connect1), (two, connect2) = start_service(group, "--workers", "1"), start_service(group, "--workers", "2")
+        with PlannerClient(connect=[connect1], timeout=30) as c1, PlannerClient(connect=[connect2], timeout=30) as c2:
             for client in (c1, c2):
                 client.wait_for_service()
                 for _ in range(10):  # warm up: workers import, maps get mapped
@@ -157,19 +157,13 @@ def run_service_bench(args) -> int:
                 except PlannerError:
                     pass
             results["memory_with_2000x2000_map"] = tree_memory(two.proc.pid)
-    finally:
-        one.stop()
-        two.stop()
     t1, t2 = results["throughput_workers_1"], results["throughput_workers_2"]
     results["throughput_ratio"] = round(t2["per_second"] / t1["per_second"], 2)
 
     say("  router + two instances ...")
-    router_port = free_port()
-    router = Process("router", "--listen", endpoint(router_port)).wait_ready()
-    instances = [Process("serve", "--mode", "client", "--connect", endpoint(router_port), "--workers", "1", "--queue", "64",
-                         "--log-level", "warning").wait_ready() for _ in range(2)]
-    try:
-        with PlannerClient(connect=[endpoint(router_port)], timeout=30) as client:
+    with Processes() as group:
+        connect, _ = router_and_instances(group, 2, "--workers", "1", "--queue", "64", "--log-level", "warning")
+        with PlannerClient(connect=[connect], timeout=30) as client:
             ids = client.wait_for_service(count=2)
             before = {i: client.health(i)["served"] for i in ids}
             scale = throughput(client, args.requests, args.clients)
@@ -178,10 +172,6 @@ def run_service_bench(args) -> int:
             scale["answered_once"] = sum(served.values()) == args.requests
             scale["smallest_share"] = round(min(served.values()) / max(1, sum(served.values())), 3)
             results["two_instances"] = scale
-    finally:
-        for inst in instances:
-            inst.stop()
-        router.stop()
 
     print(report(results))
     if args.json:

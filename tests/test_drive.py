@@ -13,19 +13,16 @@ from mcap.reader import make_reader
 
 from clients.planner_client import PlannerClient
 from planner_service.maps import load_map, occupancy_grid
-from planner_service.processes import Process, endpoint, free_port
+from planner_service.processes import Process, Processes, free_port, router_and_instances
 from planner_service.zenoh_config import make_config
 from tests.conftest import MAPS
 
 
 @pytest.fixture(scope="module")
 def network():
-    port = free_port()
-    router = Process("router", "--listen", endpoint(port)).wait_ready()
-    service = Process("serve", "--mode", "client", "--connect", endpoint(port), "--workers", "2").wait_ready()
-    yield endpoint(port)
-    service.stop()
-    router.stop()
+    with Processes() as group:
+        connect, _ = router_and_instances(group, 1, "--workers", "2")
+        yield connect
 
 
 def sim(connect, map_name, pose, *extra):

@@ -19,7 +19,8 @@ from planner_service.maps import load_map, occupancy_grid
 from planner_service.zenoh_config import make_config
 from tests.conftest import CLASSIC, MAPS, sealed_room_pixels
 from tests.exact_geometry import check_path
-from planner_service.processes import Process, endpoint, free_port, service, wait_until
+from planner_service.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
+                                       wait_until)
 
 RRT = {**CLASSIC, "planner": "rrt"}
 
@@ -138,21 +139,27 @@ def test_upload_then_plan_on_it(svc):
     assert info.value.code == "no_solution"
 
 
-def test_eight_concurrent_requests_are_all_answered(svc, tb3):
-    _, client, _ = svc
+def plan_concurrently(client, seeds, **fields) -> tuple[list, list]:
+    """One thread per seed, all at once: (replies, errors)."""
     replies, errors = [], []
 
-    def one(i):
+    def one(seed):
         try:
-            replies.append(client.plan(**RRT, motion="dubins", seed=i))
+            replies.append(client.plan(**{**RRT, **fields}, seed=seed))
         except PlannerError as e:
             errors.append(e)
 
-    threads = [threading.Thread(target=one, args=(i,)) for i in range(8)]
+    threads = [threading.Thread(target=one, args=(seed,)) for seed in seeds]
     for t in threads:
         t.start()
     for t in threads:
         t.join(60)
+    return replies, errors
+
+
+def test_eight_concurrent_requests_are_all_answered(svc, tb3):
+    _, client, _ = svc
+    replies, errors = plan_concurrently(client, range(8), motion="dubins")
     assert not errors and len(replies) == 8
     for r in replies:
         check_path(r.raw, {**RRT, "motion": "dubins"}, tb3)
@@ -237,29 +244,15 @@ def test_sigterm_answers_what_is_in_flight_and_exits_cleanly():
 
 
 def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_load(tb3):
-    router_port = free_port()
-    router = Process("router", "--listen", endpoint(router_port)).wait_ready()
-    instances = [Process("serve", "--mode", "client", "--connect", endpoint(router_port), "--workers", "1")
-                 for _ in range(2)]
-    try:
-        for inst in instances:
-            inst.wait_ready()
-        with PlannerClient(connect=[endpoint(router_port)], timeout=20) as client:
+    with Processes() as group:
+        connect, instances = router_and_instances(group, 2, "--workers", "1")
+        with PlannerClient(connect=[connect], timeout=20) as client:
             ids = client.wait_for_service(count=2)
             replies, errors = [], []
-
-            def one(i):
-                try:
-                    replies.append(client.plan(**RRT, motion="holonomic", seed=i))
-                except PlannerError as e:
-                    errors.append(e)
-
             for batch in range(5):
-                threads = [threading.Thread(target=one, args=(batch * 4 + i,)) for i in range(4)]
-                for t in threads:
-                    t.start()
-                for t in threads:
-                    t.join(60)
+                done, failed = plan_concurrently(client, range(batch * 4, batch * 4 + 4), motion="holonomic")
+                replies += done
+                errors += failed
             assert not errors and len(replies) == 20
             served = {i: client.health(i)["served"] for i in ids}
             assert sum(served.values()) == 20, "each request answered exactly once"
@@ -269,10 +262,6 @@ def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_lo
             instances[0].proc.wait()
             wait_until(lambda: len(client.instances()) == 1, what="the dead instance's token to go")
             assert client.plan(**RRT).status == "exact"
-    finally:
-        for inst in instances:
-            inst.stop()
-        router.stop()
 
 
 def test_the_generic_key_still_works_with_two_peer_instances():
@@ -319,16 +308,10 @@ def test_a_client_timeout_is_its_own_error(svc):
 
 
 def test_a_request_fails_over_when_its_instance_dies_mid_request():
-    router_port = free_port()
-    router = Process("router", "--listen", endpoint(router_port)).wait_ready()
-    instances = [Process("serve", "--mode", "client", "--connect", endpoint(router_port), "--workers", "1")
-                 for _ in range(2)]
-    try:
-        by_id = {}
-        for inst in instances:
-            inst.wait_ready()
-            by_id[inst.output().split("instance ")[1].split(",")[0]] = inst
-        with PlannerClient(connect=[endpoint(router_port)], timeout=30) as client:
+    with Processes() as group:
+        connect, instances = router_and_instances(group, 2, "--workers", "1")
+        by_id = {inst.output().split("instance ")[1].split(",")[0]: inst for inst in instances}
+        with PlannerClient(connect=[connect], timeout=30) as client:
             client.wait_for_service(count=2)
             result = {}
             t = threading.Thread(target=lambda: result.update(
@@ -339,10 +322,6 @@ def test_a_request_fails_over_when_its_instance_dies_mid_request():
             t.join(30)
             assert result["reply"].status == "exact"
             assert result["reply"].instance != busy
-    finally:
-        for inst in instances:
-            inst.stop()
-        router.stop()
 
 
 def test_validate_says_whether_a_path_is_still_clear(svc):
