@@ -87,9 +87,8 @@ class DriveResult:
 
 class Controller:
     def __init__(self, session, args, occupancy_map, client: PlannerClient | None):
-        self.session = session
         self.args = args
-        self.map = occupancy_map  # the robot's own copy of the world, if it has one (None when exploring)
+        # The robot's own copy of the world, if it has one (not when exploring a map being built).
         self.geometry = ObstacleGeometry(occupancy_map) if occupancy_map is not None else None
         self.client = client
         self.recorder = None

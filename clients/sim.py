@@ -100,7 +100,6 @@ class SimNode:
 
     def __init__(self, session, robot: SimRobot, robot_id: str, rate: float = 100.0, pose_rate: float = 50.0,
                  lidar=None):
-        self.session = session
         self.robot = robot
         self.rate = rate
         self.pose_every = max(1, round(rate / pose_rate))
