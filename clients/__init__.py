@@ -1,5 +1,6 @@
-"""Clients of the planning service: the client library (more to come: robot simulator, controller)."""
+"""The robot side: a simulated robot with a lidar, the controller, the mapper, and (re-exported
+from the service package, whose API it is) the client library."""
 
-from .planner_client import PlanReply, PlannerClient, PlannerError, PlannerTimeout, ServiceUnavailable
+from planner_service.service.client import PlanReply, PlannerClient, PlannerError, PlannerTimeout, ServiceUnavailable
 
 __all__ = ["PlanReply", "PlannerClient", "PlannerError", "PlannerTimeout", "ServiceUnavailable"]

@@ -21,7 +21,7 @@ import numpy as np
 
 from .control import FieldController, FieldSettings, PathTracker, TrackerSettings
 from .geometry import ObstacleGeometry
-from .planner_client import PlannerClient, PlannerError
+from planner_service.service.client import PlannerClient, PlannerError
 from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
 
 CONTROL_RATE = 10.0
@@ -83,6 +83,11 @@ class DriveResult:
                 "max_cross_track": round(self.max_cross_track, 4),
                 "min_clearance": round(self.min_clearance, 4) if math.isfinite(self.min_clearance) else None,
                 "replans": self.replans}
+
+    def write_json(self, path: str) -> None:
+        with open(path, "w") as f:
+            json.dump({"summary": self.summary(), "plans": [plan.tolist() for plan in self.plans],
+                       "trajectory": [list(p) for p in self.trajectory]}, f)
 
 
 class Controller:
@@ -250,7 +255,7 @@ def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, r
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    from planner_service.plot import draw_pose, new_axes
+    from planner_service.tools.plot import draw_pose, new_axes
 
     points = [(p[1], p[2]) for p in result.trajectory] + [tuple(goal[:2]), tuple(start[:2])]
     points += [tuple(p) for plan in result.plans for p in plan[:, :2]]
@@ -313,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pose-timeout", type=float, default=10.0)
     p.add_argument("--plot", metavar="FILE.png")
     p.add_argument("--log", metavar="FILE.jsonl")
+    p.add_argument("--result", metavar="FILE.json",
+                   help="write the summary, the plans and the driven trajectory as JSON when done")
     p.add_argument("--record", metavar="FILE.mcap")
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                    help="also serve the recording live on ws://127.0.0.1:PORT")
@@ -325,9 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
 def run(args) -> DriveResult:
     import zenoh
 
-    from planner_service.catalog import resolve_map
-    from planner_service.errors import PlanningError
-    from planner_service.zenoh_config import make_config
+    from planner_service.planning.catalog import resolve_map
+    from planner_service.protocol.errors import PlanningError
+    from planner_service.service.zenoh_config import make_config
 
     try:
         occupancy_map = resolve_map(args.local_map or args.map, args.maps)
@@ -364,13 +371,15 @@ def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     if len(args.goal) not in (2, 3):
         raise SystemExit("planner-controller: --goal takes X Y or X Y YAW")
-    from planner_service.errors import PlanningError
+    from planner_service.protocol.errors import PlanningError
 
     try:
         result = run(args)
     except PlanningError as e:
         print(f"planner-controller: {e.code.value}: {e.message}", file=sys.stderr)
         os._exit(1)
+    if args.result:
+        result.write_json(args.result)
     print(("planner-controller: " if not result.reached else "") + result.reason)
     print(json.dumps(result.summary()))
     sys.stdout.flush()

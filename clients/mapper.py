@@ -16,7 +16,7 @@ import threading
 import time
 
 from .mapping import GridSpec, OccupancyGridMapper
-from .planner_client import PlannerClient, PlannerError
+from planner_service.service.client import PlannerClient, PlannerError
 
 
 class MapperNode:
@@ -104,8 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     import zenoh
 
-    from planner_service.service import wait_for_signal
-    from planner_service.zenoh_config import make_config
+    from planner_service.service.daemon import wait_for_signal
+    from planner_service.service.zenoh_config import make_config
 
     args = build_parser().parse_args(argv)
     session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or []))

@@ -104,23 +104,3 @@ class OccupancyGridMapper:
                              f"origin: [{self.spec.origin[0]}, {self.spec.origin[1]}, 0.0]\nnegate: 0\n"
                              "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
         return yaml_path
-
-
-def agreement_with(built, truth) -> tuple[float, int]:
-    """Of the cells the built map decided (free or occupied), the fraction on which the true map,
-    looked up at the same place, agrees about free / not free; and how many cells that is."""
-    from planner_service.maps import FREE, UNKNOWN
-
-    rows, cols = np.nonzero(built.cells != UNKNOWN)
-    if not rows.size:
-        return 0.0, 0
-    res = built.resolution
-    xs = built.origin[0] + (cols + 0.5) * res
-    ys = built.origin[1] + (built.height - rows - 0.5) * res
-    tc = np.floor((xs - truth.origin[0]) / truth.resolution).astype(int)
-    tr = truth.height - 1 - np.floor((ys - truth.origin[1]) / truth.resolution).astype(int)
-    inside = (tc >= 0) & (tc < truth.width) & (tr >= 0) & (tr < truth.height)
-    built_free = built.cells[rows[inside], cols[inside]] == FREE
-    true_free = truth.cells[tr[inside], tc[inside]] == FREE
-    return float(np.mean(built_free == true_free)), int(inside.sum())
-

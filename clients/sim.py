@@ -173,10 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from planner_service.catalog import resolve_map
-    from planner_service.errors import PlanningError
-    from planner_service.service import wait_for_signal
-    from planner_service.zenoh_config import make_config
+    from planner_service.planning.catalog import resolve_map
+    from planner_service.protocol.errors import PlanningError
+    from planner_service.service.daemon import wait_for_signal
+    from planner_service.service.zenoh_config import make_config
 
     import zenoh
 

@@ -7,46 +7,9 @@ import json
 import os
 import sys
 
+from planner_service.tools.request_flags import add_request_flags, request_from_args
+
 EXIT_OK, EXIT_NO_SOLUTION, EXIT_ERROR = 0, 1, 2
-
-
-def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True, required: bool = True) -> None:
-    """The flags that make a plan request (shared by ``plan``, ``bench`` and ``query plan``)."""
-    p.add_argument("--map", required=required, help="map name (in --maps) or path of a map YAML file")
-    p.add_argument("--start", required=required, nargs=3, type=float, metavar=("X", "Y", "YAW"))
-    p.add_argument("--goal", required=required, nargs="+", type=float, metavar="X Y [YAW]",
-                   help="goal position, and heading if it matters")
-    if single_planner:
-        p.add_argument("--planner", default="informed_rrtstar",
-                       help="rrt, rrtstar, informed_rrtstar, or an OMPL class name")
-    p.add_argument("--motion", default="dubins", help="dubins, reeds_shepp or holonomic")
-    p.add_argument("--turning-radius", type=float, default=0.2)
-    p.add_argument("--robot-radius", type=float, default=0.0525)
-    p.add_argument("--time-limit", type=float, default=1.0)
-    p.add_argument("--target-length", type=float)
-    p.add_argument("--goal-tolerance", type=float, default=0.1)
-    p.add_argument("--max-iterations", type=int)
-    p.add_argument("--no-simplify", dest="simplify", action="store_false")
-    p.add_argument("--spacing", type=float, default=0.05, help="max distance between waypoints [m]")
-    p.add_argument("--unknown-is-free", action="store_true")
-    p.add_argument("--allow-approximate", action="store_true")
-
-
-def request_from_args(args: argparse.Namespace, map_name: str, **override) -> dict:
-    if len(args.goal) not in (2, 3):
-        raise SystemExit("--goal takes X Y or X Y YAW")
-    request = {
-        "map": map_name, "start": list(args.start), "goal": list(args.goal), "motion": args.motion,
-        "turning_radius": args.turning_radius, "robot_radius": args.robot_radius,
-        "time_limit": args.time_limit, "goal_tolerance": args.goal_tolerance,
-        "simplify": args.simplify, "waypoint_spacing": args.spacing,
-        "unknown_is_free": args.unknown_is_free, "allow_approximate": args.allow_approximate,
-    }
-    for key in ("planner", "target_length", "max_iterations", "seed"):
-        if getattr(args, key, None) is not None:
-            request[key] = getattr(args, key)
-    request.update(override)
-    return request
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -146,13 +109,16 @@ def add_zenoh_flags(p: argparse.ArgumentParser, default_mode: str, modes: bool =
 ROBOT_COMMANDS = {"sim": "clients.sim", "controller": "clients.controller", "mapper": "clients.mapper"}
 
 
+def run_robot_command(module: str, argv: list[str]) -> None:
+    """``planner-service sim ...`` is ``planner-sim ...`` (one image entry point). The robot side is
+    run as its own program, never imported: this package does not depend on ``clients``."""
+    os.execv(sys.executable, [sys.executable, "-m", module, *argv])
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in ROBOT_COMMANDS:  # `planner-service sim ...` is `planner-sim ...` (one image entry point)
-        import importlib
-
-        importlib.import_module(ROBOT_COMMANDS[argv[0]]).main(argv[1:])
-        return
+    if argv and argv[0] in ROBOT_COMMANDS:
+        run_robot_command(ROBOT_COMMANDS[argv[0]], argv[1:])
     args = build_parser().parse_args(argv)
     quiet_ompl()
     code = args.run(args)
@@ -170,10 +136,10 @@ def quiet_ompl() -> None:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .catalog import resolve_map
-    from .errors import ErrorCode, PlanningError
-    from .planning import plan
-    from .protocol import parse_plan_request
+    from planner_service.planning.catalog import resolve_map
+    from planner_service.planning.pipeline import plan
+    from planner_service.protocol.errors import ErrorCode, PlanningError
+    from planner_service.protocol.requests import parse_plan_request
 
     request = None
     occupancy_map = None
@@ -183,7 +149,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         result = plan(request, {occupancy_map.name: occupancy_map}, want_tree=bool(args.plot))
     except PlanningError as e:
         if args.plot and request is not None and occupancy_map is not None:
-            from .plot import plot_plan
+            from planner_service.tools.plot import plot_plan
 
             plot_plan(args.plot, occupancy_map, request, None, error=f"{e.code.value}: {e.message}")
         if args.json:
@@ -193,7 +159,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return EXIT_NO_SOLUTION if e.code is ErrorCode.NO_SOLUTION else EXIT_ERROR
     reply = result.reply
     if args.plot:
-        from .plot import plot_plan
+        from planner_service.tools.plot import plot_plan
 
         plot_plan(args.plot, occupancy_map, request, reply, result.tree_edges)
     if args.json:
@@ -209,22 +175,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     import logging
 
-    from .service import serve
+    from planner_service.service.daemon import serve
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     return serve(args)
 
 
 def cmd_router(args: argparse.Namespace) -> int:
-    from .service import router
+    from planner_service.service.daemon import router
 
     return router(args)
 
 
 def cmd_query(args: argparse.Namespace) -> int:
-    from clients.planner_client import PlannerClient, PlannerError
-
-    from .errors import PlanningError
+    from planner_service.protocol.errors import PlanningError
+    from planner_service.service.client import PlannerClient, PlannerError
 
     client = PlannerClient(connect=args.connect or ["tcp/127.0.0.1:7447"], prefix=args.prefix,
                            timeout=args.timeout, mode=args.mode, config_file=args.config)
@@ -255,23 +220,24 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.service:
-        from .service_bench import run_service_bench
+        from planner_service.tools.service_bench import run_service_bench
 
         return run_service_bench(args)
     if args.mapping:
-        from .mapping_bench import run_mapping_bench
+        import subprocess  # the mapping bench measures robot-side code, so it runs robot-side
 
-        return run_mapping_bench(args)
+        flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else [])
+        return subprocess.call([sys.executable, "-m", "clients.mapping_bench", *flags])
     if not (args.map and args.start and args.goal):
         raise SystemExit("planner-service bench: --map, --start and --goal are required "
                          "(or --service, or --mapping)")
-    from .bench import run_bench
+    from planner_service.tools.bench import run_bench
 
     return run_bench(args)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo, run_explore_demo
+    from planner_service.tools.demo import run_demo, run_explore_demo
 
     return run_explore_demo(args) if args.explore else run_demo(args)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from ompl import util as ou
 
-from planner_service.maps import load_map
+from planner_service.planning.maps import load_map
 
 ou.setLogLevel(ou.LogLevel.LOG_ERROR)
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from planner_service.maps import FREE, OCCUPIED
+from planner_service.planning.maps import FREE, OCCUPIED
 
 
 class ExactObstacles:

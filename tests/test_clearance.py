@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner_service.maps import load_map
+from planner_service.planning.maps import load_map
 from tests.conftest import write_map
 from tests.exact_geometry import ExactObstacles
 

@@ -11,10 +11,10 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
-from clients.planner_client import PlannerClient
-from planner_service.maps import load_map, occupancy_grid
-from planner_service.processes import Process, Processes, free_port, router_and_instances
-from planner_service.zenoh_config import make_config
+from planner_service.service.client import PlannerClient
+from planner_service.planning.maps import load_map, occupancy_grid
+from planner_service.tools.processes import Process, Processes, free_port, router_and_instances
+from planner_service.service.zenoh_config import make_config
 from tests.conftest import MAPS
 
 

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from clients.lidar import Lidar, LidarSettings
-from clients.mapping import GridSpec, OccupancyGridMapper, agreement_with
-from planner_service.maps import FREE, OCCUPIED, UNKNOWN, load_map, map_from_occupancy_grid
+from clients.mapping import GridSpec, OccupancyGridMapper
+from planner_service.tools.map_agreement import agreement_with
+from planner_service.planning.maps import FREE, OCCUPIED, UNKNOWN, load_map, map_from_occupancy_grid
 from tests.conftest import box_map, write_map
 
 

@@ -8,10 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from planner_service.errors import ErrorCode, PlanningError
-from planner_service.maps import load_map
-from planner_service.planning import plan
-from planner_service.protocol import parse_plan_request
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.planning.maps import load_map
+from planner_service.planning.pipeline import plan
+from planner_service.protocol.requests import parse_plan_request
 from tests.conftest import CLASSIC, box_map, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 

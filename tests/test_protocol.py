@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from planner_service.errors import ErrorCode, PlanningError
-from planner_service.protocol import parse_plan_request
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.requests import parse_plan_request
 
 GOOD = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5]}
 

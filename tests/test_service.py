@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import zenoh
 
-from clients.planner_client import PlannerClient, PlannerError
-from planner_service.maps import load_map, occupancy_grid
-from planner_service.zenoh_config import make_config
+from planner_service.service.client import PlannerClient, PlannerError
+from planner_service.planning.maps import load_map, occupancy_grid
+from planner_service.service.zenoh_config import make_config
 from tests.conftest import CLASSIC, MAPS, sealed_room_pixels
 from tests.exact_geometry import check_path
-from planner_service.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
+from planner_service.tools.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
                                        wait_until)
 
 RRT = {**CLASSIC, "planner": "rrt"}
@@ -297,7 +297,7 @@ def test_cli_query_prints_the_reply(svc):
 
 
 def test_a_client_timeout_is_its_own_error(svc):
-    from clients.planner_client import PlannerTimeout
+    from planner_service.service.client import PlannerTimeout
 
     _, _, port = svc
     with PlannerClient(connect=[endpoint(port)], timeout=0.3) as impatient:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from ompl import geometric as og
 
-from planner_service import dubins
-from planner_service.maps import load_map
-from planner_service.motion import make_motion_model
-from planner_service.validity import ArcMotionValidator, ValidityChecker, check_spacing
+from planner_service.planning import dubins
+from planner_service.planning.maps import load_map
+from planner_service.planning.motion import make_motion_model
+from planner_service.planning.validity import ArcMotionValidator, ValidityChecker, check_spacing
 from tests.conftest import box_map, write_map
 from tests.exact_geometry import ExactObstacles
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import ErrorCode, PlanningError
-from .maps import OccupancyMap, load_map
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.planning.maps import OccupancyMap, load_map
 
-BUNDLED_MAPS = Path(__file__).resolve().parent.parent / "maps"
+BUNDLED_MAPS = Path(__file__).resolve().parents[2] / "maps"
 
 
 def default_maps_dir() -> Path:

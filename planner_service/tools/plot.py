@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .maps import FREE, OCCUPIED, OccupancyMap
+from planner_service.planning.maps import FREE, OCCUPIED, OccupancyMap
 
 MAP_COLOURS = {FREE: (1.0, 1.0, 1.0), OCCUPIED: (0.15, 0.15, 0.15)}
 UNKNOWN_COLOUR = (0.78, 0.78, 0.8)

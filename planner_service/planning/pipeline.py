@@ -13,14 +13,14 @@ from typing import Mapping
 import numpy as np
 from ompl import base as ob, geometric as og
 
-from . import seeding
-from .errors import ErrorCode, PlanningError
-from .goals import PoseGoal
-from .maps import OccupancyMap
-from .motion import check_motion_name, make_motion_model, normalize_angle
-from .planners import planner_config
-from .protocol import PlanRequest
-from .validity import ArcMotionValidator, ValidityChecker
+from planner_service.planning import seeding
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.planning.goals import PoseGoal
+from planner_service.planning.maps import OccupancyMap
+from planner_service.planning.motion import check_motion_name, make_motion_model, normalize_angle
+from planner_service.planning.planners import planner_config
+from planner_service.protocol.requests import PlanRequest
+from planner_service.planning.validity import ArcMotionValidator, ValidityChecker
 
 SIMPLIFY_MAX_TIME = 0.5
 

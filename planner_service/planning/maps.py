@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 import yaml
 
-from .clearance import ClearanceField
-from .errors import invalid_map
+from planner_service.planning.clearance import ClearanceField
+from planner_service.protocol.errors import invalid_map
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
 MODES = ("trinary", "scale", "raw")

@@ -9,7 +9,7 @@ import threading
 
 import zenoh
 
-from .zenoh_config import make_config
+from planner_service.service.zenoh_config import make_config
 
 log = logging.getLogger("planner_service")
 
@@ -30,11 +30,11 @@ def wait_for_signal() -> str:
 
 
 def serve(args) -> int:
-    from .catalog import default_maps_dir
-    from .mapstore import MapStore
-    from .maps import load_maps_dir
-    from .server import PlannerService
-    from .workers import WorkerPool
+    from planner_service.planning.catalog import default_maps_dir
+    from planner_service.service.mapstore import MapStore
+    from planner_service.planning.maps import load_maps_dir
+    from planner_service.service.server import PlannerService
+    from planner_service.service.workers import WorkerPool
 
     maps_dir = args.maps or str(default_maps_dir())
     store = MapStore()

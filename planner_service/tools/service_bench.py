@@ -21,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .processes import Process, Processes, endpoint, free_port, router_and_instances
+from planner_service.tools.processes import Process, Processes, endpoint, free_port, router_and_instances
 
 RRT = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt"}
 
@@ -122,7 +122,7 @@ def big_map_upload(client, size: int = 2000) -> None:
 
 
 def run_service_bench(args) -> int:
-    from clients.planner_client import PlannerClient, PlannerError
+    from planner_service.service.client import PlannerClient, PlannerError
 
     results: dict = {}
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731

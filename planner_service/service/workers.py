@@ -27,12 +27,12 @@ from typing import Callable
 
 import orjson
 
-from .errors import ErrorCode, PlanningError
-from .mapstore import MapHandle
-from .planning import SIMPLIFY_MAX_TIME
-from .protocol import PlanRequest
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.service.mapstore import MapHandle
+from planner_service.planning.pipeline import SIMPLIFY_MAX_TIME
+from planner_service.protocol.requests import PlanRequest
 
-log = logging.getLogger("planner_service.workers")
+log = logging.getLogger("planner_service.service.workers")
 
 # Beyond its time limit a job may take this long (simplification, interpolation, process hops).
 DEADLINE_GRACE = 3.0
@@ -54,8 +54,8 @@ def worker_main(conn) -> None:
     """The loop of one worker process: a job in, JSON bytes or an error out."""
     from ompl import util as ou
 
-    from .mapstore import open_map
-    from .planning import plan
+    from planner_service.service.mapstore import open_map
+    from planner_service.planning.pipeline import plan
 
     ou.setLogLevel(ou.LogLevel.LOG_ERROR)
     maps: dict[str, tuple[int, object]] = {}
@@ -121,7 +121,7 @@ class Worker:
 
 class WorkerPool:
     def __init__(self, size: int, queue_limit: int, on_change: Callable[[], None] | None = None):
-        from .seeding import fresh_context
+        from planner_service.planning.seeding import fresh_context
 
         self.context = fresh_context()
         self.size = size

@@ -1,4 +1,4 @@
-"""``planner-service bench --mapping``: the costs of mapping as you go, measured here.
+"""``planner-service bench --mapping`` (run as ``python -m clients.mapping_bench``): the costs of mapping as you go, measured here.
 
 1. Per 360-beam scan: ray casting on turtlebot3_world and the log-odds update of a 400 x 400 grid,
    at poses along the classic query's diagonal (medians and p99).
@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
@@ -16,9 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .catalog import resolve_map
-from .maps import occupancy_grid
-from .processes import Processes, endpoint, free_port
+from planner_service.planning.catalog import resolve_map
+from planner_service.planning.maps import occupancy_grid
+from planner_service.service.client import PlannerClient
+from planner_service.tools.processes import Processes, endpoint, free_port
+
+from .lidar import Lidar
+from .mapping import GridSpec, OccupancyGridMapper
 
 REQUEST = {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt", "motion": "holonomic"}
 
@@ -33,9 +38,6 @@ def padded_grid(occupancy_map, size: int = 400) -> dict:
 
 
 def scan_costs(runs: int) -> dict:
-    from clients.lidar import Lidar
-    from clients.mapping import GridSpec, OccupancyGridMapper
-
     truth = resolve_map("turtlebot3_world")
     lidar = Lidar(truth.obstacles(), truth.resolution, truth.origin[:2])
     mapper = OccupancyGridMapper(GridSpec(400, 400, 0.05, (-10.0, -10.0)))
@@ -56,8 +58,6 @@ def scan_costs(runs: int) -> dict:
 
 
 def upload_costs(runs: int) -> dict:
-    from clients.planner_client import PlannerClient
-
     grid = padded_grid(resolve_map("turtlebot3_world"))
     preloaded, uploaded, upload_only = [], [], []
     with Processes() as group:
@@ -100,3 +100,14 @@ def run_mapping_bench(args) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"scans": scans, "uploads": uploads}, indent=2))
     return 0
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="planner-service bench --mapping", description=__doc__.split("\n")[0])
+    p.add_argument("--runs", type=int, default=40)
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    raise SystemExit(run_mapping_bench(p.parse_args(argv)))
+
+
+if __name__ == "__main__":
+    main()

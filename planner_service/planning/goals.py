@@ -11,7 +11,7 @@ import math
 
 from ompl import base as ob
 
-from .motion import normalize_angle
+from planner_service.planning.motion import normalize_angle
 
 HEADING_SAMPLES = 16
 

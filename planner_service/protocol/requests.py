@@ -13,7 +13,7 @@ from typing import Annotated, Any, Optional
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from .errors import invalid_request
+from planner_service.protocol.errors import invalid_request
 
 MAX_REQUEST_BYTES = 1_000_000
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]

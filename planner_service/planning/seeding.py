@@ -37,7 +37,7 @@ def fresh_context():
     global _context
     if _context is None:
         _context = multiprocessing.get_context("forkserver")
-        _context.set_forkserver_preload(["planner_service.planning"])
+        _context.set_forkserver_preload(["planner_service.planning.pipeline"])
     return _context
 
 

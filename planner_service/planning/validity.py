@@ -19,7 +19,7 @@ from collections import deque
 import numpy as np
 from ompl import base as ob
 
-from .clearance import ClearanceField
+from planner_service.planning.clearance import ClearanceField
 
 
 def check_spacing(resolution: float, radius: float) -> float:

@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from . import seeding
-from .catalog import resolve_map
-from .errors import PlanningError
-from .planning import Planning, plan
-from .protocol import parse_plan_request
+from planner_service.planning import seeding
+from planner_service.planning.catalog import resolve_map
+from planner_service.protocol.errors import PlanningError
+from planner_service.planning.pipeline import Planning, plan
+from planner_service.protocol.requests import parse_plan_request
 
 
 def one_run(request_dict: dict, occupancy_map, per_state_baseline: bool = False) -> dict:
@@ -113,8 +113,8 @@ def validator_throughput(occupancy_map, request_dict: dict, motions: int = 3000,
     """Point checks per second inside the motion validator, on random motions over the map."""
     from ompl import geometric as og
 
-    from .motion import make_motion_model
-    from .validity import ArcMotionValidator, ValidityChecker
+    from planner_service.planning.motion import make_motion_model
+    from planner_service.planning.validity import ArcMotionValidator, ValidityChecker
 
     request = parse_plan_request(request_dict)
     field = occupancy_map.clearance(request.unknown_is_free)
@@ -146,7 +146,7 @@ def validator_throughput(occupancy_map, request_dict: dict, motions: int = 3000,
 
 
 def run_bench(args) -> int:
-    from .cli import request_from_args
+    from planner_service.tools.request_flags import request_from_args
 
     occupancy_map = resolve_map(args.map, args.maps)
     occupancy_map.clearance(args.unknown_is_free)  # built once, handed to every run

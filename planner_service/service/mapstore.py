@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .clearance import TARGET_SUBCELL, ClearanceField
-from .errors import ErrorCode, PlanningError
-from .maps import OccupancyMap
+from planner_service.planning.clearance import TARGET_SUBCELL, ClearanceField
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.planning.maps import OccupancyMap
 
 
 @dataclass(frozen=True)

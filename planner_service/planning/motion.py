@@ -17,8 +17,8 @@ import math
 import numpy as np
 from ompl import base as ob
 
-from . import dubins
-from .errors import ErrorCode, PlanningError
+from planner_service.planning import dubins
+from planner_service.protocol.errors import ErrorCode, PlanningError
 
 MOTIONS = ("dubins", "reeds_shepp", "holonomic")
 

@@ -30,17 +30,17 @@ import numpy as np
 import orjson
 import zenoh
 
-from . import __version__
-from .clearance import UPLOAD_SUBCELL
-from .errors import ErrorCode, PlanningError, invalid_map, invalid_request
-from .mapstore import MapStore
-from .maps import check_map_name, map_from_occupancy_grid, map_from_upload
-from .planning import check_request
-from .protocol import decode_json_object, parse_plan_request
-from .validity import check_spacing, first_invalid_waypoint
-from .workers import Job, WorkerPool
+from planner_service import __version__
+from planner_service.planning.clearance import UPLOAD_SUBCELL
+from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map, invalid_request
+from planner_service.service.mapstore import MapStore
+from planner_service.planning.maps import check_map_name, map_from_occupancy_grid, map_from_upload
+from planner_service.planning.pipeline import check_request
+from planner_service.protocol.requests import decode_json_object, parse_plan_request
+from planner_service.planning.validity import check_spacing, first_invalid_waypoint
+from planner_service.service.workers import Job, WorkerPool
 
-log = logging.getLogger("planner_service.server")
+log = logging.getLogger("planner_service.service.server")
 
 MAX_UPLOAD_BYTES = 256 * 1024 * 1024
 LOAD_PERIOD = 1.0  # the load is published at least this often ...

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from ompl import geometric as og
 
-from .errors import ErrorCode, PlanningError
+from planner_service.protocol.errors import ErrorCode, PlanningError
 
 
 @dataclass(frozen=True)

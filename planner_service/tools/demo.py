@@ -8,16 +8,49 @@ writes ``demo.png`` and ``demo.mcap``. Everything started is stopped again, what
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
 
-from .processes import Processes, router_and_instances
+import numpy as np
+
+from planner_service.tools.processes import Processes, router_and_instances
 
 START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
 
 
-def run_demo(args) -> int:
-    from clients.controller import build_parser, run
+@dataclass
+class Drive:
+    """What the controller reported (its ``--result`` file)."""
 
+    summary: dict
+    plans: list[np.ndarray]
+    trajectory: np.ndarray  # rows t, x, y, speed
+
+    @property
+    def reached(self) -> bool:
+        return bool(self.summary["reached"])
+
+    @property
+    def reason(self) -> str:
+        return self.summary["reason"]
+
+
+def drive(connect: str, *controller_args: str, timeout: float) -> Drive:
+    """Run ``planner-controller`` as its own process until it stops; read what it wrote."""
+    with tempfile.TemporaryDirectory() as tmp:
+        result = Path(tmp) / "result.json"
+        subprocess.run([sys.executable, "-m", "clients.controller", "--connect", connect, "--result", str(result),
+                        "--timeout", str(timeout), *controller_args], timeout=timeout + 30, stdout=subprocess.DEVNULL)
+        if not result.exists():
+            raise SystemExit("planner-service demo: the controller stopped without a result")
+        data = json.loads(result.read_text())
+    return Drive(data["summary"], [np.array(p) for p in data["plans"]], np.array(data["trajectory"]).reshape(-1, 4))
+
+
+def run_demo(args) -> int:
     say = lambda text: print(text, flush=True)  # noqa: E731
     with Processes() as group:
         say("starting a zenoh router, the planning service and the simulated robot ...")
@@ -25,11 +58,9 @@ def run_demo(args) -> int:
         group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--mode", "client",
                     "--connect", connect, module="clients.sim")
         say(f"driving from {START[:2]} to {GOAL} (path mode, Informed RRT*, Dubins) ...")
-        controller_args = build_parser().parse_args(
-            ["--map", "turtlebot3_world", "--goal", *map(str, GOAL), "--connect", connect, "--seed", "1",
-             "--plot", args.out, "--record", args.record, "--timeout", "50"])
-        result = run(controller_args)
-    s = result.summary()
+        result = drive(connect, "--map", "turtlebot3_world", "--goal", *map(str, GOAL), "--seed", "1",
+                       "--plot", args.out, "--record", args.record, timeout=50)
+    s = result.summary
     say("")
     say(f"  {result.reason}")
     say(f"  plan time        {s['plan_time']:.3f} s")
@@ -46,14 +77,9 @@ def run_demo(args) -> int:
 
 def run_explore_demo(args) -> int:
     """Start with no map in the service; map with the simulated lidar while driving the classic query."""
-    import tempfile
-    from pathlib import Path
-
-    from clients.controller import build_parser, run
-    from clients.mapping import agreement_with
-
-    from .catalog import resolve_map
-    from .maps import load_map
+    from planner_service.planning.catalog import resolve_map
+    from planner_service.planning.maps import load_map
+    from planner_service.tools.map_agreement import agreement_with
 
     out = Path(args.explore_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -66,18 +92,16 @@ def run_explore_demo(args) -> int:
         mapper = group.start("--name", "explored", "--size", "6", "6", "--origin", "-3", "-3", "--save", str(out),
                              "--connect", connect, module="clients.mapper")
         say(f"exploring from {START[:2]} to {GOAL} through unknown space ...")
-        controller_args = build_parser().parse_args(
-            ["--map", "explored", "--local-map", "turtlebot3_world", "--unknown-is-free", "--goal",
-             *map(str, GOAL), "--connect", connect, "--seed", "1", "--time-limit", "0.5", "--timeout", "110",
-             "--plot", str(out / "drive.png")])
-        result = run(controller_args)
+        result = drive(connect, "--map", "explored", "--local-map", "turtlebot3_world", "--unknown-is-free",
+                       "--goal", *map(str, GOAL), "--seed", "1", "--time-limit", "0.5",
+                       "--plot", str(out / "drive.png"), timeout=110)
         group.stop(mapper)  # it saves the map as it stops
     built = load_map(out / "explored.yaml")
     truth = resolve_map("turtlebot3_world")
     score, observed = agreement_with(built, truth)
     picture = out / "explore.png"
     plot_explore(str(picture), built, truth, result)
-    s = result.summary()
+    s = result.summary
     say("")
     say(f"  {result.reason}")
     say(f"  drive time       {s['drive_time']:.1f} s")
@@ -89,24 +113,22 @@ def run_explore_demo(args) -> int:
     return 0 if result.reached else 1
 
 
-def plot_explore(path_png: str, built, truth, result) -> None:
+def plot_explore(path_png: str, built, truth, result: Drive) -> None:
     """The built map and the true map side by side, with the plans and the driven path on both."""
     import matplotlib.pyplot as plt
-    import numpy as np
 
-    from .plot import draw_map, figure
+    from planner_service.tools.plot import draw_map, figure
 
     fig, axes = figure(2, 6.0)
     for ax, m, title in zip(axes, (built, truth), ("map built while driving", "true map")):
         draw_map(ax, m, (-2.6, -2.6, 2.6, 2.6))
         for k, plan in enumerate(result.plans):
             ax.plot(plan[:, 0], plan[:, 1], ":", color="tab:orange", lw=1, label="plans" if k == 0 else None)
-        if result.trajectory:
-            traj = np.array([(p[1], p[2]) for p in result.trajectory])
-            ax.plot(traj[:, 0], traj[:, 1], "-", color="tab:green", lw=2, label="driven")
+        if len(result.trajectory):
+            ax.plot(result.trajectory[:, 1], result.trajectory[:, 2], "-", color="tab:green", lw=2, label="driven")
         ax.set_title(title)
         ax.legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"{result.reason}; {result.replans} replans", fontsize=10)
+    fig.suptitle(f"{result.reason}; {result.summary['replans']} replans", fontsize=10)
     fig.tight_layout()
     fig.savefig(path_png, dpi=100)
     plt.close(fig)

@@ -25,8 +25,8 @@ import numpy as np
 import orjson
 import zenoh
 
-from planner_service.maps import read_map_files
-from planner_service.zenoh_config import DEFAULT_ENDPOINT, make_config
+from planner_service.planning.maps import read_map_files
+from planner_service.service.zenoh_config import DEFAULT_ENDPOINT, make_config
 
 
 class PlannerError(Exception):

@@ -1,0 +1,44 @@
+"""The command-line flags that make a plan request (``plan``, ``bench`` and ``query plan`` share them)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True, required: bool = True) -> None:
+    """The flags that make a plan request (shared by ``plan``, ``bench`` and ``query plan``)."""
+    p.add_argument("--map", required=required, help="map name (in --maps) or path of a map YAML file")
+    p.add_argument("--start", required=required, nargs=3, type=float, metavar=("X", "Y", "YAW"))
+    p.add_argument("--goal", required=required, nargs="+", type=float, metavar="X Y [YAW]",
+                   help="goal position, and heading if it matters")
+    if single_planner:
+        p.add_argument("--planner", default="informed_rrtstar",
+                       help="rrt, rrtstar, informed_rrtstar, or an OMPL class name")
+    p.add_argument("--motion", default="dubins", help="dubins, reeds_shepp or holonomic")
+    p.add_argument("--turning-radius", type=float, default=0.2)
+    p.add_argument("--robot-radius", type=float, default=0.0525)
+    p.add_argument("--time-limit", type=float, default=1.0)
+    p.add_argument("--target-length", type=float)
+    p.add_argument("--goal-tolerance", type=float, default=0.1)
+    p.add_argument("--max-iterations", type=int)
+    p.add_argument("--no-simplify", dest="simplify", action="store_false")
+    p.add_argument("--spacing", type=float, default=0.05, help="max distance between waypoints [m]")
+    p.add_argument("--unknown-is-free", action="store_true")
+    p.add_argument("--allow-approximate", action="store_true")
+
+
+def request_from_args(args: argparse.Namespace, map_name: str, **override) -> dict:
+    if len(args.goal) not in (2, 3):
+        raise SystemExit("--goal takes X Y or X Y YAW")
+    request = {
+        "map": map_name, "start": list(args.start), "goal": list(args.goal), "motion": args.motion,
+        "turning_radius": args.turning_radius, "robot_radius": args.robot_radius,
+        "time_limit": args.time_limit, "goal_tolerance": args.goal_tolerance,
+        "simplify": args.simplify, "waypoint_spacing": args.spacing,
+        "unknown_is_free": args.unknown_is_free, "allow_approximate": args.allow_approximate,
+    }
+    for key in ("planner", "target_length", "max_iterations", "seed"):
+        if getattr(args, key, None) is not None:
+            request[key] = getattr(args, key)
+    request.update(override)
+    return request
