@@ -104,10 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     import zenoh
 
-    from planner_service.service.daemon import wait_for_signal
+    from planner_service.service.daemon import StopSignals
     from planner_service.service.zenoh_config import make_config
 
     args = build_parser().parse_args(argv)
+    signals = StopSignals()
     session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or []))
     node = MapperNode(session, args)
     thread = threading.Thread(target=node.run, name="mapper", daemon=True)
@@ -115,7 +116,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"planner-mapper ready: robot {args.robot!r} -> map {args.name!r} "
           f"({node.mapper.spec.width} x {node.mapper.spec.height} cells)", flush=True)
     try:
-        wait_for_signal()
+        signals.wait()
     finally:
         node.close()
         thread.join(5.0)

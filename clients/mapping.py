@@ -59,8 +59,10 @@ class OccupancyGridMapper:
         px = x + np.cos(angles)[:, None] * t[None, :]
         py = y + np.sin(angles)[:, None] * t[None, :]
         free, _ = self._cells(px[along], py[along])
-        hit, _ = self._cells(x + np.cos(angles[returned]) * ranges[returned],
-                             y + np.sin(angles[returned]) * ranges[returned])
+        # A return is a point on the obstacle's surface, on a cell edge as often as not: the
+        # obstacle is the cell a quarter cell beyond it, not the free cell in front of it.
+        beyond = ranges[returned] + self.spec.resolution / 4
+        hit, _ = self._cells(x + np.cos(angles[returned]) * beyond, y + np.sin(angles[returned]) * beyond)
         # Once per cell and scan, occupied over free: marks in a scratch mask instead of sorting.
         mask = self._scratch
         mask[:] = False

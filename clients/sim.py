@@ -175,12 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     from planner_service.planning.catalog import resolve_map
     from planner_service.protocol.errors import PlanningError
-    from planner_service.service.daemon import wait_for_signal
+    from planner_service.service.daemon import StopSignals
     from planner_service.service.zenoh_config import make_config
 
     import zenoh
 
     args = build_parser().parse_args(argv)
+    signals = StopSignals()
     if args.rate < 100 or args.pose_rate < 20:
         raise SystemExit("planner-sim: --rate must be >= 100 Hz and --pose-rate >= 20 Hz")
     try:
@@ -204,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
     thread.start()
     print(f"planner-sim ready: robot {args.robot!r} on {occupancy_map.name} at {tuple(args.pose)}", flush=True)
     try:
-        wait_for_signal()
+        signals.wait()
     finally:
         node.close()
         thread.join(2.0)

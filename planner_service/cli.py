@@ -121,9 +121,35 @@ def main(argv: list[str] | None = None) -> None:
         run_robot_command(ROBOT_COMMANDS[argv[0]], argv[1:])
     args = build_parser().parse_args(argv)
     quiet_ompl()
-    code = args.run(args)
-    # OMPL's bindings print a "leaked ..." report at interpreter exit; a finished command has
-    # nothing left to clean up, so it leaves without running interpreter teardown.
+    leave(run_command(args))
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """The command's exit code: 0 done, 1 no_solution, 2 any other error (one line, no traceback)."""
+    from planner_service.protocol.errors import ErrorCode, PlanningError
+
+    try:
+        return args.run(args)
+    except PlanningError as e:
+        print(f"planner-service: {e.code.value}: {e.message}", file=sys.stderr)
+        return EXIT_NO_SOLUTION if e.code is ErrorCode.NO_SOLUTION else EXIT_ERROR
+    except KeyboardInterrupt:
+        return 130
+    except SystemExit as e:  # argparse-style usage errors raised by a command
+        if isinstance(e.code, str):
+            print(e.code, file=sys.stderr)
+        return e.code if isinstance(e.code, int) else EXIT_ERROR
+    except Exception as e:  # noqa: BLE001 - a bug or an environment problem: say it in one line
+        print(f"planner-service: error: {type(e).__name__}: {' '.join(str(e).split())[:300]}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+def leave(code: int) -> None:
+    """Exit after the exit handlers (multiprocessing removes its /tmp/pymp-* folders in one),
+    without interpreter teardown: there OMPL's bindings would print a "leaked ..." report."""
+    import atexit
+
+    atexit._run_exitfuncs()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -8,13 +8,22 @@ import pytest
 from ompl import util as ou
 
 from planner_service.planning.maps import load_map
+from planner_service.tools.processes import Processes
 
 ou.setLogLevel(ou.LogLevel.LOG_ERROR)
 
 REPO = Path(__file__).resolve().parent.parent
 MAPS = REPO / "maps"
+TB3_YAML = MAPS / "turtlebot3_world.yaml"
 CLASSIC = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5],
            "goal_tolerance": 0.1, "robot_radius": 0.0525}
+
+
+@pytest.fixture
+def processes():
+    """Processes a test starts, stopped when it ends, passed or failed."""
+    with Processes() as group:
+        yield group
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from planner_service.planning.maps import load_map
-from tests.conftest import write_map
+from tests.conftest import TB3_YAML, write_map
 from tests.exact_geometry import ExactObstacles
 
 
@@ -42,7 +42,7 @@ def test_outside_the_map_is_an_obstacle(tmp_path):
 @pytest.mark.parametrize("unknown_is_free", [False, True])
 def test_field_is_a_lower_bound_of_the_exact_clearance_everywhere(tb3, unknown_is_free):
     field = tb3.clearance(unknown_is_free)
-    exact = ExactObstacles(tb3, unknown_is_free)
+    exact = ExactObstacles(TB3_YAML, unknown_is_free)
     rng = np.random.default_rng(3)
     pts = np.column_stack((rng.uniform(-2.6, 2.6, 4000), rng.uniform(-2.6, 2.6, 4000)))
     values = field.at_many(pts[:, 0], pts[:, 1])
@@ -57,7 +57,7 @@ def test_field_is_a_lower_bound_of_the_exact_clearance_everywhere(tb3, unknown_i
 def test_unknown_cells_are_obstacles_unless_asked(tb3):
     # The pillars' insides are unknown (grey) in this SLAM map: a point there is blocked only
     # when unknown counts as obstacle. Find such a cell far from occupied ones.
-    exact_known = ExactObstacles(tb3, unknown_is_free=True)
+    exact_known = ExactObstacles(TB3_YAML, unknown_is_free=True)
     rows, cols = np.nonzero(tb3.cells == 2)
     xs = tb3.origin[0] + (cols + 0.5) * tb3.resolution
     ys = tb3.origin[1] + (tb3.height - rows - 0.5) * tb3.resolution

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
 import pytest
 
-from tests.conftest import MAPS, box_map, write_map
+from planner_service.tools.processes import Process, endpoint, free_port
+
+from tests.conftest import MAPS, TB3_YAML, box_map, write_map
 from tests.exact_geometry import check_path
 
 CLASSIC = ["--map", "turtlebot3_world", "--start", "-1.5", "-1.5", "0", "--goal", "1.5", "1.5"]
@@ -24,7 +27,7 @@ def test_plan_json_prints_exactly_the_reply_and_no_binding_noise(tb3):
     assert out.returncode == 0, out.stderr
     reply = json.loads(out.stdout)
     assert reply["status"] == "exact" and reply["planner"] == "RRT"
-    check_path(reply, {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "motion": "dubins"}, tb3)
+    check_path(reply, {"start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "motion": "dubins"}, TB3_YAML)
     assert "leaked" not in out.stderr and out.stderr == ""
 
 
@@ -88,3 +91,20 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
         assert r["runs"] == 3 and r["success"] == 3
     assert rows[2]["target_reached"] >= 1 and rows[2]["time_to_target"] is not None
     assert "3/3" in out.stderr  # progress
+
+
+def test_an_unexpected_error_exits_2_with_one_line_and_no_traceback(tmp_path):
+    out = cli("plan", *CLASSIC, "--planner", "rrt", "--plot", str(tmp_path / "no-such-folder" / "plan.png"))
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert out.stderr.startswith("planner-service: error: FileNotFoundError")
+
+
+def test_serve_stopped_by_sigterm_leaves_no_temporary_folder(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    service = Process("serve", "--listen", endpoint(free_port()), "--workers", "1",
+                      env={**os.environ, "TMPDIR": str(tmp)}).wait_ready()
+    assert any(tmp.iterdir()), "the worker pool's forkserver keeps its socket in a pymp-* folder"
+    assert service.stop() == 0
+    assert list(tmp.iterdir()) == []

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 
+import numpy as np
 import pytest
 import zenoh
 from mcap.reader import make_reader
@@ -41,18 +42,35 @@ def finish(proc, timeout=120):
     return proc.returncode, lines[0], json.loads(lines[-1]), err
 
 
+def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Each point's distance to the polyline (through its segments, not only its vertices)."""
+    a, b = polyline[:-1, None, :2], polyline[1:, None, :2]
+    ab, ap = b - a, points[None, :, :2] - a
+    t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18), 0.0, 1.0)
+    return np.min(np.linalg.norm(ap - t[..., None] * ab, axis=-1), axis=0)
+
+
 def test_drive_the_classic_query_on_turtlebot3_world(network, tmp_path):
     robot = sim(network, "turtlebot3_world", (-1.5, -1.5, 0.0))
+    published = []
     try:
-        png, mcap, log = tmp_path / "drive.png", tmp_path / "drive.mcap", tmp_path / "drive.jsonl"
-        code, first, summary, err = finish(controller(
-            network, "--map", "turtlebot3_world", "--goal", "1.5", "1.5", "--seed", "3", "--plot", str(png),
-            "--record", str(mcap), "--log", str(log)))
+        png, mcap, log, result = (tmp_path / name for name in ("drive.png", "drive.mcap", "drive.jsonl", "drive.json"))
+        with zenoh.open(make_config(mode="client", connect=[network])) as session:
+            session.declare_subscriber("robot/robot1/pose", lambda s: published.append(json.loads(s.payload.to_bytes())))
+            code, first, summary, err = finish(controller(
+                network, "--map", "turtlebot3_world", "--goal", "1.5", "1.5", "--seed", "3", "--plot", str(png),
+                "--record", str(mcap), "--log", str(log), "--result", str(result)))
     finally:
         robot.stop()
     assert code == 0, err
     assert summary["reached"] and "reached the goal" in first
-    assert summary["max_cross_track"] <= 0.05
+    # Cross-track measured from what the simulator published, against the plan the controller followed.
+    plan = np.array(json.loads(result.read_text())["plans"][0])
+    driving = np.array([(p["x"], p["y"]) for p in published if p["v"] > 0.01])
+    assert len(driving) >= 20 * 0.8 * summary["drive_time"]
+    cross_track = distance_to_polyline(driving, plan)
+    assert cross_track.max() <= 0.05
+    assert abs(cross_track.max() - summary["max_cross_track"]) <= 0.01, "the tracker's own figure is honest"
     assert summary["min_clearance"] >= 0.01
     assert summary["drive_time"] <= 1.3 * summary["path_length"] / 0.22
     assert "left" in err and "cross-track" in err, "a progress line while driving"

@@ -12,7 +12,7 @@ import pytest
 
 from clients.lidar import Lidar, LidarSettings
 from clients.mapping import GridSpec, OccupancyGridMapper
-from planner_service.tools.map_agreement import agreement_with
+from planner_service.tools.map_agreement import map_agreement
 from planner_service.planning.maps import FREE, OCCUPIED, UNKNOWN, load_map, map_from_occupancy_grid
 from tests.conftest import box_map, write_map
 
@@ -110,9 +110,23 @@ def test_saved_map_reloads_to_the_same_grid(tmp_path, tb3):
     uploaded = map_from_occupancy_grid(mapper.occupancy_grid(), "built")
     assert saved.origin == uploaded.origin and saved.resolution == uploaded.resolution
     assert np.array_equal(saved.cells, uploaded.cells), "YAML + PGM and the OccupancyGrid say the same"
-    score, observed = agreement_with(saved, tb3)
-    assert observed > 2000 and score >= 0.95
+    score = map_agreement(saved, tb3)
+    assert score.free_cells > 2000 and score.seen_surface_cells > 100
+    assert score.free_agreement >= 0.95 and score.occupied_precision >= 0.9 and score.occupied_recall >= 0.8
     assert set(np.unique(saved.cells)) <= {FREE, OCCUPIED, UNKNOWN}
+
+
+def test_a_map_that_never_marks_an_obstacle_scores_no_recall(tb3):
+    mapper = OccupancyGridMapper(GridSpec(120, 100, 0.05, (-3.0, -2.5)))
+    lidar = lidar_for(tb3)
+    for x, y, yaw in [(-1.5, -1.5, 0.0), (-0.5, -1.4, 0.7), (0.4, -0.5, 0.8)]:
+        mapper.update(lidar.scan(x, y, yaw, 0.0), (x, y, yaw))
+    honest = map_from_occupancy_grid(mapper.occupancy_grid(), "honest")
+    blind = map_from_occupancy_grid(mapper.occupancy_grid(), "blind")
+    blind.cells[blind.cells == OCCUPIED] = FREE
+    good, bad = map_agreement(honest, tb3), map_agreement(blind, tb3)
+    assert good.occupied_recall >= 0.8 and bad.occupied_recall == 0.0
+    assert bad.free_agreement < good.free_agreement
 
 
 def test_exploring_with_no_map_reaches_the_goal_and_builds_a_good_map(tmp_path):
@@ -121,7 +135,8 @@ def test_exploring_with_no_map_reaches_the_goal_and_builds_a_good_map(tmp_path):
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     summary = json.loads(out.stderr.strip().splitlines()[-1])
     assert summary["reached"] and summary["drive_time"] < 120
-    assert summary["map_agreement"] >= 0.95
+    built = summary["map"]
+    assert built["free_agreement"] >= 0.95 and built["occupied_precision"] >= 0.9 and built["occupied_recall"] >= 0.9
     assert summary["min_clearance"] > 0.0
     assert (tmp_path / "explored.yaml").exists() and (tmp_path / "explore.png").stat().st_size > 10_000
     assert load_map(tmp_path / "explored.yaml").width == 120

@@ -12,7 +12,7 @@ from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.planning.maps import load_map
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.requests import parse_plan_request
-from tests.conftest import CLASSIC, box_map, sealed_room_pixels, write_map
+from tests.conftest import CLASSIC, MAPS, TB3_YAML, box_map, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 
 MOTIONS = ["holonomic", "dubins", "reeds_shepp"]
@@ -32,7 +32,7 @@ def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion)
     reply = result.reply
     assert reply["status"] == "exact"
     assert reply["map"] == "turtlebot3_world" and reply["motion"] == motion
-    check_path(reply, request, tb3)
+    check_path(reply, request, TB3_YAML)
     assert reply["length"] >= math.dist(CLASSIC["start"][:2], CLASSIC["goal"]) - CLASSIC["goal_tolerance"]
     assert reply["stats"]["validity_checks"] > 0 and reply["stats"]["tree_size"] > 1
 
@@ -40,7 +40,7 @@ def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion)
 @pytest.mark.parametrize("motion", MOTIONS)
 def test_unsimplified_path_is_valid_too(tb3, motion):
     request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, simplify=False)
-    check_path(result.reply, request, tb3)
+    check_path(result.reply, request, TB3_YAML)
     assert result.reply["stats"]["raw_length"] == pytest.approx(result.reply["length"])
 
 
@@ -52,13 +52,27 @@ def test_simplifying_never_lengthens_the_path(tb3):
         assert simple.reply["length"] <= raw.reply["length"] + 1e-9
 
 
-@pytest.mark.parametrize("motion", MOTIONS)
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
 def test_a_goal_with_heading_is_reached_with_that_heading(tb3, motion):
     request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, goal=[1.5, 1.5, math.pi / 2],
                           time_limit=2.0)
     reply = result.reply
-    check_path(reply, request, tb3)
+    check_path(reply, request, TB3_YAML)  # the arcs join the poses, so the heading is driven, not written
     assert abs(math.remainder(reply["path"][-1][2] - math.pi / 2, 2 * math.pi)) <= 0.1 + 1e-9
+
+
+def test_holonomic_headings_follow_the_travel_and_the_goal_heading_is_a_turn_in_place(tb3):
+    _, result = run({tb3.name: tb3}, planner="rrt", motion="holonomic", goal=[1.5, 1.5, 2.0], seed=2)
+    path = np.array(result.reply["path"])
+    travel = np.arctan2(np.diff(path[:, 1]), np.diff(path[:, 0]))
+    # The start keeps its heading; every pose between faces along the travel, into the segment
+    # that ends there (so at a corner the robot turns in place before going on).
+    assert path[0, 2] == CLASSIC["start"][2] and abs(travel[0]) > 0.1
+    facing = [min(abs(math.remainder(path[i, 2] - travel[i], 2 * math.pi)),
+                  abs(math.remainder(path[i, 2] - travel[i - 1], 2 * math.pi))) for i in range(1, len(path) - 1)]
+    assert max(facing) < 1e-6
+    assert abs(math.remainder(path[-1, 2] - 2.0, 2 * math.pi)) < 1e-9
+    assert abs(math.remainder(travel[-1] - 2.0, 2 * math.pi)) > 0.1, "this query arrives at another heading"
 
 
 @pytest.mark.parametrize("motion", MOTIONS)
@@ -79,18 +93,20 @@ def test_seeded_optimising_planner_is_reproducible_with_an_iteration_budget(tb3)
 
 
 def test_target_length_stops_an_optimising_planner_early(tb3):
-    _, result = run({tb3.name: tb3}, planner="informed_rrtstar", motion="holonomic", target_length=4.6,
-                    time_limit=5.0, simplify=False)
-    assert result.reply["stats"]["raw_length"] <= 4.6
-    assert result.reply["planning_time"] < 5.0
-    assert result.time_to_target == pytest.approx(result.reply["planning_time"], abs=1e-5)
+    fields = dict(planner="informed_rrtstar", motion="holonomic", seed=5, max_iterations=3000, time_limit=30,
+                  simplify=False)
+    _, early = run({tb3.name: tb3}, target_length=4.6, **fields)
+    _, full = run({tb3.name: tb3}, **fields)
+    assert early.reply["stats"]["raw_length"] <= 4.6 < full.reply["stats"]["raw_length"] + 0.4
+    assert early.reply["stats"]["iterations"] < full.reply["stats"]["iterations"] == 3000
+    assert early.time_to_target is not None and full.time_to_target is None
 
 
 def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
     door = bundled_maps["door"]
     request, result = run(bundled_maps, map="door", start=[1.0, 1.5, 0.0], goal=[5.0, 1.5], motion="dubins",
                           planner="rrtstar", time_limit=0.5)
-    check_path(result.reply, request, door)
+    check_path(result.reply, request, MAPS / "door.yaml")
     xs = np.array(result.reply["path"])[:, 0]
     crossing = np.array(result.reply["path"])[np.argmin(np.abs(xs - 3.0))]
     assert 1.35 < crossing[1] < 1.65, "the only way through is the door"
@@ -103,7 +119,7 @@ def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
 def test_harder_maps(bundled_maps, name, start, goal):
     request, result = run(bundled_maps, map=name, start=start, goal=goal, motion="reeds_shepp",
                           planner="rrt", time_limit=5.0)
-    check_path(result.reply, request, bundled_maps[name])
+    check_path(result.reply, request, MAPS / f"{name}.yaml")
 
 
 @pytest.mark.parametrize("fields, code, words", [
@@ -123,10 +139,13 @@ def test_errors_name_the_problem(tb3, fields, code, words):
     assert words in info.value.message
 
 
-def test_planner_names_are_accepted_case_insensitively(tb3):
-    for name in ("RRT", "rrtstar", "InformedRRTstar", "rrtconnect"):
-        _, result = run({tb3.name: tb3}, planner=name, motion="holonomic", time_limit=0.2)
-        assert result.reply["planner"].lower() in (name.lower(), "rrtstar", "informedrrtstar")
+@pytest.mark.parametrize("name, ompl_class", [("RRT", "RRT"), (" rrt ", "RRT"), ("rrtstar", "RRTstar"),
+                                              ("RRTSTAR", "RRTstar"), ("informed_rrtstar", "InformedRRTstar"),
+                                              ("informedrrtstar", "InformedRRTstar"), ("rrtconnect", "RRTConnect"),
+                                              ("BITSTAR", "BITstar")])
+def test_planner_names_are_accepted_case_insensitively(tb3, name, ompl_class):
+    _, result = run({tb3.name: tb3}, planner=name, motion="holonomic", time_limit=0.2)
+    assert result.reply["planner"] == ompl_class
 
 
 def test_a_sealed_off_goal_gives_no_solution_within_the_time_limit(tmp_path):
@@ -151,11 +170,12 @@ def test_approximate_answers_only_when_asked(tmp_path):
 def test_unknown_is_free_plans_through_unknown_cells(tmp_path):
     img = box_map(60, 20)
     img[1:-1, 30] = 205  # an unknown band cutting the map in two
-    m = load_map(write_map(tmp_path, "band", img))
+    band_yaml = write_map(tmp_path, "band", img)
+    m = load_map(band_yaml)
     with pytest.raises(PlanningError) as info:
         run({m.name: m}, map="band", start=[0.5, 0.5, 0.0], goal=[2.5, 0.5], planner="rrt",
             motion="holonomic", time_limit=0.3)
     assert info.value.code is ErrorCode.NO_SOLUTION
     request, result = run({m.name: m}, map="band", start=[0.5, 0.5, 0.0], goal=[2.5, 0.5], planner="rrt",
                           motion="holonomic", time_limit=0.3, unknown_is_free=True)
-    check_path(result.reply, request, m)
+    check_path(result.reply, request, band_yaml)

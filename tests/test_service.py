@@ -9,6 +9,9 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
+
+import cv2
 
 import numpy as np
 import pytest
@@ -17,7 +20,7 @@ import zenoh
 from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.planning.maps import load_map, occupancy_grid
 from planner_service.service.zenoh_config import make_config
-from tests.conftest import CLASSIC, MAPS, sealed_room_pixels
+from tests.conftest import CLASSIC, MAPS, TB3_YAML, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 from planner_service.tools.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
                                        wait_until)
@@ -28,12 +31,12 @@ RRT = {**CLASSIC, "planner": "rrt"}
 @pytest.fixture(scope="module")
 def svc():
     port = free_port()
-    p = service(port, "--workers", "2", "--queue", "8").wait_ready()
-    client = PlannerClient(connect=[endpoint(port)], timeout=20)
-    client.wait_for_service()
-    yield p, client, port
-    client.close()
-    assert p.stop() == 0
+    with Processes() as group:
+        p = group.add(service(port, "--workers", "2", "--queue", "8"))
+        with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
+            client.wait_for_service()
+            yield p, client, port
+        assert group.stop(p) == 0
 
 
 def raw_get(port: int, key: str, payload: bytes | None = None, timeout: float = 10.0):
@@ -48,11 +51,11 @@ def raw_get(port: int, key: str, payload: bytes | None = None, timeout: float = 
         return oks, errs
 
 
-def test_plan_over_zenoh_is_a_valid_path(svc, tb3):
+def test_plan_over_zenoh_is_a_valid_path(svc):
     _, client, _ = svc
     reply = client.plan(**{k: v for k, v in RRT.items()}, motion="dubins", waypoint_spacing=0.02)
     assert reply.status == "exact" and reply.planner == "RRT" and reply.path.shape[1] == 3
-    check_path(reply.raw, {**RRT, "motion": "dubins", "waypoint_spacing": 0.02}, tb3)
+    check_path(reply.raw, {**RRT, "motion": "dubins", "waypoint_spacing": 0.02}, TB3_YAML)
 
 
 def test_a_generic_zenoh_client_gets_exactly_one_reply(svc):
@@ -157,12 +160,12 @@ def plan_concurrently(client, seeds, **fields) -> tuple[list, list]:
     return replies, errors
 
 
-def test_eight_concurrent_requests_are_all_answered(svc, tb3):
+def test_eight_concurrent_requests_are_all_answered(svc):
     _, client, _ = svc
     replies, errors = plan_concurrently(client, range(8), motion="dubins")
     assert not errors and len(replies) == 8
     for r in replies:
-        check_path(r.raw, {**RRT, "motion": "dubins"}, tb3)
+        check_path(r.raw, {**RRT, "motion": "dubins"}, TB3_YAML)
 
 
 def test_seeded_requests_are_reproducible_in_the_service(svc):
@@ -173,74 +176,20 @@ def test_seeded_requests_are_reproducible_in_the_service(svc):
     assert np.array_equal(a.path, b.path) and not np.array_equal(a.path, c.path)
 
 
-def test_busy_when_every_worker_and_the_queue_are_taken():
+def test_busy_when_every_worker_and_the_queue_are_taken(processes):
     port = free_port()
-    p = service(port, "--workers", "1", "--queue", "0").wait_ready()
-    try:
-        with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
-            client.wait_for_service()
-            slow = threading.Thread(target=lambda: client.plan(**CLASSIC, planner="rrtstar", time_limit=2.0))
-            slow.start()
-            wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
-            with pytest.raises(PlannerError) as info:
-                client.plan(**RRT)
-            assert info.value.code == "busy"
-            slow.join(30)
-            assert client.plan(**RRT).status == "exact"
-    finally:
-        assert p.stop() == 0
-
-
-def test_a_killed_worker_is_answered_internal_and_replaced():
-    port = free_port()
-    p = service(port, "--workers", "1").wait_ready()
-    try:
-        with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
-            client.wait_for_service()
-            pid = client.health()["worker_pids"][0]
-            result = {}
-
-            def long_plan():
-                try:
-                    client.plan(**CLASSIC, planner="rrtstar", time_limit=10.0)
-                except PlannerError as e:
-                    result["error"] = e
-
-            t = threading.Thread(target=long_plan)
-            t.start()
-            wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
-            os.kill(pid, signal.SIGKILL)
-            t.join(30)
-            assert result["error"].code == "internal" and "died" in result["error"].message
-            assert client.plan(**RRT).status == "exact"
-            assert client.health()["worker_pids"][0] != pid
-    finally:
-        assert p.stop() == 0
-
-
-def test_sigterm_answers_what_is_in_flight_and_exits_cleanly():
-    port = free_port()
-    p = service(port, "--workers", "1").wait_ready()
+    p = processes.add(service(port, "--workers", "1", "--queue", "0"))
     with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
         client.wait_for_service()
-        result = {}
-
-        def long_plan():
-            try:
-                result["reply"] = client.plan(**CLASSIC, planner="rrtstar", time_limit=20.0)
-            except PlannerError as e:
-                result["error"] = e
-
-        t = threading.Thread(target=long_plan)
-        t.start()
+        slow = threading.Thread(target=lambda: client.plan(**CLASSIC, planner="rrtstar", time_limit=2.0))
+        slow.start()
         wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
-        t0 = time.monotonic()
-        p.proc.send_signal(signal.SIGTERM)
-        assert p.proc.wait(10) == 0
-        assert time.monotonic() - t0 < 4.0
-        t.join(10)
-        assert result["error"].code == "internal" and "shutting down" in result["error"].message
-    assert "stopped" in p.output()
+        with pytest.raises(PlannerError) as info:
+            client.plan(**RRT)
+        assert info.value.code == "busy"
+        slow.join(30)
+        assert client.plan(**RRT).status == "exact"
+    assert processes.stop(p) == 0
 
 
 def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_load(tb3):
@@ -264,19 +213,14 @@ def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_lo
             assert client.plan(**RRT).status == "exact"
 
 
-def test_the_generic_key_still_works_with_two_peer_instances():
+def test_the_generic_key_still_works_with_two_peer_instances(processes):
     ports = [free_port(), free_port()]
-    first = service(ports[0], "--workers", "1").wait_ready()
-    second = Process("serve", "--listen", endpoint(ports[1]), "--connect", endpoint(ports[0]),
-                     "--workers", "1").wait_ready()
-    try:
-        with PlannerClient(connect=[endpoint(ports[0])], timeout=20) as client:
-            client.wait_for_service(count=2)
-        oks, errs = raw_get(ports[0], "planner/plan", json.dumps(RRT).encode())
-        assert len(oks) == 1 and not errs
-    finally:
-        second.stop()
-        first.stop()
+    processes.add(service(ports[0], "--workers", "1"))
+    processes.start("serve", "--listen", endpoint(ports[1]), "--connect", endpoint(ports[0]), "--workers", "1")
+    with PlannerClient(connect=[endpoint(ports[0])], timeout=20) as client:
+        client.wait_for_service(count=2)
+    oks, errs = raw_get(ports[0], "planner/plan", json.dumps(RRT).encode())
+    assert len(oks) == 1 and not errs
 
 
 def test_cli_query_prints_the_reply(svc):
@@ -347,21 +291,106 @@ def shut_door_grid() -> dict:
     return occupancy_grid(occupancy, door.resolution, door.origin)
 
 
-def test_a_plan_running_during_an_upload_finishes_on_the_old_map(svc):
+def moved_door_map(folder) -> Path:
+    """door.yaml with its door (y 1.35 .. 1.65 m) walled up and a new one at y 2.4 .. 2.7 m."""
+    img = cv2.imread(str(MAPS / "door.pgm"), cv2.IMREAD_UNCHANGED)
+    img[27:33, 59:62] = 0
+    img[6:12, 59:62] = 254
+    return write_map(folder, "moved_door", img)
+
+
+def door_crossing(reply) -> float:
+    path = np.asarray(reply.path)
+    return float(path[np.argmin(np.abs(path[:, 0] - 3.0)), 1])
+
+
+def test_a_plan_running_during_an_upload_is_valid_on_the_map_it_started_on(svc, tmp_path):
     _, client, _ = svc
     client.upload_map("atomic_door", MAPS / "door.yaml")
+    moved = moved_door_map(tmp_path)
+    request = {"start": [1.0, 1.5, 0.0], "goal": [5.0, 1.5], "planner": "rrtstar", "motion": "holonomic"}
     result = {}
-    t = threading.Thread(target=lambda: result.update(reply=client.plan(
-        "atomic_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrtstar", motion="holonomic",
-        time_limit=1.5)))
+    t = threading.Thread(target=lambda: result.update(reply=client.plan("atomic_door", **request, time_limit=1.5)))
     t.start()
     wait_until(lambda: client.health()["busy"] >= 1, what="the plan to be running")
-    client.upload_map("atomic_door", occupancy_grid=shut_door_grid())
+    client.upload_map("atomic_door", moved)
     t.join(30)
-    assert result["reply"].status == "exact", "planned through the door of the map it started on"
-    with pytest.raises(PlannerError) as info:
-        client.plan("atomic_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", time_limit=0.3)
-    assert info.value.code == "no_solution", "the next plan sees the new map"
+    check_path(result["reply"].raw, request, MAPS / "door.yaml")
+    assert 1.35 < door_crossing(result["reply"]) < 1.65, "through the door of the map it started on"
+    after = client.plan("atomic_door", **{**request, "planner": "rrt"}, time_limit=1.0)
+    check_path(after.raw, request, moved)
+    assert 2.4 < door_crossing(after) < 2.7, "the next plan uses the new map's door"
+    with pytest.raises(AssertionError):  # so the judge would have caught a plan made on the wrong map
+        check_path(after.raw, request, MAPS / "door.yaml")
+
+
+def answers_to_one_query(port: int, payload: dict, during, timeout: float = 30.0):
+    """Send one plan query with a plain zenoh get, do ``during()`` while it runs, and return
+    every reply the query received (a correct service sends exactly one)."""
+    result = {}
+    t = threading.Thread(target=lambda: result.update(replies=raw_get(port, "planner/plan",
+                                                                      json.dumps(payload).encode(), timeout)))
+    t.start()
+    during()
+    t.join(timeout + 5)
+    return result["replies"]
+
+
+def busy_worker(client) -> int:
+    wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
+    return client.health()["worker_pids"][0]
+
+
+def test_a_killed_worker_answers_its_query_once_with_internal(processes):
+    port = free_port()
+    processes.add(service(port, "--workers", "1"))
+    with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
+        client.wait_for_service()
+        pids = []
+
+        def kill_the_worker():
+            pids.append(busy_worker(client))
+            os.kill(pids[0], signal.SIGKILL)
+
+        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": 10.0}, kill_the_worker)
+        assert oks == [] and len(errs) == 1
+        assert errs[0]["error"]["code"] == "internal" and "died" in errs[0]["error"]["message"]
+        assert client.health()["worker_pids"][0] != pids[0]
+        assert client.plan(**RRT).status == "exact"
+
+
+def test_a_worker_that_overruns_its_deadline_is_replaced_and_answered_once(processes):
+    port = free_port()
+    processes.add(service(port, "--workers", "1"))
+    with PlannerClient(connect=[endpoint(port)], timeout=30) as client:
+        client.wait_for_service()
+        stopped = []
+
+        def freeze_the_worker():  # a stopped process is the surest overrun: it never finishes by itself
+            stopped.append(busy_worker(client))
+            os.kill(stopped[0], signal.SIGSTOP)
+
+        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": 0.5}, freeze_the_worker)
+        assert oks == [] and len(errs) == 1
+        assert errs[0]["error"]["code"] == "internal" and "overran its deadline" in errs[0]["error"]["message"]
+        assert client.health()["worker_pids"][0] != stopped[0]
+        assert client.plan(**RRT).status == "exact"
+
+
+def test_sigterm_answers_the_query_in_flight_once(processes):
+    port = free_port()
+    p = processes.add(service(port, "--workers", "1"))
+    with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
+        client.wait_for_service()
+
+        def stop_the_service():
+            busy_worker(client)
+            p.proc.send_signal(signal.SIGTERM)
+
+        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": 20.0}, stop_the_service)
+    assert oks == [] and len(errs) == 1
+    assert errs[0]["error"]["code"] == "internal" and "shutting down" in errs[0]["error"]["message"]
+    assert p.proc.wait(10) == 0 and "stopped" in p.output()
 
 
 def test_cli_query_uploads_and_reads_maps(svc, tmp_path):

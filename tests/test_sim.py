@@ -68,7 +68,7 @@ def test_driving_into_a_wall_stops_and_reports_a_collision(open_box, tmp_path):
     assert robot.collided
     # It stopped just before contact with the right wall (x in [3.95, 4.0]) and stays stopped.
     assert 3.95 - 0.1 - 0.003 < robot.x <= 3.85
-    exact = ExactObstacles(load_map(tmp_path / "box.yaml"))
+    exact = ExactObstacles(tmp_path / "box.yaml")
     assert exact.clearance(np.array([[robot.x, robot.y]]), up_to=0.2)[0] >= 0.1
     x = robot.x
     robot.command(0.2, 0.0, now=t)

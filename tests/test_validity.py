@@ -12,7 +12,7 @@ from planner_service.planning import dubins
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.validity import ArcMotionValidator, ValidityChecker, check_spacing
-from tests.conftest import box_map, write_map
+from tests.conftest import TB3_YAML, box_map, write_map
 from tests.exact_geometry import ExactObstacles
 
 MOTIONS = ["holonomic", "dubins", "reeds_shepp"]
@@ -76,7 +76,7 @@ def test_passing_a_corner(tmp_path):
 def test_validator_agrees_with_an_exact_dense_check(tb3, motion):
     radius = 0.0525
     model, checker, validator, _ = make_validator(tb3, motion, radius)
-    exact = ExactObstacles(tb3)
+    exact = ExactObstacles(TB3_YAML)
     rng = np.random.default_rng(11)
     field = tb3.clearance()
     margin = field.resolution * math.sqrt(2) + 1e-6

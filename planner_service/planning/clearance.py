@@ -21,12 +21,14 @@ from functools import cached_property
 import cv2
 import numpy as np
 
+from planner_service.protocol.errors import invalid_map
+from planner_service.protocol.limits import MAX_FIELD_CELLS
+
 # Sub-cells are made this small at most (metres) ...
 TARGET_SUBCELL = 0.0125
 # ... or this, for maps uploaded at run time (a mapper sends one a second: speed over tightness).
 UPLOAD_SUBCELL = 0.025
-# ... unless the field would then hold more cells than this.
-MAX_FIELD_CELLS = 16_000_000
+# ... unless the field would then hold more cells than MAX_FIELD_CELLS (protocol/limits.py).
 
 
 @dataclass(frozen=True)
@@ -99,8 +101,14 @@ class ClearanceField:
 
 
 def choose_factor(resolution: float, shape: tuple[int, int], target_subcell: float = TARGET_SUBCELL) -> int:
-    factor = max(1, math.ceil(resolution / target_subcell - 1e-9))
-    while factor > 1 and (shape[0] * factor + 2) * (shape[1] * factor + 2) > MAX_FIELD_CELLS:
+    """Sub-cells per cell: as many as make them ``target_subcell`` small, as few as fit the limit."""
+    rows, cols = shape
+    if (rows + 2) * (cols + 2) > MAX_FIELD_CELLS:
+        raise invalid_map(f"a {cols} x {rows} map needs more than the {MAX_FIELD_CELLS} clearance cells allowed")
+    wanted = max(1, math.ceil(resolution / target_subcell - 1e-9))
+    fits = max(1, math.isqrt(MAX_FIELD_CELLS // (rows * cols)))  # (r f + 2)(c f + 2) > r c f^2: check below
+    factor = min(wanted, fits)
+    while factor > 1 and (rows * factor + 2) * (cols * factor + 2) > MAX_FIELD_CELLS:
         factor -= 1
     return factor
 

@@ -20,11 +20,13 @@ import numpy as np
 import yaml
 
 from planner_service.planning.clearance import ClearanceField
+from planner_service.planning.image_header import read_image_header
 from planner_service.protocol.errors import invalid_map
+from planner_service.protocol.limits import (MAX_FIELD_CELLS, MAX_MAP_CELLS, MAX_MAP_EXTENT, MAX_RESOLUTION, MAX_YAML_BYTES,
+                                             MIN_RESOLUTION)
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
 MODES = ("trinary", "scale", "raw")
-MAX_CELLS = 100_000_000
 MAP_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
 
 
@@ -139,12 +141,33 @@ def map_from_upload(yaml_text: str, image_bytes: bytes, name: str) -> OccupancyM
     return map_from_image(meta, image_bytes, name, f"uploaded map {name!r}")
 
 
+class MapYamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading a map YAML as map_server (yaml-cpp) does: ``1e-2`` is the
+    number 0.01 (YAML 1.1 would make it a string), and aliases are refused (a map YAML has no
+    use for them, and a few nested ones expand to gigabytes)."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            raise yaml.composer.ComposerError(None, None, "aliases (*name) are not allowed in a map YAML",
+                                              self.peek_event().start_mark)
+        return super().compose_node(parent, index)
+
+
+MapYamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"))
+
+
 def parse_map_yaml(text: str, where: str) -> dict[str, Any]:
     """Check and normalise the keys of a map_server YAML file."""
+    if len(text) > MAX_YAML_BYTES:
+        raise invalid_map(f"{where}: the YAML has {len(text)} characters, more than the {MAX_YAML_BYTES} allowed")
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=MapYamlLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
         raise invalid_map(f"{where}: not valid YAML ({_one_line(e)})") from None
+    except RecursionError:
+        raise invalid_map(f"{where}: the YAML is nested too deeply") from None
     if not isinstance(doc, dict):
         raise invalid_map(f"{where}: the YAML is not a mapping of keys")
     missing = [k for k in ("image", "resolution", "origin") if k not in doc]
@@ -161,10 +184,11 @@ def parse_map_yaml(text: str, where: str) -> dict[str, Any]:
                           f"(got free {free}, occupied {occupied})")
     negate = doc.get("negate", 0)
     if negate not in (0, 1, True, False):
-        raise invalid_map(f"{where}: 'negate' must be 0 or 1 (got {negate!r})")
-    mode = str(doc.get("mode", "trinary")).lower()
-    if mode not in MODES:
-        raise invalid_map(f"{where}: 'mode' must be one of {', '.join(MODES)} (got {mode!r})")
+        raise invalid_map(f"{where}: 'negate' must be 0 or 1 (got {_short(negate)})")
+    mode = doc.get("mode", "trinary")
+    if not isinstance(mode, str) or mode.lower() not in MODES:
+        raise invalid_map(f"{where}: 'mode' must be one of {', '.join(MODES)} (got {_short(mode)})")
+    mode = mode.lower()
     return {"image": image.strip(), "resolution": resolution, "origin": origin,
             "occupied_thresh": occupied, "free_thresh": free, "negate": bool(negate), "mode": mode}
 
@@ -176,19 +200,34 @@ def map_from_image(meta: dict[str, Any], image_bytes: bytes, name: str, where: s
 
 
 def decode_image(data: bytes, where: str) -> np.ndarray:
-    """Decode PGM/PNG bytes (8 or 16 bit, grey or colour), refusing truncated files."""
+    """Decode PGM/PPM/PNG bytes (8 or 16 bit, grey or colour), refusing truncated files.
+
+    The size is read from the header and checked before decoding: a small file can claim
+    billions of pixels."""
     if len(data) == 0:
         raise invalid_map(f"{where}: the image is empty")
-    _check_pnm_length(data, where)
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    header = read_image_header(data, where)
+    check_cell_count(header.width, header.height, where)
+    header.check_complete(where)
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as e:
+        raise invalid_map(f"{where}: the image cannot be decoded ({_one_line(e)[:200]})") from None
     if image is None or image.size == 0:
         raise invalid_map(f"{where}: the image cannot be decoded (not a readable PGM/PNG, or truncated)")
     if image.dtype not in (np.uint8, np.uint16):
         raise invalid_map(f"{where}: unsupported pixel type {image.dtype} (8- or 16-bit images only)")
-    if image.shape[0] * image.shape[1] > MAX_CELLS:
-        raise invalid_map(f"{where}: {image.shape[1]} x {image.shape[0]} cells is more than "
-                          f"the {MAX_CELLS} this service takes")
+    if image.shape[:2] != (header.height, header.width):
+        raise invalid_map(f"{where}: the image decodes to {image.shape[1]} x {image.shape[0]}, "
+                          f"not the {header.width} x {header.height} its header says")
     return image
+
+
+def check_cell_count(width: int, height: int, where: str) -> None:
+    """A map's size against the limits: its cells, and the clearance field it will need."""
+    if width * height > MAX_MAP_CELLS or (width + 2) * (height + 2) > MAX_FIELD_CELLS:
+        raise invalid_map(f"{where}: {width} x {height} cells is more than a map may have ({MAX_MAP_CELLS} "
+                          f"cells, and {MAX_FIELD_CELLS} with a one-cell border)")
 
 
 def classify_pixels(image: np.ndarray, meta: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -256,18 +295,19 @@ def map_from_occupancy_grid(grid: Any, name: str) -> OccupancyMap:
     for key, v in (("width", width), ("height", height)):
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
             raise invalid_map(f"{where}: '{key}' must be a positive integer")
-    if width * height > MAX_CELLS:
-        raise invalid_map(f"{where}: {width} x {height} cells is more than the {MAX_CELLS} this service takes")
+    check_cell_count(width, height, where)
     resolution, origin = _check_geometry(grid["resolution"], grid["origin"], where)
     data = grid["data"]
     if not isinstance(data, list) or len(data) != width * height:
-        raise invalid_map(f"{where}: 'data' must be a list of width x height = {width * height} values")
+        got = f"{len(data)} values" if isinstance(data, list) else type(data).__name__
+        raise invalid_map(f"{where}: 'data' must be a list of width x height = {width * height} values (got {got})")
+    if not set(map(type, data)) <= {int}:  # no floats, strings, booleans (numpy would convert them)
+        raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100")
     try:
-        values = np.asarray(data, dtype=np.float64)
-    except (TypeError, ValueError):
+        values = np.array(data, dtype=np.int64)
+    except OverflowError:
         raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100") from None
-    if values.ndim != 1 or not np.all(np.isfinite(values)) or np.any((values < -1) | (values > 100)) \
-            or np.any(values != np.rint(values)):
+    if values.size and (values.min() < -1 or values.max() > 100):
         raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100")
     occupancy = np.flipud(values.astype(np.int8).reshape(height, width)).copy()
     cells = cells_from_occupancy(occupancy)
@@ -292,48 +332,21 @@ def check_map_name(name: Any) -> str:
 
 
 def _finish(name, resolution, origin, cells, occupancy, where) -> OccupancyMap:
+    far = max(abs(origin[0]), abs(origin[1])) + max(cells.shape) * resolution
+    if far > MAX_MAP_EXTENT:
+        raise invalid_map(f"{where}: the map reaches {far:.3g} m from (0, 0), farther than the "
+                          f"{MAX_MAP_EXTENT:.0e} m allowed")
     if not np.any(cells == FREE):
         raise invalid_map(f"{where}: the map has no free cell, so nothing can be planned on it")
     return OccupancyMap(name=name, resolution=float(resolution), origin=tuple(map(float, origin)),
                         cells=cells, occupancy=occupancy, source=where)
 
 
-def _check_pnm_length(data: bytes, where: str) -> None:
-    """OpenCV pads a truncated binary PGM/PPM with zeros (obstacles); refuse it instead."""
-    if data[:2] not in (b"P5", b"P6"):
-        return
-    tokens: list[int] = []
-    i = 2
-    while len(tokens) < 3 and i < len(data):
-        c = data[i:i + 1]
-        if c == b"#":
-            while i < len(data) and data[i:i + 1] not in (b"\n", b"\r"):
-                i += 1
-        elif c.isspace():
-            i += 1
-        else:
-            j = i
-            while j < len(data) and data[j:j + 1].isdigit():
-                j += 1
-            if j == i:
-                raise invalid_map(f"{where}: malformed PGM header")
-            tokens.append(int(data[i:j]))
-            i = j
-    if len(tokens) < 3:
-        raise invalid_map(f"{where}: truncated PGM header")
-    width, height, maxval = tokens
-    if width <= 0 or height <= 0 or not 0 < maxval < 65536:
-        raise invalid_map(f"{where}: PGM header says {width} x {height}, maxval {maxval}")
-    need = width * height * (1 if maxval < 256 else 2) * (3 if data[:2] == b"P6" else 1)
-    have = len(data) - (i + 1)
-    if have < need:
-        raise invalid_map(f"{where}: the image is truncated ({have} of {need} pixel bytes)")
-
-
 def _check_geometry(resolution: Any, origin: Any, where: str) -> tuple[float, tuple[float, float, float]]:
     resolution = _finite_number(resolution, "resolution", where)
-    if resolution <= 0:
-        raise invalid_map(f"{where}: 'resolution' must be > 0 (got {resolution})")
+    if not MIN_RESOLUTION <= resolution <= MAX_RESOLUTION:
+        raise invalid_map(f"{where}: 'resolution' must be from {MIN_RESOLUTION} to {MAX_RESOLUTION} m per cell "
+                          f"(got {resolution})")
     if not isinstance(origin, (list, tuple)) or len(origin) != 3:
         raise invalid_map(f"{where}: 'origin' must be [x, y, yaw]")
     ox, oy, oyaw = (_finite_number(v, "origin", where) for v in origin)
@@ -343,9 +356,22 @@ def _check_geometry(resolution: Any, origin: Any, where: str) -> tuple[float, tu
 
 
 def _finite_number(v: Any, key: str, where: str) -> float:
-    if not _is_plain_number(v) or not math.isfinite(float(v)):
-        raise invalid_map(f"{where}: '{key}' must be a finite number (got {v!r})")
-    return float(v)
+    try:
+        value = float(v) if _is_plain_number(v) else math.nan
+    except OverflowError:  # an integer too big for a float
+        value = math.nan
+    if not math.isfinite(value):
+        raise invalid_map(f"{where}: '{key}' must be a finite number (got {_short(v)})")
+    return value
+
+
+def _short(v: Any) -> str:
+    """A value for a message, never long whatever it is (reprs of big values are cut, not built)."""
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        text = repr(v) if not isinstance(v, int) or abs(v) < 10**30 else "a huge integer"
+    else:
+        text = f"a {type(v).__name__}"
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _is_plain_number(v: Any) -> bool:

@@ -6,6 +6,7 @@ and raises ``PlanningError`` (with a contract code) for anything that cannot be 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Mapping
@@ -14,7 +15,8 @@ import numpy as np
 from ompl import base as ob, geometric as og
 
 from planner_service.planning import seeding
-from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_request
+from planner_service.protocol.limits import GOAL_TOLERANCE_MAP_FRACTION, MAX_WAYPOINTS
 from planner_service.planning.goals import PoseGoal
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import check_motion_name, make_motion_model, normalize_angle
@@ -54,13 +56,34 @@ def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: b
 
 
 def check_request(request: PlanRequest, occupancy_map: OccupancyMap) -> None:
-    """The checks that need no planning (planner and motion names, start, goal), cheaply. Raises."""
-    planner_config(request.planner)
+    """The checks that need no planning (planner and motion names, tolerances, start, goal), cheaply."""
     check_motion_name(request.motion)
+    planner_config(request.planner, request.motion)
+    check_tolerance(request, occupancy_map)
+    check_waypoint_count(request, math.dist(request.start[:2], request.goal[:2]), "the straight line to the goal")
     field = occupancy_map.clearance(request.unknown_is_free)
     for what, (x, y), code in (("start", request.start[:2], ErrorCode.START_INVALID),
                                ("goal", request.goal[:2], ErrorCode.GOAL_INVALID)):
         check_endpoint(field, occupancy_map.name, request, what, x, y, code)
+
+
+def check_tolerance(request: PlanRequest, occupancy_map: OccupancyMap) -> None:
+    """A goal tolerance as big as the map makes every path "reach" the goal: bound it by the map."""
+    xmin, ymin, xmax, ymax = occupancy_map.bounds
+    largest = GOAL_TOLERANCE_MAP_FRACTION * math.hypot(xmax - xmin, ymax - ymin)
+    if request.goal_tolerance > largest:
+        raise invalid_request(f"goal_tolerance {request.goal_tolerance:g} m is more than "
+                              f"{GOAL_TOLERANCE_MAP_FRACTION:g} x the diagonal of map {occupancy_map.name!r} "
+                              f"({largest:.3g} m)")
+
+
+def check_waypoint_count(request: PlanRequest, length: float, what: str) -> None:
+    """A reply holds at most MAX_WAYPOINTS waypoints: refuse before building more."""
+    count = length / request.waypoint_spacing
+    if count > MAX_WAYPOINTS:
+        raise invalid_request(f"{what} ({length:.4g} m) at waypoint_spacing {request.waypoint_spacing:g} m needs "
+                              f"{count:.3g} waypoints, more than the {MAX_WAYPOINTS} a reply may hold; "
+                              "use a larger waypoint_spacing")
 
 
 def check_endpoint(field, map_name: str, request: PlanRequest, what: str, x: float, y: float,
@@ -88,7 +111,7 @@ class Planning:
         self.per_state_baseline = per_state_baseline
         self.request = request
         self.map = occupancy_map
-        self.config = planner_config(request.planner)
+        self.config = planner_config(request.planner, request.motion)
         self.field = occupancy_map.clearance(request.unknown_is_free)
         self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
         self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
@@ -136,11 +159,13 @@ class Planning:
             t1 = time.perf_counter()
             og.PathSimplifier(si, goal).simplify(path, min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * req.time_limit)))
             simplify_time = time.perf_counter() - t1
+        length = self._length(path)
+        check_waypoint_count(req, length, "the path found")
         waypoints = self._waypoints(path)
         reply = {
             "status": "exact" if exact else "approximate",
             "path": waypoints.tolist(),
-            "length": round(self._length(path), 6),
+            "length": round(length, 6),
             "planning_time": round(planning_time, 6),
             "planner": self.config.ompl_class,
             "motion": self.model.name,

@@ -48,10 +48,37 @@ REGISTRY: dict[str, PlannerConfig] = {
 OMPL_PLANNERS = ("RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC",
                  "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
 OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "PRMstar"}
+MOTIONS = ("dubins", "reeds_shepp", "holonomic")
+
+# Planner x motion pairs that cannot honour a request, found by running every pair in its own
+# process on the classic query (tests/test_planners.py runs the whole table again): refused up
+# front with the reason, rather than a crash or a hang in a worker.
+CURVED_HANG = "does not stop at its time limit with curved motion (its roadmap thread stalls in OMPL 2.0's bindings)"
+UNSUPPORTED: dict[tuple[str, str], str] = {
+    ("AORRTC", "dubins"): "crashes OMPL 2.0.1 with Dubins motion",
+    ("PRM", "dubins"): CURVED_HANG, ("PRM", "reeds_shepp"): CURVED_HANG,
+    ("PRMstar", "dubins"): CURVED_HANG, ("PRMstar", "reeds_shepp"): CURVED_HANG,
+    ("FMT", "dubins"): "finds no path with Dubins motion (it needs a symmetric distance)",
+    ("FMT", "reeds_shepp"): "finds no path with Reeds-Shepp motion, even on easy queries",
+    ("BFMT", "dubins"): "finds no path with Dubins motion (its two trees need reversible motion)",
+    ("BKPIECE1", "dubins"): "returns paths through obstacles with Dubins motion (seen by the independent checker)",
+    ("LBKPIECE1", "dubins"): "returns paths through obstacles with Dubins motion (seen by the independent checker)",
+}
 
 
-def planner_config(name: str) -> PlannerConfig:
-    """Our configuration for ``name``, or OMPL's defaults for an OMPL class name."""
+def planner_config(name: str, motion: str | None = None) -> PlannerConfig:
+    """Our configuration for ``name``, or OMPL's defaults for an OMPL class name; with ``motion``,
+    refused if that planner cannot plan with that motion model."""
+    config = _find(name)
+    reason = UNSUPPORTED.get((config.ompl_class, motion or ""))
+    if reason:
+        works = ", ".join(m for m in MOTIONS if (config.ompl_class, m) not in UNSUPPORTED)
+        raise PlanningError(ErrorCode.UNKNOWN_PLANNER, f"planner {config.ompl_class} {reason}; "
+                                                       f"use it with {works} motion, or another planner")
+    return config
+
+
+def _find(name: str) -> PlannerConfig:
     key = name.strip().lower()
     if key in REGISTRY:
         return REGISTRY[key]

@@ -20,6 +20,8 @@ import numpy as np
 from ompl import base as ob
 
 from planner_service.planning.clearance import ClearanceField
+from planner_service.protocol.errors import invalid_request
+from planner_service.protocol.limits import MAX_VALIDATE_CHECKS
 
 
 def check_spacing(resolution: float, radius: float) -> float:
@@ -28,17 +30,46 @@ def check_spacing(resolution: float, radius: float) -> float:
     return min(half_cell, 0.5 * radius) if radius > 0 else half_cell
 
 
-def first_invalid_waypoint(field: ClearanceField, path: np.ndarray, radius: float, spacing: float) -> int | None:
+WALK_CHUNK = 1_000_000  # points checked at once by first_invalid_waypoint (memory, not speed)
+
+
+def first_invalid_waypoint(field: ClearanceField, path: np.ndarray, radius: float, spacing: float,
+                           max_checks: int = MAX_VALIDATE_CHECKS) -> int | None:
     """Index of the first waypoint whose stretch of the path (from the previous waypoint, checked
-    every ``spacing``) is not clear for a disc of ``radius``; None if the whole path is clear."""
+    every ``spacing``) is not clear for a disc of ``radius``; None if the whole path is clear.
+
+    The waypoints are looked up first: only the stretches before the first bad one are walked,
+    and those lie inside the map, so each is bounded by the map; a walk that would pass
+    ``max_checks`` points before finding a collision is refused (``invalid_request``)."""
     xy = np.asarray(path, float)[:, :2]
     if len(xy) == 0:
         return None
-    seg = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
-    steps = np.maximum(1, np.ceil(seg / spacing)).astype(int)
-    owner = np.concatenate(([0], np.repeat(np.arange(1, len(xy)), steps)))
-    t = np.concatenate(([0.0], np.concatenate([np.arange(1, n + 1) / n for n in steps]) if len(steps) else []))
-    start = xy[np.maximum(owner - 1, 0)]
+    bad_waypoints = np.flatnonzero(field.at_many(xy[:, 0], xy[:, 1]) <= radius)
+    first_bad = int(bad_waypoints[0]) if bad_waypoints.size else len(xy)
+    # Stretches 1 .. first_bad - 1 join good waypoints; stretch first_bad ends at a bad one.
+    seg = np.hypot(*np.diff(xy[:max(first_bad, 1)], axis=0).T)
+    steps = np.maximum(1, np.ceil(seg / spacing)).astype(np.int64)
+    done_before = np.concatenate(([0], np.cumsum(steps)))  # points in the stretches before each one
+    first = 0
+    while first < len(steps):  # whole stretches, about a million points at a time, up to the limit
+        end = min(done_before[first] + WALK_CHUNK, max_checks)
+        last = int(np.searchsorted(done_before, end, side="right")) - 1
+        if last <= first:
+            raise invalid_request(f"checking this path every {spacing:g} m takes more than the {max_checks} points "
+                                  "a validate request may ask for")
+        bad = _first_bad_point(field, xy, radius, steps, first, last)
+        if bad is not None:
+            return bad
+        first = last
+    return first_bad if first_bad < len(xy) else None
+
+
+def _first_bad_point(field, xy, radius, steps, first: int, last: int) -> int | None:
+    """Walk stretches first+1 .. last (stretch k runs from waypoint k-1 to k); the first bad one's k."""
+    n = steps[first:last]
+    owner = np.repeat(np.arange(first + 1, last + 1), n)
+    t = np.concatenate([np.arange(1, k + 1) / k for k in n])
+    start = xy[owner - 1]
     points = start + (xy[owner] - start) * t[:, None]
     bad = np.flatnonzero(field.at_many(points[:, 0], points[:, 1]) <= radius)
     return int(owner[bad[0]]) if bad.size else None

@@ -14,8 +14,7 @@ import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from planner_service.protocol.errors import invalid_request
-
-MAX_REQUEST_BYTES = 1_000_000
+from planner_service.protocol.limits import MAX_JSON_DEPTH, MAX_REQUEST_BYTES, MIN_TURNING_RADIUS
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
 Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
 
@@ -30,7 +29,7 @@ class PlanRequest(BaseModel):
     goal_yaw_tolerance: Annotated[float, Field(gt=0, le=math.pi)] = 0.1
     planner: Annotated[str, Field(min_length=1, max_length=64)] = "informed_rrtstar"
     motion: Annotated[str, Field(min_length=1, max_length=64)] = "dubins"
-    turning_radius: Annotated[float, Field(gt=0, le=1e3)] = 0.2
+    turning_radius: Annotated[float, Field(ge=MIN_TURNING_RADIUS, le=1e3)] = 0.2
     robot_radius: Annotated[float, Field(ge=0, le=1e3)] = 0.0525
     time_limit: Annotated[float, Field(gt=0, le=60)] = 1.0
     target_length: Optional[Annotated[float, Field(gt=0, le=1e9)]] = None
@@ -66,24 +65,37 @@ def parse_plan_request(payload: bytes | str | dict) -> PlanRequest:
 def decode_json_object(payload: bytes | str | dict, limit: int = MAX_REQUEST_BYTES, fast: bool = False) -> dict:
     """A JSON object from bytes or text (NaN and Infinity refused), or a dict as it is.
 
-    ``fast`` parses with orjson (for big payloads such as map uploads; its messages are terser).
+    ``fast`` parses with orjson (for big payloads such as map uploads: its messages are terser, and
+    it refuses numbers no double holds); nesting deeper than MAX_JSON_DEPTH is refused either way.
     """
     if isinstance(payload, dict):
         return payload
     if len(payload) > limit:
         raise invalid_request(f"request of {len(payload)} bytes is larger than the {limit} allowed")
-    if isinstance(payload, (bytes, bytearray, memoryview)):
-        try:
-            payload = bytes(payload).decode("utf-8")
-        except UnicodeDecodeError:
-            raise invalid_request("request is not UTF-8 text") from None
     try:
-        data = orjson.loads(payload) if fast else json.loads(payload, parse_constant=_refuse_constant)
+        data = orjson.loads(payload) if fast else json.loads(_text(payload), parse_constant=_refuse_constant)
+    except RecursionError:
+        raise invalid_request(f"request is nested deeper than {MAX_JSON_DEPTH} levels") from None
     except ValueError as e:
+        if "depth limit" in str(e):
+            raise invalid_request(f"request is nested deeper than {MAX_JSON_DEPTH} levels") from None
         raise invalid_request(f"request is not valid JSON: {e}") from None
     if not isinstance(data, dict):
         raise invalid_request(f"request must be a JSON object, not {type(data).__name__}")
     return data
+
+
+def _text(payload: bytes | str) -> str:
+    if isinstance(payload, str):
+        return payload
+    try:
+        return bytes(payload).decode("utf-8")
+    except UnicodeDecodeError:
+        raise invalid_request("request is not UTF-8 text") from None
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
 
 
 def describe_validation_error(e: ValidationError) -> str:
@@ -104,10 +116,13 @@ def describe_validation_error(e: ValidationError) -> str:
     return "; ".join(dict.fromkeys(parts))
 
 
-def _refuse_constant(name: str):
-    raise ValueError(f"{name} is not a number JSON allows")
-
-
 def _short(value: Any) -> str:
-    text = json.dumps(value) if not isinstance(value, float) or math.isfinite(value) else str(value)
+    """A value for a message: cut short, and never a walk of a deep value in Python."""
+    if isinstance(value, float) and not math.isfinite(value):
+        text = str(value)
+    else:
+        try:
+            text = orjson.dumps(value).decode()
+        except orjson.JSONEncodeError:  # deeper than orjson writes, or not JSON at all
+            text = f"a deeply nested {type(value).__name__}" if isinstance(value, (list, dict)) else repr(value)[:60]
     return text if len(text) <= 60 else text[:57] + "..."

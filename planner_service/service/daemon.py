@@ -14,19 +14,24 @@ from planner_service.service.zenoh_config import make_config
 log = logging.getLogger("planner_service")
 
 
-def wait_for_signal() -> str:
-    """Block until SIGINT or SIGTERM; the signal's name."""
-    received: list[str] = []
-    stop = threading.Event()
+class StopSignals:
+    """SIGINT and SIGTERM, caught from the moment this is made: make it before start-up work, so
+    that a signal during start-up (or just after the ready line) still ends in a clean stop."""
 
-    def handler(signum, _frame):
-        received.append(signal.Signals(signum).name)
-        stop.set()
+    def __init__(self):
+        self.received: list[str] = []
+        self._stop = threading.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handler)
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    stop.wait()
-    return received[0]
+    def _handler(self, signum, _frame) -> None:
+        self.received.append(signal.Signals(signum).name)
+        self._stop.set()
+
+    def wait(self) -> str:
+        """Block until a signal has come (at once if one already has); its name."""
+        self._stop.wait()
+        return self.received[0]
 
 
 def serve(args) -> int:
@@ -36,6 +41,7 @@ def serve(args) -> int:
     from planner_service.service.server import PlannerService
     from planner_service.service.workers import WorkerPool
 
+    signals = StopSignals()
     maps_dir = args.maps or str(default_maps_dir())
     store = MapStore()
     try:
@@ -59,8 +65,7 @@ def serve(args) -> int:
                   f"mode, listening on {', '.join(listen) or 'nothing'}"
                   + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
                   + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
-            name = wait_for_signal()
-            log.info("%s received: stopping", name)
+            log.info("%s received: stopping", signals.wait())
             service.stop()
         finally:
             session.close()
@@ -71,12 +76,13 @@ def serve(args) -> int:
 
 
 def router(args) -> int:
+    signals = StopSignals()
     listen = args.listen or ["tcp/127.0.0.1:7447"]
     session = zenoh.open(make_config(mode="router", listen=listen, connect=args.connect or [],
                                      config_file=args.config, multicast_scouting=args.scouting))
     try:
         print(f"zenoh router ready: {session.zid()} listening on {', '.join(listen)}", flush=True)
-        wait_for_signal()
+        signals.wait()
     finally:
         session.close()
     print("zenoh router stopped", flush=True)

@@ -65,6 +65,7 @@ class MapStore:
         self._holds: dict[tuple[str, int], int] = {}
         self._subcell: dict[tuple[str, int], float] = {}
         self._version = 0
+        self._building = threading.Lock()  # one clearance field built at a time, outside ``_lock``
 
     # ---------------------------------------------------------------- writing
 
@@ -89,7 +90,8 @@ class MapStore:
                               source=occupancy_map.source)
         self._subcell[occupancy_map.name, version] = subcell
         for unknown_is_free in fields:
-            handle = self._add_field(handle, shared, unknown_is_free)
+            handle = replace(handle, fields={**handle.fields,
+                                             unknown_is_free: self._field_entry(handle, shared, unknown_is_free)})
         with self._lock:
             old = self._current.get(occupancy_map.name)
             self._current[occupancy_map.name] = (handle, shared)
@@ -97,13 +99,14 @@ class MapStore:
             self._maybe_remove(old[0])
         return handle
 
-    def _add_field(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> MapHandle:
-        built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[handle.name, handle.version])
+    def _field_entry(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> tuple:
+        """This version's clearance field as a handle holds it (meta, file), built now if not yet."""
         path = Path(handle.cells_path).parent / f"clearance-{'unknown-free' if unknown_is_free else 'default'}.npy"
-        values = _save(path, built.values)
-        mapped = replace(built, values=values)
-        shared._fields[unknown_is_free] = mapped
-        return replace(handle, fields={**handle.fields, unknown_is_free: (replace(built, values=None), str(path))})
+        with self._building:
+            if unknown_is_free not in shared._fields:
+                built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[handle.name, handle.version])
+                shared._fields[unknown_is_free] = replace(built, values=_save(path, built.values))
+        return replace(shared._fields[unknown_is_free], values=None), str(path)
 
     # ---------------------------------------------------------------- reading
 
@@ -120,16 +123,31 @@ class MapStore:
         return entry[1]
 
     def acquire(self, name: str, unknown_is_free: bool) -> tuple[MapHandle, OccupancyMap]:
-        """The current version of a map, with the field a request needs, held until released."""
+        """The current version of a map, with the field a request needs, held until released.
+
+        A missing field is built without holding the store's lock (a big map takes a while), so
+        requests on other maps, and uploads, go on meanwhile."""
         self.get(name)  # unknown_map if absent
         with self._lock:
             handle, shared = self._current[name]
-            if unknown_is_free not in handle.fields:
-                handle = self._add_field(handle, shared, unknown_is_free)
-                self._current[name] = (handle, shared)
             key = (name, handle.version)
             self._holds[key] = self._holds.get(key, 0) + 1
+        if unknown_is_free not in handle.fields:
+            try:
+                handle = self._with_field(handle, shared, unknown_is_free)
+            except BaseException:
+                self.release(handle)
+                raise
         return handle, shared
+
+    def _with_field(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> MapHandle:
+        entry = self._field_entry(handle, shared, unknown_is_free)
+        with self._lock:
+            current = self._current.get(handle.name)
+            if current is not None and current[0].version == handle.version:
+                self._current[handle.name] = (replace(current[0], fields={**current[0].fields, unknown_is_free: entry}),
+                                              shared)
+        return replace(handle, fields={**handle.fields, unknown_is_free: entry})
 
     def release(self, handle: MapHandle) -> None:
         key = (handle.name, handle.version)

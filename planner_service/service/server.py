@@ -36,13 +36,13 @@ from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_ma
 from planner_service.service.mapstore import MapStore
 from planner_service.planning.maps import check_map_name, map_from_occupancy_grid, map_from_upload
 from planner_service.planning.pipeline import check_request
+from planner_service.protocol.limits import MAX_UPLOAD_BYTES, MAX_VALIDATE_BYTES, MAX_VALIDATE_WAYPOINTS
 from planner_service.protocol.requests import decode_json_object, parse_plan_request
 from planner_service.planning.validity import check_spacing, first_invalid_waypoint
 from planner_service.service.workers import Job, WorkerPool
 
 log = logging.getLogger("planner_service.service.server")
 
-MAX_UPLOAD_BYTES = 256 * 1024 * 1024
 LOAD_PERIOD = 1.0  # the load is published at least this often ...
 LOAD_MIN_INTERVAL = 0.05  # ... and at most this often (clients add their own requests in flight)
 
@@ -192,7 +192,7 @@ class PlannerService:
 
     def _validate(self, payload: bytes) -> dict:
         """Is this path still clear on the current map? (for controllers, after an upload)"""
-        body = decode_json_object(payload, limit=16 * 1024 * 1024)
+        body = decode_json_object(payload, limit=MAX_VALIDATE_BYTES)
         usage = 'validate takes {"map", "path": [[x, y, yaw], ...], "robot_radius", "unknown_is_free"}'
         try:
             path = np.asarray(body["path"], float)
@@ -204,6 +204,8 @@ class PlannerService:
         if path.ndim != 2 or path.shape[1] not in (2, 3) or not len(path) or not np.all(np.isfinite(path)) \
                 or not 0 <= radius < 1e3 or not isinstance(unknown_is_free, bool) or not isinstance(name, str):
             raise invalid_request(usage)
+        if len(path) > MAX_VALIDATE_WAYPOINTS:
+            raise invalid_request(f"validate takes at most {MAX_VALIDATE_WAYPOINTS} waypoints (got {len(path)})")
         handle, shared = self.store.acquire(name, unknown_is_free)
         try:
             bad = first_invalid_waypoint(shared.clearance(unknown_is_free), path, radius,

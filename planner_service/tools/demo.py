@@ -79,7 +79,7 @@ def run_explore_demo(args) -> int:
     """Start with no map in the service; map with the simulated lidar while driving the classic query."""
     from planner_service.planning.catalog import resolve_map
     from planner_service.planning.maps import load_map
-    from planner_service.tools.map_agreement import agreement_with
+    from planner_service.tools.map_agreement import map_agreement
 
     out = Path(args.explore_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -98,7 +98,7 @@ def run_explore_demo(args) -> int:
         group.stop(mapper)  # it saves the map as it stops
     built = load_map(out / "explored.yaml")
     truth = resolve_map("turtlebot3_world")
-    score, observed = agreement_with(built, truth)
+    score = map_agreement(built, truth)
     picture = out / "explore.png"
     plot_explore(str(picture), built, truth, result)
     s = result.summary
@@ -107,9 +107,10 @@ def run_explore_demo(args) -> int:
     say(f"  drive time       {s['drive_time']:.1f} s")
     say(f"  replans          {s['replans']} (each time the new map blocked the path)")
     say(f"  min clearance    {s['min_clearance']:.3f} m (on the true map)")
-    say(f"  built map        {observed} cells observed, {score:.1%} agree with the true map")
+    say(f"  built map        occupied: {score.occupied_precision:.1%} precision, {score.occupied_recall:.1%} recall "
+        f"of the surfaces seen; free: {score.free_agreement:.1%} of {score.free_cells} cells agree")
     say(f"  wrote {out / 'explored.yaml'}, {picture}")
-    print(json.dumps({**s, "map_agreement": round(score, 4), "observed_cells": observed}), file=sys.stderr)
+    print(json.dumps({**s, "map": score.as_dict()}), file=sys.stderr)
     return 0 if result.reached else 1
 
 

@@ -23,10 +23,10 @@ class Process:
     """A ``planner-service`` subcommand (or another module's command line), ready once it prints
     its ready line."""
 
-    def __init__(self, *args: str, ready: str = "ready", module: str = "planner_service"):
+    def __init__(self, *args: str, ready: str = "ready", module: str = "planner_service", env: dict | None = None):
         self.args = args
         self.proc = subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True)
+                                     stderr=subprocess.STDOUT, text=True, env=env)
         self.lines: list[str] = []
         self._ready = threading.Event()
         self._marker = ready
@@ -40,8 +40,12 @@ class Process:
         self._ready.set()
 
     def wait_ready(self, timeout: float = 30.0) -> "Process":
+        """Wait for the ready line; a process that does not get there is stopped, then reported."""
         if not self._ready.wait(timeout) or self.proc.poll() is not None:
-            raise RuntimeError(f"{self.args} did not start:\n" + "\n".join(self.lines))
+            try:
+                self.stop(timeout=5.0)
+            finally:
+                raise RuntimeError(f"{self.args} did not start:\n" + "\n".join(self.lines))
         return self
 
     def output(self) -> str:
@@ -64,8 +68,11 @@ class Processes:
     def __init__(self):
         self.running: list[Process] = []
 
-    def start(self, *args: str, module: str = "planner_service") -> Process:
-        process = Process(*args, module=module)
+    def start(self, *args: str, module: str = "planner_service", env: dict | None = None) -> Process:
+        return self.add(Process(*args, module=module, env=env))
+
+    def add(self, process: Process) -> Process:
+        """Take charge of a started process (it is stopped with the others), once it is ready."""
         self.running.append(process)
         return process.wait_ready()
 
@@ -77,8 +84,16 @@ class Processes:
         return self
 
     def __exit__(self, *exc) -> None:
+        """Stop every process, last first, even when one of them will not stop (it is killed, and
+        the first such problem is raised once all are stopped)."""
+        problem = None
         while self.running:
-            self.running.pop().stop()
+            try:
+                self.running.pop().stop()
+            except Exception as e:  # noqa: BLE001 - the others must still be stopped
+                problem = problem or e
+        if problem is not None:
+            raise problem
 
 
 def router_and_instances(group: Processes, count: int, *serve_args: str) -> tuple[str, list[Process]]:

@@ -1,0 +1,26 @@
+"""The limits that protect the service, in one place (each one is written in PROTOCOL.md, "Limits").
+
+Every input that crosses one is refused with ``invalid_map`` or ``invalid_request`` and a message
+that names the limit, *before* the work or the memory it would cost: image sizes are read from
+the file's header before decoding, grid sizes before converting, path lengths before walking.
+"""
+
+from __future__ import annotations
+
+# Maps
+MAX_MAP_CELLS = 16_000_000  # cells of one map: 4000 x 4000, 200 m x 200 m at 5 cm
+MAX_FIELD_CELLS = 16_777_216  # sub-cells of one clearance field (a big map gets coarser sub-cells)
+MIN_RESOLUTION, MAX_RESOLUTION = 0.001, 10.0  # metres per cell
+MAX_MAP_EXTENT = 1e6  # metres: |origin| and origin + size stay within this
+MAX_YAML_BYTES = 64 * 1024  # a map_server YAML is a few hundred bytes
+MAX_UPLOAD_BYTES = 64 * 1024 * 1024  # one upload's JSON (a 4000 x 4000 grid is about 40 MB)
+
+# Requests
+MAX_REQUEST_BYTES = 1_000_000  # plan requests
+MAX_VALIDATE_BYTES = 16 * 1024 * 1024  # validate requests
+MAX_JSON_DEPTH = 1024  # nesting of any JSON payload (orjson's own limit)
+MAX_WAYPOINTS = 200_000  # waypoints of one plan reply (length / waypoint_spacing)
+MAX_VALIDATE_WAYPOINTS = 100_000  # waypoints of one validate request
+MAX_VALIDATE_CHECKS = 20_000_000  # points a validate request may make the service check
+GOAL_TOLERANCE_MAP_FRACTION = 0.1  # goal_tolerance <= this x the map's diagonal
+MIN_TURNING_RADIUS = 0.001  # metres; below it, use holonomic motion (a robot that turns in place)

@@ -1,0 +1,58 @@
+"""Every planner name we advertise, with every motion model: it plans (a path the independent
+checker accepts) or it is refused up front with ``unknown_planner`` and the reason.
+
+Each planner runs in a process of its own, so a crash inside OMPL fails one case instead of the
+suite; the generous process timeout catches a planner that ignores its time limit.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from planner_service.planning.planners import MOTIONS, OMPL_PLANNERS, REGISTRY, UNSUPPORTED
+from tests.conftest import CLASSIC, TB3_YAML
+from tests.exact_geometry import check_path
+
+TIME_LIMIT = 0.3
+PER_MOTION = TIME_LIMIT + 3.0  # the time limit plus the worker pool's deadline grace
+
+PLAN_EACH_MOTION = """
+import json, sys
+from ompl import util as ou
+ou.setLogLevel(ou.LogLevel.LOG_NONE)
+from planner_service.planning.catalog import resolve_map
+from planner_service.planning.pipeline import plan
+from planner_service.protocol.errors import PlanningError
+from planner_service.protocol.requests import parse_plan_request
+request = json.loads(sys.argv[1])
+world = resolve_map(request["map"])
+for motion in json.loads(sys.argv[2]):
+    try:
+        reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply
+        print(json.dumps({"motion": motion, "reply": reply}), flush=True)
+    except PlanningError as e:
+        print(json.dumps({"motion": motion, "error": e.to_dict()["error"]}), flush=True)
+"""
+
+
+@pytest.mark.parametrize("planner", list(REGISTRY) + list(OMPL_PLANNERS))
+def test_each_planner_plans_or_is_refused_with_each_motion(planner, tb3):
+    request = {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT}
+    run = subprocess.run([sys.executable, "-c", PLAN_EACH_MOTION, json.dumps(request), json.dumps(MOTIONS)],
+                         capture_output=True, text=True, timeout=PER_MOTION * len(MOTIONS) + 10)
+    assert run.returncode == 0, f"{planner} crashed (exit {run.returncode}): {run.stderr[-500:]}"
+    outcomes = {o["motion"]: o for o in map(json.loads, run.stdout.splitlines())}
+    assert set(outcomes) == set(MOTIONS)
+    for motion, outcome in outcomes.items():
+        ompl_class = REGISTRY[planner].ompl_class if planner in REGISTRY else planner
+        if (ompl_class, motion) in UNSUPPORTED:
+            assert outcome["error"]["code"] == "unknown_planner", outcome
+            assert UNSUPPORTED[ompl_class, motion] in outcome["error"]["message"]
+        else:
+            assert "reply" in outcome, f"{planner} with {motion}: {outcome}"
+            assert outcome["reply"]["status"] == "exact"
+            check_path(outcome["reply"], {**request, "motion": motion}, TB3_YAML)
