@@ -1,7 +1,9 @@
-"""``planner-service bench --mapping`` (run as ``python -m clients.mapping_bench``): the costs of mapping as you go, measured here.
+"""``planner-service bench --mapping``: the costs of mapping as you go, measured here (it runs as
+``python -m clients.mapping_bench``: the code it measures is the robot side's).
 
 1. Per 360-beam scan: ray casting on turtlebot3_world and the log-odds update of a 400 x 400 grid,
-   at poses along the classic query's diagonal (medians and p99).
+   at poses along the classic query's diagonal (medians and p99); the map those scans make,
+   scored against the true map.
 2. Uploading a 400 x 400 OccupancyGrid and planning on it, against planning on a preloaded map:
    the same world (turtlebot3_world, padded to 400 x 400) and the same ``rrt`` request, so the
    difference is what the upload costs (transfer, parsing, the clearance field).
@@ -18,8 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from planner_service.planning.catalog import resolve_map
-from planner_service.planning.maps import occupancy_grid
+from planner_service.planning.maps import map_from_occupancy_grid, occupancy_grid
 from planner_service.service.client import PlannerClient
+from planner_service.tools.map_agreement import map_agreement
 from planner_service.tools.processes import Processes, endpoint, free_port
 
 from .lidar import Lidar
@@ -52,7 +55,8 @@ def scan_costs(runs: int) -> dict:
         cast.append((t1 - t0) * 1e3)
         update.append((t2 - t1) * 1e3)
     total = np.add(cast, update)
-    return {"scans": runs, "cast_median_ms": round(float(np.median(cast)), 3),
+    built = map_agreement(map_from_occupancy_grid(mapper.occupancy_grid(), "built"), truth)
+    return {"scans": runs, "map": built.as_dict(), "cast_median_ms": round(float(np.median(cast)), 3),
             "update_median_ms": round(float(np.median(update)), 3),
             "total_median_ms": round(float(np.median(total)), 3), "total_p99_ms": round(float(np.percentile(total, 99)), 3)}
 
@@ -93,6 +97,11 @@ def run_mapping_bench(args) -> int:
     print(f"| ray casting, 360 beams (median) | {scans['cast_median_ms']:.2f} ms | |")
     print(f"| log-odds update, 400 x 400 grid (median) | {scans['update_median_ms']:.2f} ms | |")
     print(f"| both, per scan: median / p99 | {scans['total_median_ms']:.2f} / {scans['total_p99_ms']:.2f} ms | 5 ms |")
+    m = scans["map"]
+    print(f"| map from those scans: occupied precision / recall of the surfaces seen | "
+          f"{m['occupied_precision']:.1%} / {m['occupied_recall']:.1%} | |")
+    print(f"| map from those scans: free cells the true map calls free | {m['free_agreement']:.1%} of "
+          f"{m['free_cells']} | 95% |")
     print(f"| plan on the preloaded map (median round trip) | {uploads['plan_preloaded_median_ms']:.1f} ms | |")
     print(f"| upload of a 400 x 400 grid (median round trip) | {uploads['upload_median_ms']:.1f} ms | |")
     print(f"| upload + plan on it (median) | {uploads['upload_and_plan_median_ms']:.1f} ms | |")

@@ -11,15 +11,17 @@ import zlib
 import cv2
 import numpy as np
 import pytest
+import zenoh
 
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import map_from_occupancy_grid, map_from_upload, parse_map_yaml
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.planning.validity import first_invalid_waypoint
-from planner_service.protocol.limits import MAX_MAP_CELLS, MAX_VALIDATE_WAYPOINTS, MAX_WAYPOINTS
+from planner_service.protocol.limits import MAX_MAP_CELLS, MAX_UPLOAD_BYTES, MAX_VALIDATE_WAYPOINTS, MAX_WAYPOINTS
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.service.client import PlannerClient, PlannerError
+from planner_service.service.zenoh_config import make_config
 from planner_service.tools.processes import endpoint, free_port, service
 from tests.conftest import CLASSIC, box_map
 from tests.test_service import raw_get
@@ -278,3 +280,23 @@ def test_advertised_planner_refusals_reach_a_zenoh_client(svc):
     with pytest.raises(PlannerError) as info:
         client.plan(**{**CLASSIC, "planner": "AORRTC", "motion": "dubins"})
     assert info.value.code == "unknown_planner"
+
+
+def test_the_client_library_refuses_an_upload_larger_than_a_service_takes(svc):
+    client, _ = svc
+    huge = {"width": 1, "height": 1, "resolution": 0.05, "origin": [0, 0, 0], "data": [0], "pad": "x" * MAX_UPLOAD_BYTES}
+    with pytest.raises(PlanningError, match="larger than the") as info:
+        client.upload_map("huge", occupancy_grid=huge)
+    assert info.value.code is ErrorCode.INVALID_MAP
+
+
+def test_a_query_past_the_transport_limit_is_dropped_and_the_service_serves_on(svc):
+    client, port = svc
+    with zenoh.open(make_config(mode="client", connect=[endpoint(port)])) as session:
+        replies = list(session.get("planner/maps/huge", payload=b"x" * (MAX_UPLOAD_BYTES + 2 * 1024 * 1024),
+                                   timeout=3.0))
+    # No reply from the service (zenoh dropped the message unread); only the local timeout.
+    assert [r.err.payload.to_bytes() for r in replies if r.err is not None] == [b"Timeout"]
+    assert all(r.ok is None for r in replies)
+    assert client.plan(**{**CLASSIC, "planner": "rrt"}).status == "exact"
+    assert "huge" not in {m["name"] for m in client.maps()}

@@ -26,6 +26,8 @@ import orjson
 import zenoh
 
 from planner_service.planning.maps import read_map_files
+from planner_service.protocol.errors import invalid_map
+from planner_service.protocol.limits import MAX_UPLOAD_BYTES
 from planner_service.service.zenoh_config import DEFAULT_ENDPOINT, make_config
 
 
@@ -244,8 +246,9 @@ class PlannerClient:
                    image: bytes | None = None, occupancy_grid: dict | None = None,
                    timeout: float = 30.0) -> dict:
         """Upload a map: a map_server YAML file (its image is read beside it), YAML text plus image
-        bytes, or an OccupancyGrid dict. Returns the map info. A YAML file that cannot be read
-        raises ``planner_service.errors.PlanningError`` (``invalid_map``) before anything is sent."""
+        bytes, or an OccupancyGrid dict. Returns the map info. A YAML file that cannot be read, or
+        an upload larger than the service takes, raises ``planner_service.protocol.PlanningError``
+        (``invalid_map``) before anything is sent."""
         if occupancy_grid is not None:
             body = {"occupancy_grid": occupancy_grid}
         else:
@@ -254,4 +257,7 @@ class PlannerClient:
             if yaml_text is None or image is None:
                 raise ValueError("give yaml_path, or yaml_text and image, or occupancy_grid")
             body = {"yaml": yaml_text, "image": base64.b64encode(image).decode()}
-        return self._call(f"{self.prefix}/maps/{name}", json.dumps(body).encode(), timeout)
+        payload = orjson.dumps(body)
+        if len(payload) > MAX_UPLOAD_BYTES:  # the service's transport would drop it: say so instead
+            raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} a service takes")
+        return self._call(f"{self.prefix}/maps/{name}", payload, timeout)

@@ -9,7 +9,10 @@ import threading
 
 import zenoh
 
+from planner_service.protocol.limits import MAX_UPLOAD_BYTES
 from planner_service.service.zenoh_config import make_config
+
+TRANSPORT_SLACK = 1024 * 1024  # over the largest payload: zenoh's framing, and room for our own clear error
 
 log = logging.getLogger("planner_service")
 
@@ -54,7 +57,8 @@ def serve(args) -> int:
         pool = WorkerPool(workers, args.queue if args.queue is not None else 4 * workers)
         listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
         session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
-                                         config_file=args.config, multicast_scouting=args.scouting))
+                                         config_file=args.config, multicast_scouting=args.scouting,
+                                         max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK))
         try:
             service = PlannerService(session, store, pool, args.prefix)
             service.start()

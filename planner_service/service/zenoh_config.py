@@ -15,8 +15,13 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
 def make_config(mode: str = "peer", listen: Iterable[str] = (), connect: Iterable[str] = (),
-                config_file: str | None = None, multicast_scouting: bool = False) -> zenoh.Config:
+                config_file: str | None = None, multicast_scouting: bool = False,
+                max_message_bytes: int | None = None) -> zenoh.Config:
+    """``max_message_bytes`` bounds what the transport accepts: a larger message is dropped
+    before it is held in memory (its sender times out; the link stays up)."""
     config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    if max_message_bytes is not None:
+        config.insert_json5("transport/link/rx/max_message_size", json.dumps(max_message_bytes))
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
     listen, connect = list(listen), list(connect)
