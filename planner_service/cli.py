@@ -36,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the zenoh service instead: overhead, throughput, scale-out, memory")
     b.add_argument("--mapping", action="store_true",
                    help="measure mapping instead: ray casting, grid updates, uploads")
+    b.add_argument("--soak", type=int, metavar="N",
+                   help="with --service: N mixed requests from --clients clients, with an instance killed and "
+                        "the router restarted mid-run (memory, answers, errors)")
     b.add_argument("--requests", type=int, default=200, help="with --service: requests per throughput run")
     b.add_argument("--clients", type=int, default=8, help="with --service: concurrent clients")
     b.add_argument("--repeats", type=int, default=7, help="with --service: throughput runs per service")
@@ -55,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--queue", type=int, help="requests that may wait for a worker (default: 4 x workers)")
     s.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     s.add_argument("--id-file", help="write this instance's id to a file (for a container's health check)")
+    s.add_argument("--protect-maps", action="store_true",
+                   help="the maps loaded at start-up cannot be replaced by uploads (other names still can)")
     s.set_defaults(run=cmd_serve)
 
     r = sub.add_parser("router", help="run a zenoh router (no separate zenohd needed)")
@@ -103,6 +108,9 @@ def add_zenoh_flags(p: argparse.ArgumentParser, default_mode: str, modes: bool =
                        help="zenoh endpoint to listen on, repeatable (default: tcp/127.0.0.1:7447)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="zenoh endpoint to connect to, repeatable")
     p.add_argument("--config", metavar="FILE.json5", help="a zenoh configuration file (flags override it)")
+    p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
+                   help='a zenoh setting, VALUE in JSON5, repeatable (applied last), e.g. '
+                        'transport/auth/usrpwd/user:"planner"')
     p.add_argument("--scouting", action="store_true", help="turn on multicast scouting (off by default)")
 
 
@@ -218,7 +226,7 @@ def cmd_query(args: argparse.Namespace) -> int:
     from planner_service.service.client import PlannerClient, PlannerError
 
     client = PlannerClient(connect=args.connect or ["tcp/127.0.0.1:7447"], prefix=args.prefix,
-                           timeout=args.timeout, mode=args.mode, config_file=args.config)
+                           timeout=args.timeout, mode=args.mode, config_file=args.config, settings=args.cfg)
     try:
         if args.query == "plan":
             client.wait_for_service(timeout=min(args.timeout or 5.0, 5.0))
@@ -245,6 +253,10 @@ def cmd_query(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.service and args.soak:
+        from planner_service.tools.soak import run_soak
+
+        return run_soak(args)
     if args.service:
         from planner_service.tools.service_bench import run_service_bench
 

@@ -1,5 +1,8 @@
 from __future__ import annotations
 
+import multiprocessing.util
+import shutil
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -17,6 +20,30 @@ MAPS = REPO / "maps"
 TB3_YAML = MAPS / "turtlebot3_world.yaml"
 CLASSIC = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5],
            "goal_tolerance": 0.1, "robot_radius": 0.0525}
+
+
+def leavable(folder: Path) -> set[str]:
+    return {p.name for p in folder.iterdir()} if folder.is_dir() else set()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def nothing_left_behind():
+    """The suite leaves /dev/shm and the temp folder as it found them."""
+    shm, tmp = Path("/dev/shm"), Path(tempfile.gettempdir())
+    before = leavable(shm), leavable(tmp)
+    yield
+    own = Path(multiprocessing.util.get_temp_dir()).name  # this process's, removed as pytest exits
+    left = {"/dev/shm": leavable(shm) - before[0],
+            str(tmp): {n for n in leavable(tmp) - before[1] if n != own and not n.startswith("pytest-of-")}}
+    assert left == {"/dev/shm": set(), str(tmp): set()}, f"left behind by the tests: {left}"
+
+
+@pytest.fixture
+def short_tmp():
+    """A private temp folder with a short path (a forkserver's socket path must fit AF_UNIX's 108 bytes)."""
+    folder = Path(tempfile.mkdtemp(prefix="ps-", dir="/tmp"))
+    yield folder
+    shutil.rmtree(folder)
 
 
 @pytest.fixture

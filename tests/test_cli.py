@@ -100,11 +100,10 @@ def test_an_unexpected_error_exits_2_with_one_line_and_no_traceback(tmp_path):
     assert out.stderr.startswith("planner-service: error: FileNotFoundError")
 
 
-def test_serve_stopped_by_sigterm_leaves_no_temporary_folder(tmp_path):
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
+def test_serve_stopped_by_sigterm_leaves_no_temporary_folder(short_tmp):
+    tmp = short_tmp
     service = Process("serve", "--listen", endpoint(free_port()), "--workers", "1",
                       env={**os.environ, "TMPDIR": str(tmp)}).wait_ready()
-    assert any(tmp.iterdir()), "the worker pool's forkserver keeps its socket in a pymp-* folder"
+    assert any(tmp.glob("planner-service-*/pymp-*")), "the worker pool's forkserver keeps its socket there"
     assert service.stop() == 0
     assert list(tmp.iterdir()) == []

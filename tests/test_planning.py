@@ -179,3 +179,13 @@ def test_unknown_is_free_plans_through_unknown_cells(tmp_path):
     request, result = run({m.name: m}, map="band", start=[0.5, 0.5, 0.0], goal=[2.5, 0.5], planner="rrt",
                           motion="holonomic", time_limit=0.3, unknown_is_free=True)
     check_path(result.reply, request, band_yaml)
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_a_start_that_meets_the_goal_is_answered_with_the_start_alone(tb3, motion):
+    start = [-1.5, -1.5, -6.1e-5]  # a hair from heading 0: a car-like model would make a maneuver of it
+    _, result = run({tb3.name: tb3}, planner="rrtstar", motion=motion, start=start, goal=[-1.47, -1.5])
+    assert result.reply["status"] == "exact" and result.reply["length"] == 0.0
+    assert result.reply["path"] == [start]
+    _, moving = run({tb3.name: tb3}, planner="rrt", motion=motion, start=start, goal=[-1.47, -1.5, 1.5])
+    assert len(moving.reply["path"]) > 1, "a goal heading it does not meet still needs a path"

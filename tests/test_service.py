@@ -143,14 +143,15 @@ def test_upload_then_plan_on_it(svc):
 
 
 def plan_concurrently(client, seeds, **fields) -> tuple[list, list]:
-    """One thread per seed, all at once: (replies, errors)."""
+    """One client per seed, each in a thread, all at once, on ``client``'s session: (replies, errors)."""
     replies, errors = [], []
 
     def one(seed):
-        try:
-            replies.append(client.plan(**{**RRT, **fields}, seed=seed))
-        except PlannerError as e:
-            errors.append(e)
+        with PlannerClient(session=client.session, prefix=client.prefix, timeout=client.timeout) as own:
+            try:
+                replies.append(own.plan(**{**RRT, **fields}, seed=seed))
+            except PlannerError as e:
+                errors.append(e)
 
     threads = [threading.Thread(target=one, args=(seed,)) for seed in seeds]
     for t in threads:
@@ -416,3 +417,60 @@ def test_cli_query_uploads_and_reads_maps(svc, tmp_path):
     assert {"cli_door", "cli_grid"} <= {m["name"] for m in body["maps"]}
     code, body = query("health")
     assert code == 0 and body["status"] == "ok"
+
+
+def test_a_killed_service_leaves_nothing_that_the_next_start_does_not_remove(processes, short_tmp):
+    tmp_path = short_tmp
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    live = processes.add(Process("serve", "--listen", endpoint(free_port()), "--workers", "1", env=env))
+    doomed = processes.add(Process("serve", "--listen", endpoint(free_port()), "--workers", "1", env=env))
+    folders = {p.name for p in tmp_path.iterdir()}
+    assert len(folders) == 2
+    doomed.proc.kill()
+    doomed.proc.wait()  # its maps were memory files: the kernel has freed them with the process
+    assert not any(name.startswith(f"planner-service-{doomed.proc.pid}-") for name in os.listdir("/dev/shm"))
+    processes.add(Process("serve", "--listen", endpoint(free_port()), "--workers", "1", env=env))
+    after = {p.name for p in tmp_path.iterdir()}
+    assert not any(f"-{doomed.proc.pid}-" in name for name in after), "the dead one's folder is swept"
+    assert any(f"-{live.proc.pid}-" in name for name in after), "a live instance's folder is never touched"
+
+
+def test_one_client_gets_half_the_places_and_another_is_served_meanwhile(processes):
+    port = free_port()
+    processes.add(service(port, "--workers", "1", "--queue", "3"))  # 4 places: 2 a client
+    with PlannerClient(connect=[endpoint(port)], timeout=20, name="greedy") as greedy, \
+            PlannerClient(connect=[endpoint(port)], timeout=20, name="polite") as polite:
+        greedy.wait_for_service()
+        results = []
+
+        def slow():
+            try:
+                results.append(greedy.plan(**CLASSIC, planner="rrtstar", time_limit=1.0).status)
+            except PlannerError as e:
+                results.append(e)
+
+        threads = [threading.Thread(target=slow) for _ in range(2)]
+        for t in threads:
+            t.start()
+        wait_until(lambda: polite.health()["busy"] + polite.health()["queued"] == 2, what="greedy's two requests")
+        with pytest.raises(PlannerError) as info:
+            greedy.plan(**RRT)
+        assert info.value.code == "busy" and "'greedy' has 2 requests in flight" in info.value.message
+        assert polite.plan(**RRT).status == "exact"
+        for t in threads:
+            t.join(30)
+        assert results == ["exact", "exact"]
+
+
+def test_uploads_of_one_map_past_the_rate_are_busy_and_others_go_on(svc):
+    _, client, _ = svc
+    grid = shut_door_grid()
+    codes = []
+    for _ in range(8):  # back to back: well within a second
+        try:
+            client.upload_map("rate_limited", occupancy_grid=grid)
+            codes.append("ok")
+        except PlannerError as e:
+            codes.append(e.code)
+    assert codes.count("ok") <= 5 and "busy" in codes
+    client.upload_map("another_map", occupancy_grid=grid)

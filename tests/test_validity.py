@@ -106,6 +106,16 @@ def test_validator_agrees_with_an_exact_dense_check(tb3, motion):
     assert validator.point_checks > 0
 
 
+def test_dubins_closed_form_matches_ompl_where_rounding_once_made_a_full_circle():
+    # Found by the random-world property test: the last arc of LSL came out as 2 pi, not 0.
+    rho = 0.3344134788581297
+    a = (0.44887602924501996, 0.5707995269266615, -0.45951737390244385)
+    b = (1.5695850207095792, 0.4862143396945281, -0.05082356404575594)
+    model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
+    _, _, _, length = dubins.sample(*a, *b, rho, 0.05)
+    assert length == pytest.approx(model.length(model.state(*a), model.state(*b)), abs=1e-9) == pytest.approx(1.12733, abs=1e-5)
+
+
 def test_dubins_closed_form_matches_ompl():
     rho = 0.2
     model = make_motion_model("dubins", rho, (-5, -5, 5, 5))

@@ -15,13 +15,19 @@ import numpy as np
 
 TWO_PI = 2.0 * math.pi
 EPS = 1e-6
+ZERO = -1e-7  # OMPL's DUBINS_ZERO: what rounding may leave below zero
 LEFT, STRAIGHT, RIGHT = 1.0, 0.0, -1.0
 WORDS = ((LEFT, STRAIGHT, LEFT), (RIGHT, STRAIGHT, RIGHT), (RIGHT, STRAIGHT, LEFT),
          (LEFT, STRAIGHT, RIGHT), (RIGHT, LEFT, RIGHT), (LEFT, RIGHT, LEFT))
 
 
 def mod2pi(x: float) -> float:
-    return x - TWO_PI * math.floor(x / TWO_PI)
+    """x in [0, 2 pi), with OMPL's guards: an angle a rounding error below 0 or below 2 pi is 0
+    (else a path that should end straight would end with a full circle)."""
+    if ZERO < x < 0.0:
+        return 0.0
+    xm = x - TWO_PI * math.floor(x / TWO_PI)
+    return 0.0 if TWO_PI - xm < 0.5 * EPS else xm
 
 
 def shortest_word(x1, y1, th1, x2, y2, th2, rho):
@@ -37,26 +43,26 @@ def shortest_word(x1, y1, th1, x2, y2, th2, rho):
     best, best_len = None, math.inf
 
     tmp = 2.0 + d * d - 2.0 * (cab - d * (sa - sb))  # LSL
-    if tmp >= 0.0:
+    if tmp >= ZERO:
         theta = math.atan2(cb - ca, d + sa - sb)
-        seg = (mod2pi(theta - a), math.sqrt(tmp), mod2pi(b - theta))
+        seg = (mod2pi(theta - a), math.sqrt(max(tmp, 0.0)), mod2pi(b - theta))
         best, best_len = (0, seg), sum(seg)
     tmp = 2.0 + d * d - 2.0 * (cab - d * (sb - sa))  # RSR
-    if tmp >= 0.0:
+    if tmp >= ZERO:
         theta = math.atan2(ca - cb, d - sa + sb)
-        seg = (mod2pi(a - theta), math.sqrt(tmp), mod2pi(theta - b))
+        seg = (mod2pi(a - theta), math.sqrt(max(tmp, 0.0)), mod2pi(theta - b))
         if sum(seg) < best_len:
             best, best_len = (1, seg), sum(seg)
     tmp = d * d - 2.0 + 2.0 * (cab - d * (sa + sb))  # RSL
-    if tmp >= 0.0:
-        p = math.sqrt(tmp)
+    if tmp >= ZERO:
+        p = math.sqrt(max(tmp, 0.0))
         theta = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
         seg = (mod2pi(a - theta), p, mod2pi(b - theta))
         if sum(seg) < best_len:
             best, best_len = (2, seg), sum(seg)
     tmp = -2.0 + d * d + 2.0 * (cab + d * (sa + sb))  # LSR
-    if tmp >= 0.0:
-        p = math.sqrt(tmp)
+    if tmp >= ZERO:
+        p = math.sqrt(max(tmp, 0.0))
         theta = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
         seg = (mod2pi(theta - a), p, mod2pi(theta - b))
         if sum(seg) < best_len:

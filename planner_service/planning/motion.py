@@ -112,6 +112,9 @@ class DubinsModel(_SE2Model):
         return np.column_stack((xs, ys, ths))
 
 
+CUSP_PROBES = 64
+
+
 class ReedsSheppModel(_SE2Model):
     name = "reeds_shepp"
 
@@ -119,11 +122,17 @@ class ReedsSheppModel(_SE2Model):
         super().__init__(ob.ReedsSheppStateSpace(turning_radius), turning_radius, bounds)
 
     def sample(self, s1, s2, spacing: float) -> np.ndarray:
-        """As for any curve, plus the cusps: the robot must stop exactly where it reverses."""
+        """As for any curve, plus the cusps: the robot must stop exactly where it reverses.
+
+        OMPL's bindings give no Reeds-Shepp segments, so cusps are found where the driving
+        direction flips between probes, CUSP_PROBES a motion at least: two cusps closer together
+        than a probe interval would cancel out and be missed (a maneuver on the spot has two)."""
         n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
         ts = [i / n for i in range(n + 1)]
+        probes = max(CUSP_PROBES, 8 * n)
+        grid = [i / probes for i in range(probes + 1)]
         cusps = []
-        for a, b in zip(ts, ts[1:]):
+        for a, b in zip(grid, grid[1:]):
             inset = min(1e-6, (b - a) / 4)
             lo, hi = a + inset, b - inset
             if self._direction(s1, s2, lo) != self._direction(s1, s2, hi):
@@ -141,7 +150,7 @@ class ReedsSheppModel(_SE2Model):
         out = self._scratch
         self.space.interpolate(s1, s2, t, out)
         x, y, yaw = out.getX(), out.getY(), out.getYaw()
-        self.space.interpolate(s1, s2, min(1.0, t + 1e-7), out)
+        self.space.interpolate(s1, s2, min(1.0, t + 1e-10), out)  # small: it sets how exactly cusps are found
         return (out.getX() - x) * math.cos(yaw) + (out.getY() - y) * math.sin(yaw) >= 0.0
 
     def _cusp(self, s1, s2, lo: float, hi: float) -> float:

@@ -25,6 +25,8 @@ from planner_service.protocol.requests import PlanRequest
 from planner_service.planning.validity import ArcMotionValidator, ValidityChecker
 
 SIMPLIFY_MAX_TIME = 0.5
+OMPL_REFUSALS = {ob.PlannerStatus.INVALID_START: (ErrorCode.START_INVALID, "start"),
+                 ob.PlannerStatus.INVALID_GOAL: (ErrorCode.GOAL_INVALID, "goal")}
 
 
 @dataclass
@@ -118,6 +120,8 @@ class Planning:
 
     def run(self, want_tree: bool = False) -> PlanResult:
         req = self.request
+        if self._start_is_at_goal():
+            return self._already_there()
         started = time.perf_counter()
         seeding.mark_used()
         ss = og.SimpleSetup(self.model.space)
@@ -139,8 +143,12 @@ class Planning:
         ss.setup()
 
         t0 = time.perf_counter()
-        ss.solve(self._termination())
+        status = ss.solve(self._termination()).getStatus()
         planning_time = time.perf_counter() - t0
+        refused = OMPL_REFUSALS.get(status)
+        if refused is not None:  # our own checks passed it, OMPL did not: say what OMPL said
+            code, what = refused
+            raise PlanningError(code, f"OMPL's {self.config.ompl_class} found the {what} invalid ({status.name})")
         if not ss.haveSolutionPath():
             raise PlanningError(ErrorCode.NO_SOLUTION,
                                 f"no path found in {req.time_limit:g} s ({self.config.name}, {self.model.name} "
@@ -179,6 +187,24 @@ class Planning:
             reply["seed"] = req.seed
         return PlanResult(reply, self._tree(ss) if want_tree else None,
                           planning_time if reached_target else None)
+
+    def _start_is_at_goal(self) -> bool:
+        req = self.request
+        near = math.dist(req.start[:2], req.goal[:2]) <= req.goal_tolerance
+        aligned = req.goal_yaw is None or abs(normalize_angle(req.start[2] - req.goal_yaw)) <= req.goal_yaw_tolerance
+        return near and aligned
+
+    def _already_there(self) -> PlanResult:
+        """The start meets the goal: the path is the start alone (no maneuver on the spot, which
+        a car-like model would otherwise make of a heading that differs by a hair)."""
+        req = self.request
+        reply = {"status": "exact", "path": [[req.start[0], req.start[1], normalize_angle(req.start[2])]],
+                 "length": 0.0, "planning_time": 0.0, "planner": self.config.ompl_class, "motion": self.model.name,
+                 "map": self.map.name, "stats": {"validity_checks": 1, "motion_checks": 0, "tree_size": 1,
+                                                  "raw_length": 0.0, "simplify_time": 0.0, "compute_time": 0.0}}
+        if req.seed is not None:
+            reply["seed"] = req.seed
+        return PlanResult(reply, np.zeros((0, 2, 2)), 0.0 if req.target_length is not None else None)
 
     def _goal(self, si):
         req = self.request

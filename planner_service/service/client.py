@@ -15,6 +15,7 @@ from __future__ import annotations
 import base64
 import json
 import random
+import secrets
 import threading
 import time
 from dataclasses import dataclass, field
@@ -80,14 +81,20 @@ class PlanReply:
 class PlannerClient:
     def __init__(self, connect: Sequence[str] | str = (DEFAULT_ENDPOINT,), prefix: str = "planner",
                  timeout: float | None = None, mode: str = "client", config_file: str | None = None,
-                 session: zenoh.Session | None = None, attempts: int = 3):
+                 session: zenoh.Session | None = None, attempts: int = 3, name: str | None = None,
+                 settings: Sequence[str] = ()):
+        """``name`` is how this client introduces itself to the service (each query's attachment),
+        which counts requests in flight per client; by default a random one per client."""
         if isinstance(connect, str):
             connect = [connect]
+        self.name = name or secrets.token_hex(8)
+        self._attachment = f"client={self.name}".encode()
         self.prefix = prefix
         self.timeout = timeout
         self.attempts = attempts
         self._own_session = session is None
-        self.session = session or zenoh.open(make_config(mode=mode, connect=connect, config_file=config_file))
+        self.session = session or zenoh.open(make_config(mode=mode, connect=connect, config_file=config_file,
+                                                         settings=settings))
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self._instances: dict[str, dict] = {}
@@ -176,7 +183,7 @@ class PlannerClient:
 
     def _get(self, key: str, payload: bytes | None, timeout: float) -> tuple[bool, Any] | None:
         """One query: (ok, decoded body), or None when nothing answered."""
-        for reply in self.session.get(key, payload=payload, timeout=timeout):
+        for reply in self.session.get(key, payload=payload, timeout=timeout, attachment=self._attachment):
             if reply.ok is not None:
                 return True, orjson.loads(reply.ok.payload.to_bytes())
             text = reply.err.payload.to_bytes()

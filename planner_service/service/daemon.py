@@ -10,6 +10,7 @@ import threading
 import zenoh
 
 from planner_service.protocol.limits import MAX_UPLOAD_BYTES
+from planner_service.service.leftovers import own_temp_folder, sweep_dead_owners
 from planner_service.service.zenoh_config import make_config
 
 TRANSPORT_SLACK = 1024 * 1024  # over the largest payload: zenoh's framing, and room for our own clear error
@@ -45,6 +46,8 @@ def serve(args) -> int:
     from planner_service.service.workers import WorkerPool
 
     signals = StopSignals()
+    sweep_dead_owners()
+    own_temp_folder()
     maps_dir = args.maps or str(default_maps_dir())
     store = MapStore()
     try:
@@ -58,9 +61,10 @@ def serve(args) -> int:
         listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
         session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
                                          config_file=args.config, multicast_scouting=args.scouting,
-                                         max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK))
+                                         max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK, settings=args.cfg))
         try:
-            service = PlannerService(session, store, pool, args.prefix)
+            service = PlannerService(session, store, pool, args.prefix,
+                                     protected=set(store.names()) if args.protect_maps else set())
             service.start()
             if args.id_file:
                 with open(args.id_file, "w") as f:
@@ -83,7 +87,7 @@ def router(args) -> int:
     signals = StopSignals()
     listen = args.listen or ["tcp/127.0.0.1:7447"]
     session = zenoh.open(make_config(mode="router", listen=listen, connect=args.connect or [],
-                                     config_file=args.config, multicast_scouting=args.scouting))
+                                     config_file=args.config, multicast_scouting=args.scouting, settings=args.cfg))
     try:
         print(f"zenoh router ready: {session.zid()} listening on {', '.join(listen)}", flush=True)
         signals.wait()

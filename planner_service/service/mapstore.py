@@ -1,22 +1,21 @@
 """The service's maps, shared by every worker process without a private copy each.
 
 The service process owns the maps. For each map version it writes the cells and each clearance
-field it needs to files in shared memory (``/dev/shm``, a RAM file system) and from then on
-reads them back memory-mapped, as do the workers: one copy in RAM however many workers there
-are. A :class:`MapHandle` is the small, picklable description of one version that travels with
-each job; an upload makes a new version and swaps it in at once, while jobs already dispatched
-keep the handle (and so the files) of the version they started on. A version's files are removed
-when it is no longer current and no job holds it.
+field it needs into anonymous memory files (``memfd_create``) and from then on reads them back
+memory-mapped, as do the workers: one copy in RAM however many workers there are. A worker opens
+a file through the service's descriptor (``/proc/<service pid>/fd/<n>``); the files have no name
+anywhere, so the kernel frees them when the last process holding one ends: a killed service
+leaves nothing behind. A :class:`MapHandle` is the small, picklable description of one version
+that travels with each job; an upload makes a new version and swaps it in at once, while jobs
+already dispatched keep the handle (and so the files) of the version they started on. A
+version's files are closed when it is no longer current and no job holds it.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 import threading
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -36,15 +35,14 @@ class MapHandle:
     fields: dict = field(default_factory=dict)  # unknown_is_free -> (ClearanceField meta, path)
 
 
-def _shared_root() -> Path:
-    base = Path("/dev/shm") if Path("/dev/shm").is_dir() and os.access("/dev/shm", os.W_OK) \
-        else Path(tempfile.gettempdir())
-    return Path(tempfile.mkdtemp(prefix=f"planner-service-{os.getpid()}-", dir=base))
-
-
-def _save(path: Path, array: np.ndarray) -> np.ndarray:
-    np.save(path, array)
-    return np.load(path, mmap_mode="r")
+def _save(array: np.ndarray, label: str) -> tuple[int, str, np.ndarray]:
+    """``array`` in a new anonymous memory file: its descriptor, the path other processes open it
+    by, and the array memory-mapped back from it."""
+    fd = os.memfd_create(f"planner-service-{label}", os.MFD_CLOEXEC)
+    with os.fdopen(os.dup(fd), "wb") as f:
+        np.save(f, array)
+    path = f"/proc/{os.getpid()}/fd/{fd}"
+    return fd, path, np.load(path, mmap_mode="r")
 
 
 def open_map(handle: MapHandle) -> OccupancyMap:
@@ -59,8 +57,9 @@ def open_map(handle: MapHandle) -> OccupancyMap:
 
 class MapStore:
     def __init__(self):
-        self.root = _shared_root()
         self._lock = threading.Lock()
+        self._files: dict[tuple[str, int], list[int]] = {}  # descriptors of each version's files
+        self._field_paths: dict[tuple[tuple[str, int], bool], str] = {}
         self._current: dict[str, tuple[MapHandle, OccupancyMap]] = {}
         self._holds: dict[tuple[str, int], int] = {}
         self._subcell: dict[tuple[str, int], float] = {}
@@ -79,12 +78,13 @@ class MapStore:
         with self._lock:
             self._version += 1
             version = self._version
-        folder = self.root / f"{occupancy_map.name}.v{version}"
-        folder.mkdir()
-        cells = _save(folder / "cells.npy", np.ascontiguousarray(occupancy_map.cells))
-        occupancy = _save(folder / "occupancy.npy", np.ascontiguousarray(occupancy_map.occupancy))
+        key = (occupancy_map.name, version)
+        cells_fd, cells_path, cells = _save(np.ascontiguousarray(occupancy_map.cells), "cells")
+        occupancy_fd, occupancy_path, occupancy = _save(np.ascontiguousarray(occupancy_map.occupancy), "occupancy")
+        with self._lock:
+            self._files[key] = [cells_fd, occupancy_fd]
         handle = MapHandle(occupancy_map.name, version, occupancy_map.resolution, occupancy_map.origin,
-                           str(folder / "cells.npy"), str(folder / "occupancy.npy"))
+                           cells_path, occupancy_path)
         shared = OccupancyMap(name=occupancy_map.name, resolution=occupancy_map.resolution,
                               origin=occupancy_map.origin, cells=cells, occupancy=occupancy,
                               source=occupancy_map.source)
@@ -101,12 +101,17 @@ class MapStore:
 
     def _field_entry(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> tuple:
         """This version's clearance field as a handle holds it (meta, file), built now if not yet."""
-        path = Path(handle.cells_path).parent / f"clearance-{'unknown-free' if unknown_is_free else 'default'}.npy"
+        key = (handle.name, handle.version)
         with self._building:
             if unknown_is_free not in shared._fields:
-                built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[handle.name, handle.version])
-                shared._fields[unknown_is_free] = replace(built, values=_save(path, built.values))
-        return replace(shared._fields[unknown_is_free], values=None), str(path)
+                built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[key])
+                fd, path, values = _save(built.values, "clearance")
+                with self._lock:
+                    self._files[key].append(fd)
+                    self._field_paths[key, unknown_is_free] = path
+                shared._fields[unknown_is_free] = replace(built, values=values)
+            path = self._field_paths[key, unknown_is_free]
+        return replace(shared._fields[unknown_is_free], values=None), path
 
     # ---------------------------------------------------------------- reading
 
@@ -162,12 +167,22 @@ class MapStore:
             current = self._current.get(handle.name)
             if (current and current[0].version == handle.version) or (handle.name, handle.version) in self._holds:
                 return
+        key = (handle.name, handle.version)
         with self._lock:
-            self._subcell.pop((handle.name, handle.version), None)
-        shutil.rmtree(Path(handle.cells_path).parent, ignore_errors=True)
+            self._subcell.pop(key, None)
+            for unknown_is_free in (False, True):
+                self._field_paths.pop((key, unknown_is_free), None)
+            fds = self._files.pop(key, [])
+        for fd in fds:  # the memory goes once every worker has unmapped it too
+            os.close(fd)
 
     def shared_bytes(self) -> int:
-        return sum(p.stat().st_size for p in self.root.rglob("*.npy"))
+        with self._lock:
+            return sum(os.fstat(fd).st_size for fds in self._files.values() for fd in fds)
 
     def close(self) -> None:
-        shutil.rmtree(self.root, ignore_errors=True)
+        with self._lock:
+            fds = [fd for fds in self._files.values() for fd in fds]
+            self._files.clear()
+        for fd in fds:
+            os.close(fd)

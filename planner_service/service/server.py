@@ -33,6 +33,7 @@ import zenoh
 from planner_service import __version__
 from planner_service.planning.clearance import UPLOAD_SUBCELL
 from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map, invalid_request
+from planner_service.service.admission import Admission, client_of
 from planner_service.service.mapstore import MapStore
 from planner_service.planning.maps import check_map_name, map_from_occupancy_grid, map_from_upload
 from planner_service.planning.pipeline import check_request
@@ -48,7 +49,10 @@ LOAD_MIN_INTERVAL = 0.05  # ... and at most this often (clients add their own re
 
 
 class PlannerService:
-    def __init__(self, session: zenoh.Session, store: MapStore, pool: WorkerPool, prefix: str = "planner"):
+    def __init__(self, session: zenoh.Session, store: MapStore, pool: WorkerPool, prefix: str = "planner",
+                 protected: set[str] = frozenset()):
+        """``protected``: map names uploads may not replace (serve --protect-maps)."""
+        self.protected = set(protected)
         self.session = session
         self.store = store
         self.pool = pool
@@ -63,6 +67,7 @@ class PlannerService:
         self._publisher = None
         self._stop_load = threading.Event()
         pool.on_change = self.publish_load
+        self.admission = Admission(pool.size + pool.queue_limit)
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -122,11 +127,18 @@ class PlannerService:
         if self._closing:
             raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
         request = parse_plan_request(_payload(query))
-        handle, shared = self.store.acquire(request.map, request.unknown_is_free)
+        client = client_of(query.attachment.to_bytes() if query.attachment is not None else None)
+        self.admission.enter(client)
+        try:
+            handle, shared = self.store.acquire(request.map, request.unknown_is_free)
+        except BaseException:
+            self.admission.leave(client)
+            raise
         t0 = time.perf_counter()
 
         def done(result):
             self.store.release(handle)
+            self.admission.leave(client)
             self.served += 1
             elapsed = time.perf_counter() - t0
             if isinstance(result, PlanningError):
@@ -143,6 +155,7 @@ class PlannerService:
             self.pool.submit(Job(request, handle, done))
         except BaseException:
             self.store.release(handle)
+            self.admission.leave(client)
             raise
 
     # ---------------------------------------------------------------- maps and health
@@ -161,6 +174,10 @@ class PlannerService:
 
     def _upload(self, name: str, payload: bytes) -> dict:
         check_map_name(name)
+        if name in self.protected:
+            raise invalid_map(f"map {name!r} was loaded at start-up and is protected (serve --protect-maps): "
+                              "upload it under another name")
+        self.admission.upload(name)
         if len(payload) > MAX_UPLOAD_BYTES:
             raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} allowed")
         try:

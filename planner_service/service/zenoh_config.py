@@ -2,6 +2,8 @@
 
 Multicast scouting is off unless asked for: sessions find each other only through the endpoints
 they are given (``listen`` / ``connect``), so nothing is sent to the local network by surprise.
+zenoh's shared-memory transport is off too: each process would keep a 16 MiB pool in /dev/shm,
+left there for good by a process that is killed; our payloads are small enough for loopback TCP.
 """
 
 from __future__ import annotations
@@ -16,14 +18,16 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 def make_config(mode: str = "peer", listen: Iterable[str] = (), connect: Iterable[str] = (),
                 config_file: str | None = None, multicast_scouting: bool = False,
-                max_message_bytes: int | None = None) -> zenoh.Config:
+                max_message_bytes: int | None = None, settings: Iterable[str] = ()) -> zenoh.Config:
     """``max_message_bytes`` bounds what the transport accepts: a larger message is dropped
-    before it is held in memory (its sender times out; the link stays up)."""
+    before it is held in memory (its sender times out; the link stays up). ``settings`` are
+    zenoh's own ``KEY:VALUE`` overrides (VALUE in JSON5), applied last."""
     config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     if max_message_bytes is not None:
         config.insert_json5("transport/link/rx/max_message_size", json.dumps(max_message_bytes))
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
+    config.insert_json5("transport/shared_memory/enabled", "false")
     listen, connect = list(listen), list(connect)
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(listen))
@@ -31,6 +35,11 @@ def make_config(mode: str = "peer", listen: Iterable[str] = (), connect: Iterabl
         config.insert_json5("connect/endpoints", json.dumps(connect))
     if mode == "client" and not connect:
         config.insert_json5("connect/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+    for setting in settings:
+        key, sep, value = setting.partition(":")
+        if not sep or not key:
+            raise ValueError(f"--cfg takes KEY:VALUE with VALUE in JSON5 (got {setting!r})")
+        config.insert_json5(key, value)
     return config
 
 

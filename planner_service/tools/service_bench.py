@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.tools.processes import Process, Processes, endpoint, free_port, router_and_instances
 
 RRT = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt"}
@@ -77,19 +78,22 @@ def overhead(client, runs: int) -> dict:
 
 
 def throughput(client, requests: int, clients: int) -> dict:
+    """``requests`` plans from ``clients`` concurrent clients (each its own PlannerClient, named
+    apart as the service counts them, on ``client``'s session)."""
     lock = threading.Lock()
     remaining = [requests]
     ok = [0]
     errors: list[str] = []
+    own = [PlannerClient(session=client.session, prefix=client.prefix, timeout=client.timeout) for _ in range(clients)]
 
-    def loop():
+    def loop(me):
         while True:
             with lock:
                 if remaining[0] == 0:
                     return
                 remaining[0] -= 1
             try:
-                reply = client.plan(**RRT)
+                reply = me.plan(**RRT)
                 good = reply.status == "exact" and len(reply.path) > 1
                 with lock:
                     ok[0] += good
@@ -97,13 +101,15 @@ def throughput(client, requests: int, clients: int) -> dict:
                 with lock:
                     errors.append(f"{type(e).__name__}: {e}")
 
-    threads = [threading.Thread(target=loop) for _ in range(clients)]
+    threads = [threading.Thread(target=loop, args=(me,)) for me in own]
     t0 = time.perf_counter()
     for t in threads:
         t.start()
     for t in threads:
         t.join()
     elapsed = time.perf_counter() - t0
+    for me in own:
+        me.close()
     return {"requests": requests, "clients": clients, "ok": ok[0], "errors": len(errors),
             "seconds": round(elapsed, 3), "per_second": round(requests / elapsed, 1),
             "first_error": errors[0] if errors else None}
@@ -122,8 +128,6 @@ def big_map_upload(client, size: int = 2000) -> None:
 
 
 def run_service_bench(args) -> int:
-    from planner_service.service.client import PlannerClient, PlannerError
-
     results: dict = {}
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
 
