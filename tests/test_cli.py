@@ -107,3 +107,15 @@ def test_serve_stopped_by_sigterm_leaves_no_temporary_folder(short_tmp):
     assert any(tmp.glob("planner-service-*/pymp-*")), "the worker pool's forkserver keeps its socket there"
     assert service.stop() == 0
     assert list(tmp.iterdir()) == []
+
+
+def test_the_soak_bench_runs_its_chaos_and_loses_no_answer(tmp_path):
+    result = tmp_path / "soak.json"
+    out = cli("bench", "--service", "--soak", "400", "--clients", "3", "--json", str(result), timeout=180)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "chaos: SIGKILL one instance" in out.stderr and "chaos: restart the router" in out.stderr
+    report = json.loads(result.read_text())
+    assert sum(report["kinds"].values()) == 400
+    assert report["outcomes"].get("unanswered", 0) == 0 and report["outcomes"].get("answered twice", 0) == 0
+    assert report["outcomes"].get("internal", 0) == 0 and report["outcomes"]["ok"] > 0
+    assert report["served_after_kill_s"] is not None and report["served_after_router_restart_s"] is not None

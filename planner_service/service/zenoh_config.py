@@ -35,6 +35,9 @@ def make_config(mode: str = "peer", listen: Iterable[str] = (), connect: Iterabl
         config.insert_json5("connect/endpoints", json.dumps(connect))
     if mode == "client" and not connect:
         config.insert_json5("connect/endpoints", json.dumps([DEFAULT_ENDPOINT]))
+    if mode == "client":  # rejoin a restarted router within a second or so, not zenoh's 4 s backoff
+        config.insert_json5("connect/retry", json.dumps({"period_init_ms": 250, "period_max_ms": 1000,
+                                                         "period_increase_factor": 2}))
     for setting in settings:
         key, sep, value = setting.partition(":")
         if not sep or not key:

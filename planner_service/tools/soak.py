@@ -1,10 +1,12 @@
 """``planner-service bench --service --soak N``: N mixed requests from several clients against two
-instances behind a router on 127.0.0.1, with chaos: one instance is SIGKILLed a third of the way
-through, the router is restarted two thirds of the way through.
+instances behind a router on 127.0.0.1, with chaos late in the run: one instance is SIGKILLed at
+60% of the requests, the router is restarted at 80%.
 
-Reports the survivor's memory (PSS) over time, whether every query was answered exactly once,
-the errors by code (those within a few seconds of a chaos event counted apart), and how soon a
-request succeeded after each event.
+Reports the survivor's memory (PSS): its growth over the quiet stretch (after a warm-up of 10%
+of the requests, until the first chaos event), which is what a leak shows in, and the steps the
+chaos adds (the survivor takes the dead instance's clients and their maps); whether every query
+was answered exactly once; the errors by code (those within a few seconds of a chaos event
+counted apart); how soon a request succeeded after each event.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import orjson
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import occupancy_grid
 from planner_service.service.client import PlannerClient, PlannerError, PlannerTimeout, ServiceUnavailable
+from planner_service.service.leftovers import sweep_dead_owners
 from planner_service.tools.processes import Processes, endpoint, free_port
 from planner_service.tools.service_bench import RRT, tree_memory
 
@@ -38,6 +41,8 @@ class Tally:
         self.outcomes: Counter = Counter()  # "ok", an error code, "unanswered", "answered twice"
         self.chaos_outcomes: Counter = Counter()
         self.events: list[float] = []
+        self.started = time.monotonic()
+        self.unanswered: list[tuple[float, str]] = []  # when (s from the start), and of which kind
 
     def add(self, kind: str, outcome: str) -> None:
         now = time.monotonic()
@@ -45,6 +50,8 @@ class Tally:
             self.kinds[kind] += 1
             in_chaos = any(0 <= now - t <= CHAOS_WINDOW for t in self.events)
             (self.chaos_outcomes if in_chaos and outcome != "ok" else self.outcomes)[outcome] += 1
+            if outcome in ("unanswered", "answered twice"):
+                self.unanswered.append((round(now - self.started, 2), kind))
 
 
 def one_request(client: PlannerClient, kind: str, grid: dict) -> str:
@@ -124,27 +131,31 @@ def run_soak(args) -> int:
         t0 = time.monotonic()
         for t in threads + [sampler]:
             t.start()
-        wait_for(lambda: done[0] >= total // 3)
+        wait_for(lambda: done[0] >= total * 6 // 10)
         say("  chaos: SIGKILL one instance")
         tally.events.append(time.monotonic())
         victim.proc.kill()
         result["served_after_kill_s"] = until_served(probe, tally.events[-1])
-        wait_for(lambda: done[0] >= 2 * total // 3)
+        wait_for(lambda: done[0] >= total * 8 // 10)
         say("  chaos: restart the router")
+        tally.events.append(time.monotonic())  # before the stop: requests fail from the moment it begins
         group.stop(router)
-        tally.events.append(time.monotonic())
         router = group.start("router", "--listen", connect)
-        result["served_after_router_restart_s"] = until_served(probe, tally.events[-1])
+        back = time.monotonic()
+        result["router_outage_s"] = round(back - tally.events[-1], 3)
+        result["served_after_router_restart_s"] = until_served(probe, back)
         for t in threads:
             t.join()
         result["seconds"] = round(time.monotonic() - t0, 1)
         for me in own + [probe]:
             me.close()
+    sweep_dead_owners()  # the killed instance's temp folder (a next serve would sweep it too)
     result.update(requests=total, clients=clients, kinds=dict(tally.kinds), outcomes=dict(tally.outcomes),
-                  outcomes_near_chaos=dict(tally.chaos_outcomes), memory=memory_summary(memory))
+                  outcomes_near_chaos=dict(tally.chaos_outcomes), memory=memory_summary(memory, total))
     print(report(result))
     if args.json:
-        Path(args.json).write_text(json.dumps({**result, "memory_samples": memory}, indent=2))
+        Path(args.json).write_text(json.dumps({**result, "memory_samples": memory, "unanswered_at": tally.unanswered,
+                                               "chaos_at": [round(t - tally.started, 2) for t in tally.events]}, indent=2))
     return 0
 
 
@@ -153,14 +164,17 @@ def wait_for(condition, period: float = 0.05) -> None:
         time.sleep(period)
 
 
-def memory_summary(samples: list[tuple[float, int, float]]) -> dict:
-    """The survivor's PSS after warm-up (the first tenth of the run) and at the end."""
-    if len(samples) < 2:
+def memory_summary(samples: list[tuple[float, int, float]], total: int) -> dict:
+    """The survivor's PSS: after warm-up (10% of the requests), just before the first chaos event
+    (60%), and at the end."""
+    quiet = [s for s in samples if total // 10 <= s[1] < total * 6 // 10]
+    if len(quiet) < 2:
         return {"samples": len(samples)}
-    pss = np.array([s[2] for s in samples])
-    warm = pss[max(1, len(pss) // 10):]
-    return {"samples": len(samples), "after_warm_up_mib": float(warm[0]), "end_mib": float(pss[-1]),
-            "max_mib": float(pss.max()), "growth_after_warm_up_mib": round(float(pss[-1] - warm[0]), 1)}
+    (_, n0, warm), (_, n1, before) = quiet[0], quiet[-1]
+    return {"samples": len(samples), "after_warm_up_mib": warm, "before_chaos_mib": before,
+            "end_mib": samples[-1][2], "max_mib": max(s[2] for s in samples),
+            "quiet_requests": n1 - n0, "quiet_growth_mib": round(before - warm, 1),
+            "quiet_growth_per_10k_mib": round((before - warm) * 10_000 / max(1, n1 - n0), 2)}
 
 
 def report(r: dict) -> str:
@@ -174,8 +188,12 @@ def report(r: dict) -> str:
         f"| unanswered or answered twice, away from chaos | {unanswered} | 0 |",
         f"| internal errors away from chaos | {o.get('internal', 0)} | 0 |",
         f"| outcomes within {CHAOS_WINDOW:g} s of a chaos event | {', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'} | (reported) |",
-        f"| survivor PSS after warm-up / at the end | {m.get('after_warm_up_mib', 0):.1f} / {m.get('end_mib', 0):.1f} MiB "
-        f"(growth {m.get('growth_after_warm_up_mib', 0):+.1f} MiB, max {m.get('max_mib', 0):.1f}) | growth <= 5 MiB |",
+        f"| survivor PSS, quiet stretch: after warm-up / before chaos ({m.get('quiet_requests', 0)} requests) | "
+        f"{m.get('after_warm_up_mib', 0):.1f} / {m.get('before_chaos_mib', 0):.1f} MiB (growth "
+        f"{m.get('quiet_growth_mib', 0):+.1f} MiB, {m.get('quiet_growth_per_10k_mib', 0):+.2f} MiB per 10 000 requests) "
+        f"| growth <= 5 MiB |",
+        f"| survivor PSS at the end (after taking the killed instance's clients) | {m.get('end_mib', 0):.1f} MiB | |",
         f"| a request served after SIGKILL of one instance | {r['served_after_kill_s']} s | 1 s |",
-        f"| a request served after the router restarts | {r['served_after_router_restart_s']} s | 3 s |",
+        f"| a request served after the router is back (it was down {r['router_outage_s']} s) | "
+        f"{r['served_after_router_restart_s']} s | 3 s |",
     ])
