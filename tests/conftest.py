@@ -22,19 +22,26 @@ CLASSIC = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 
            "goal_tolerance": 0.1, "robot_radius": 0.0525}
 
 
-def leavable(folder: Path) -> set[str]:
-    return {p.name for p in folder.iterdir()} if folder.is_dir() else set()
+OURS = ("planner-service-", "pymp-", "tmp", "ps-", "worlds-")  # what this suite's processes name things
+
+
+def leavable(folder: Path, prefixes: tuple[str, ...] = ()) -> set[str]:
+    """The entries of ``folder`` (those with one of ``prefixes``, when given): other processes on
+    the machine may use the temp folder too."""
+    if not folder.is_dir():
+        return set()
+    return {p.name for p in folder.iterdir() if not prefixes or p.name.startswith(prefixes)}
 
 
 @pytest.fixture(scope="session", autouse=True)
 def nothing_left_behind():
     """The suite leaves /dev/shm and the temp folder as it found them."""
     shm, tmp = Path("/dev/shm"), Path(tempfile.gettempdir())
-    before = leavable(shm), leavable(tmp)
+    before = leavable(shm), leavable(tmp, OURS)
     yield
     own = Path(multiprocessing.util.get_temp_dir()).name  # this process's, removed as pytest exits
     left = {"/dev/shm": leavable(shm) - before[0],
-            str(tmp): {n for n in leavable(tmp) - before[1] if n != own and not n.startswith("pytest-of-")}}
+            str(tmp): {n for n in leavable(tmp, OURS) - before[1] if n != own}}
     assert left == {"/dev/shm": set(), str(tmp): set()}, f"left behind by the tests: {left}"
 
 
