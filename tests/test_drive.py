@@ -12,10 +12,10 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
-from planner_service.service.client import PlannerClient
 from planner_service.planning.maps import load_map, occupancy_grid
-from planner_service.tools.processes import Process, Processes, free_port, router_and_instances
+from planner_service.service.client import PlannerClient
 from planner_service.service.zenoh_config import make_config
+from planner_service.tools.processes import Process, Processes, free_port, router_and_instances
 from tests.conftest import MAPS
 
 

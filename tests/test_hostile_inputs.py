@@ -16,8 +16,8 @@ import zenoh
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import map_from_occupancy_grid, map_from_upload, parse_map_yaml
 from planner_service.planning.pipeline import plan
-from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.planning.validity import first_invalid_waypoint
+from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.limits import MAX_MAP_CELLS, MAX_UPLOAD_BYTES, MAX_VALIDATE_WAYPOINTS, MAX_WAYPOINTS
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.service.client import PlannerClient, PlannerError

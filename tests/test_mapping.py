@@ -12,8 +12,8 @@ import pytest
 
 from clients.lidar import Lidar, LidarSettings
 from clients.mapping import GridSpec, OccupancyGridMapper
-from planner_service.tools.map_agreement import map_agreement
 from planner_service.planning.maps import FREE, OCCUPIED, UNKNOWN, load_map, map_from_occupancy_grid
+from planner_service.tools.map_agreement import map_agreement
 from tests.conftest import box_map, write_map
 
 

@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.planning.maps import load_map
 from planner_service.planning.pipeline import plan
+from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.requests import parse_plan_request
 from tests.conftest import CLASSIC, MAPS, TB3_YAML, box_map, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path

@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 import zenoh
 
-from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.planning.maps import load_map, occupancy_grid
+from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.service.zenoh_config import make_config
+from planner_service.tools.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
+                                             wait_until)
 from tests.conftest import CLASSIC, MAPS, TB3_YAML, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
-from planner_service.tools.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
-                                       wait_until)
 
 RRT = {**CLASSIC, "planner": "rrt"}
 

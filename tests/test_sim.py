@@ -13,8 +13,8 @@ import zenoh
 from clients.geometry import ObstacleGeometry
 from clients.sim import Limits, SimRobot, integrate
 from planner_service.planning.maps import load_map
-from planner_service.tools.processes import Process, endpoint, free_port
 from planner_service.service.zenoh_config import make_config
+from planner_service.tools.processes import Process, endpoint, free_port
 from tests.conftest import box_map, write_map
 from tests.exact_geometry import ExactObstacles
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.planning.maps import OccupancyMap, load_map
+from planner_service.protocol.errors import ErrorCode, PlanningError
 
 BUNDLED_MAPS = Path(__file__).resolve().parents[2] / "maps"
 

@@ -15,14 +15,14 @@ import numpy as np
 from ompl import base as ob, geometric as og
 
 from planner_service.planning import seeding
-from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_request
-from planner_service.protocol.limits import GOAL_TOLERANCE_MAP_FRACTION, MAX_WAYPOINTS
 from planner_service.planning.goals import PoseGoal
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import check_motion_name, make_motion_model, normalize_angle
 from planner_service.planning.planners import planner_config
-from planner_service.protocol.requests import PlanRequest
 from planner_service.planning.validity import ArcMotionValidator, ValidityChecker
+from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_request
+from planner_service.protocol.limits import GOAL_TOLERANCE_MAP_FRACTION, MAX_WAYPOINTS
+from planner_service.protocol.requests import PlanRequest
 
 SIMPLIFY_MAX_TIME = 0.5
 OMPL_REFUSALS = {ob.PlannerStatus.INVALID_START: (ErrorCode.START_INVALID, "start"),

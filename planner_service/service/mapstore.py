@@ -20,8 +20,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from planner_service.planning.clearance import TARGET_SUBCELL, ClearanceField
-from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.planning.maps import OccupancyMap
+from planner_service.protocol.errors import ErrorCode, PlanningError
 
 
 @dataclass(frozen=True)

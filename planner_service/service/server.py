@@ -32,14 +32,14 @@ import zenoh
 
 from planner_service import __version__
 from planner_service.planning.clearance import UPLOAD_SUBCELL
-from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map, invalid_request
-from planner_service.service.admission import Admission, client_of
-from planner_service.service.mapstore import MapStore
 from planner_service.planning.maps import check_map_name, map_from_occupancy_grid, map_from_upload
 from planner_service.planning.pipeline import check_request
+from planner_service.planning.validity import check_spacing, first_invalid_waypoint
+from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map, invalid_request
 from planner_service.protocol.limits import MAX_UPLOAD_BYTES, MAX_VALIDATE_BYTES, MAX_VALIDATE_WAYPOINTS
 from planner_service.protocol.requests import decode_json_object, parse_plan_request
-from planner_service.planning.validity import check_spacing, first_invalid_waypoint
+from planner_service.service.admission import Admission, client_of
+from planner_service.service.mapstore import MapStore
 from planner_service.service.workers import Job, WorkerPool
 
 log = logging.getLogger("planner_service.service.server")

@@ -27,10 +27,10 @@ from typing import Callable
 
 import orjson
 
-from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.service.mapstore import MapHandle
 from planner_service.planning.pipeline import SIMPLIFY_MAX_TIME
+from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.requests import PlanRequest
+from planner_service.service.mapstore import MapHandle
 
 log = logging.getLogger("planner_service.service.workers")
 

@@ -23,8 +23,8 @@ import numpy as np
 
 from planner_service.planning import seeding
 from planner_service.planning.catalog import resolve_map
-from planner_service.protocol.errors import PlanningError
 from planner_service.planning.pipeline import Planning, plan
+from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
 
 
