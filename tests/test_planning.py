@@ -156,7 +156,15 @@ def test_a_sealed_off_goal_gives_no_solution_within_the_time_limit(tmp_path):
             run({m.name: m}, map="sealed", start=[0.5, 1.0, 0.0], goal=[2.25, 1.0], planner=planner,
                 motion="dubins", time_limit=0.5)
         assert info.value.code is ErrorCode.NO_SOLUTION
+        assert "the goal's region is cut off from the start" in info.value.message
         assert time.perf_counter() - t0 < 5.0, "a sealed goal must never hang"
+
+
+def test_no_solution_for_a_reachable_goal_says_it_is_reachable(tb3):
+    with pytest.raises(PlanningError) as info:
+        run({tb3.name: tb3}, planner="rrt", motion="dubins", time_limit=0.01, max_iterations=1)
+    assert info.value.code is ErrorCode.NO_SOLUTION
+    assert "reachable through free space for a robot that turns in place" in info.value.message
 
 
 def test_approximate_answers_only_when_asked(tmp_path):

@@ -19,6 +19,7 @@ from planner_service.planning.goals import PoseGoal
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import check_motion_name, make_motion_model, normalize_angle
 from planner_service.planning.planners import planner_config
+from planner_service.planning.reachability import same_free_region
 from planner_service.planning.validity import ArcMotionValidator, ValidityChecker
 from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_request
 from planner_service.protocol.limits import GOAL_TOLERANCE_MAP_FRACTION, MAX_WAYPOINTS
@@ -150,16 +151,16 @@ class Planning:
             code, what = refused
             raise PlanningError(code, f"OMPL's {self.config.ompl_class} found the {what} invalid ({status.name})")
         if not ss.haveSolutionPath():
-            raise PlanningError(ErrorCode.NO_SOLUTION,
-                                f"no path found in {req.time_limit:g} s ({self.config.name}, {self.model.name} "
-                                f"motion, robot radius {req.robot_radius:g} m): the goal may be unreachable")
+            raise PlanningError(ErrorCode.NO_SOLUTION, self._why_no_path(
+                f"no path found in {req.time_limit:g} s ({self.config.name}, {self.model.name} motion, "
+                f"robot radius {req.robot_radius:g} m)"))
         path = ss.getSolutionPath()
         exact = ss.haveExactSolutionPath()
         goal_distance = goal.distanceGoal(path.getState(path.getStateCount() - 1))
         if not exact and not req.allow_approximate:
-            raise PlanningError(ErrorCode.NO_SOLUTION,
-                                f"no path reaches the goal in {req.time_limit:g} s; the closest came "
-                                f"{goal_distance:.3f} m from it (set allow_approximate to get that path)")
+            raise PlanningError(ErrorCode.NO_SOLUTION, self._why_no_path(
+                f"no path reaches the goal in {req.time_limit:g} s; the closest came {goal_distance:.3f} m from it "
+                "(set allow_approximate to get that path)"))
         raw_length = self._length(path)
         reached_target = req.target_length is not None and raw_length <= req.target_length
         simplify_time = 0.0
@@ -187,6 +188,16 @@ class Planning:
             reply["seed"] = req.seed
         return PlanResult(reply, self._tree(ss) if want_tree else None,
                           planning_time if reached_target else None)
+
+    def _why_no_path(self, found: str) -> str:
+        """``found`` (what the planner ended with), and whether the goal can be reached at all."""
+        req = self.request
+        if not same_free_region(self.field, req.robot_radius, req.start[:2], req.goal[:2]):
+            return f"{found}: the goal's region is cut off from the start (no free corridor wide enough for the " \
+                   f"robot{'' if req.unknown_is_free else '; unknown cells count as obstacles'})"
+        turns = "" if self.model.name == "holonomic" else " for a robot that turns in place"
+        return f"{found}; the goal is reachable through free space{turns}: give the planner more time, or try " \
+               "another planner"
 
     def _start_is_at_goal(self) -> bool:
         req = self.request

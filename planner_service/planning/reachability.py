@@ -1,0 +1,31 @@
+"""Is the goal's region cut off from the start? One search over the clearance field tells.
+
+The free space of a disc of radius r is where the clearance exceeds r. Two sub-cells whose
+least clearance both exceed r, side by side or corner to corner, are joined by free points (the
+field holds each sub-cell's minimum), so the 8-connected components of ``field > r`` are pieces
+of free space. The field is cautious (by up to a sub-cell diagonal), so a corridor that is just
+wide enough can look closed: the answer "cut off" means no corridor was found with that margin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from planner_service.planning.clearance import ClearanceField
+
+
+def same_free_region(field: ClearanceField, radius: float, a: tuple[float, float], b: tuple[float, float]) -> bool:
+    free = (np.asarray(field.values) > radius).astype(np.uint8)
+    _, labels = cv2.connectedComponents(free, connectivity=8)
+    la, lb = (labels[cell(field, *p)] for p in (a, b))
+    return bool(la != 0 and la == lb)
+
+
+def cell(field: ClearanceField, x: float, y: float) -> tuple[int, int]:
+    rows, cols = field.values.shape
+    col = min(max(math.floor((x - field.x0) / field.resolution), 0), cols - 1)
+    row = min(max(math.floor((field.y_top - y) / field.resolution), 0), rows - 1)
+    return row, col
