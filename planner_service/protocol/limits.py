@@ -8,8 +8,9 @@ the file's header before decoding, grid sizes before converting, path lengths be
 from __future__ import annotations
 
 # Maps
-MAX_MAP_CELLS = 16_000_000  # cells of one map: 4000 x 4000, 200 m x 200 m at 5 cm
-MAX_FIELD_CELLS = 16_777_216  # sub-cells of one clearance field (a big map gets coarser sub-cells)
+MAX_MAP_CELLS = 16_000_000  # cells of one map (about 200 m x 200 m at 5 cm)
+MAX_FIELD_CELLS = 16_000_000  # sub-cells of one clearance field, border included (a big map gets
+#                               coarser sub-cells: a 2000 x 2000 map keeps its 5 cm cells, 16 MB)
 MIN_RESOLUTION, MAX_RESOLUTION = 0.001, 10.0  # metres per cell
 MAX_MAP_EXTENT = 1e6  # metres: |origin| and origin + size stay within this
 MAX_YAML_BYTES = 64 * 1024  # a map_server YAML is a few hundred bytes

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import random
 import secrets
 import threading
@@ -76,6 +77,9 @@ class PlanReply:
     @property
     def goal_distance(self) -> float | None:
         return self.raw.get("goal_distance")
+
+
+SOFTMIN = 2.0  # how sharply the client prefers the less loaded instance (per request a worker)
 
 
 class PlannerClient:
@@ -170,8 +174,12 @@ class PlannerClient:
                 return (info.get("busy", 0) + info.get("queued", 0) + self._inflight.get(i, 0)) / \
                     max(1, info.get("workers", 1))
 
-            best = min(load(i) for i in candidates)
-            choice = random.choice([i for i in candidates if load(i) == best])
+            # A soft minimum: a clearly less loaded instance nearly always wins (one request a worker
+            # less: 88%), near-equal ones share. A plain minimum made independent clients, who all
+            # read the same load published a moment ago, pick the same instance together.
+            loads = [load(i) for i in candidates]
+            weights = [math.exp(-SOFTMIN * (x - min(loads))) for x in loads]
+            choice = random.choices(candidates, weights=weights)[0]
             self._inflight[choice] = self._inflight.get(choice, 0) + 1
             return choice
 

@@ -85,6 +85,8 @@ def throughput(client, requests: int, clients: int) -> dict:
     ok = [0]
     errors: list[str] = []
     own = [PlannerClient(session=client.session, prefix=client.prefix, timeout=client.timeout) for _ in range(clients)]
+    for me in own:  # each knows every instance before it sends (else it falls back to the generic key)
+        me.wait_for_service(count=max(1, len(client.instances())))
 
     def loop(me):
         while True:
