@@ -342,39 +342,26 @@ def busy_worker(client) -> int:
     return client.health()["worker_pids"][0]
 
 
-def test_a_killed_worker_answers_its_query_once_with_internal(processes):
-    port = free_port()
-    processes.add(service(port, "--workers", "1"))
-    with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
-        client.wait_for_service()
-        pids = []
-
-        def kill_the_worker():
-            pids.append(busy_worker(client))
-            os.kill(pids[0], signal.SIGKILL)
-
-        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": 10.0}, kill_the_worker)
-        assert oks == [] and len(errs) == 1
-        assert errs[0]["error"]["code"] == "internal" and "died" in errs[0]["error"]["message"]
-        assert client.health()["worker_pids"][0] != pids[0]
-        assert client.plan(**RRT).status == "exact"
-
-
-def test_a_worker_that_overruns_its_deadline_is_replaced_and_answered_once(processes):
+@pytest.mark.parametrize("signum, time_limit, words", [
+    (signal.SIGKILL, 10.0, "died"),  # a crash
+    (signal.SIGSTOP, 0.5, "overran its deadline"),  # a stopped process is the surest overrun
+])
+def test_a_lost_worker_answers_its_query_once_with_internal_and_is_replaced(processes, signum, time_limit, words):
     port = free_port()
     processes.add(service(port, "--workers", "1"))
     with PlannerClient(connect=[endpoint(port)], timeout=30) as client:
         client.wait_for_service()
-        stopped = []
+        pids = []
 
-        def freeze_the_worker():  # a stopped process is the surest overrun: it never finishes by itself
-            stopped.append(busy_worker(client))
-            os.kill(stopped[0], signal.SIGSTOP)
+        def hit_the_worker():
+            pids.append(busy_worker(client))
+            os.kill(pids[0], signum)
 
-        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": 0.5}, freeze_the_worker)
+        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": time_limit},
+                                         hit_the_worker)
         assert oks == [] and len(errs) == 1
-        assert errs[0]["error"]["code"] == "internal" and "overran its deadline" in errs[0]["error"]["message"]
-        assert client.health()["worker_pids"][0] != stopped[0]
+        assert errs[0]["error"]["code"] == "internal" and words in errs[0]["error"]["message"]
+        assert client.health()["worker_pids"][0] != pids[0]
         assert client.plan(**RRT).status == "exact"
 
 
