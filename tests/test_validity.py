@@ -131,3 +131,16 @@ def test_dubins_closed_form_matches_ompl():
             ox, oy = model.point_at(a, b, float(t))
             assert math.hypot(ox - x, oy - y) < 1e-7
         assert np.max(np.hypot(np.diff(xs), np.diff(ys))) <= 0.05 + 1e-9
+
+
+def test_a_reeds_shepp_cusp_on_a_probe_boundary_becomes_a_waypoint():
+    # Found by the random-world property test: the cusp fell exactly between two probe intervals.
+    from tests.exact_geometry import curve_points
+
+    rho = 0.07042775347671415
+    model = make_motion_model("reeds_shepp", rho, (0, 0, 3, 3))
+    a = model.state(2.75722355487065, 1.900646039240848, 2.885747323305534)
+    b = model.state(2.885747323305534, 2.1851376063988925, 1.1780972450961724)
+    poses = model.sample(a, b, 0.05)
+    assert len(poses) == 10, "the 9 evenly spaced poses and the cusp"
+    curve_points(poses, rho, step=0.001)  # raises if two poses cannot be joined by a drivable piece

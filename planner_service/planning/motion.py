@@ -125,18 +125,15 @@ class ReedsSheppModel(_SE2Model):
         """As for any curve, plus the cusps: the robot must stop exactly where it reverses.
 
         OMPL's bindings give no Reeds-Shepp segments, so cusps are found where the driving
-        direction flips between probes, CUSP_PROBES a motion at least: two cusps closer together
-        than a probe interval would cancel out and be missed (a maneuver on the spot has two)."""
+        direction differs between consecutive probes (the ends and the middles of CUSP_PROBES
+        intervals a motion at least, with no gap between them): two cusps closer together than a
+        probe interval would cancel out and be missed (a maneuver on the spot has two)."""
         n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
         ts = [i / n for i in range(n + 1)]
-        probes = max(CUSP_PROBES, 8 * n)
-        grid = [i / probes for i in range(probes + 1)]
-        cusps = []
-        for a, b in zip(grid, grid[1:]):
-            inset = min(1e-6, (b - a) / 4)
-            lo, hi = a + inset, b - inset
-            if self._direction(s1, s2, lo) != self._direction(s1, s2, hi):
-                cusps.append(self._cusp(s1, s2, lo, hi))
+        intervals = max(CUSP_PROBES, 8 * n)
+        probes = [1e-9] + [(i + 0.5) / intervals for i in range(intervals)] + [1.0 - 1e-9]
+        forward = [self._direction(s1, s2, t) for t in probes]
+        cusps = [self._cusp(s1, s2, lo, hi) for lo, hi, a, b in zip(probes, probes[1:], forward, forward[1:]) if a != b]
         ts = sorted(ts + cusps)
         out = self._scratch
         poses = np.empty((len(ts), 3))
