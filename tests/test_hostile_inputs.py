@@ -72,6 +72,11 @@ def test_absurd_resolutions_are_refused_with_the_range(resolution):
     assert "'resolution' must be" in message and len(message) < 200
 
 
+def test_a_number_with_more_digits_than_python_converts_is_an_invalid_map():
+    message = refused(parse_map_yaml, GOOD_YAML.replace("0.05", "1" * 5000), "m.yaml")
+    assert "too many digits" in message
+
+
 def test_a_huge_yaml_is_refused_by_size():
     assert "more than the" in refused(parse_map_yaml, GOOD_YAML + "#" * 100_000, "m.yaml")
 

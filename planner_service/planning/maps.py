@@ -168,6 +168,8 @@ def parse_map_yaml(text: str, where: str) -> dict[str, Any]:
         raise invalid_map(f"{where}: not valid YAML ({_one_line(e)})") from None
     except RecursionError:
         raise invalid_map(f"{where}: the YAML is nested too deeply") from None
+    except ValueError:  # Python refuses integers of more than 4300 digits
+        raise invalid_map(f"{where}: the YAML holds a number with too many digits") from None
     if not isinstance(doc, dict):
         raise invalid_map(f"{where}: the YAML is not a mapping of keys")
     missing = [k for k in ("image", "resolution", "origin") if k not in doc]
