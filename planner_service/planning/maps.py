@@ -21,7 +21,7 @@ import yaml
 
 from planner_service.planning.clearance import ClearanceField
 from planner_service.planning.image_header import read_image_header
-from planner_service.protocol.errors import invalid_map
+from planner_service.protocol.errors import invalid_map, short_value
 from planner_service.protocol.limits import (MAX_FIELD_CELLS, MAX_MAP_CELLS, MAX_MAP_EXTENT, MAX_RESOLUTION, MAX_YAML_BYTES,
                                              MIN_RESOLUTION)
 
@@ -186,10 +186,10 @@ def parse_map_yaml(text: str, where: str) -> dict[str, Any]:
                           f"(got free {free}, occupied {occupied})")
     negate = doc.get("negate", 0)
     if negate not in (0, 1, True, False):
-        raise invalid_map(f"{where}: 'negate' must be 0 or 1 (got {_short(negate)})")
+        raise invalid_map(f"{where}: 'negate' must be 0 or 1 (got {short_value(negate)})")
     mode = doc.get("mode", "trinary")
     if not isinstance(mode, str) or mode.lower() not in MODES:
-        raise invalid_map(f"{where}: 'mode' must be one of {', '.join(MODES)} (got {_short(mode)})")
+        raise invalid_map(f"{where}: 'mode' must be one of {', '.join(MODES)} (got {short_value(mode)})")
     mode = mode.lower()
     return {"image": image.strip(), "resolution": resolution, "origin": origin,
             "occupied_thresh": occupied, "free_thresh": free, "negate": bool(negate), "mode": mode}
@@ -363,17 +363,8 @@ def _finite_number(v: Any, key: str, where: str) -> float:
     except OverflowError:  # an integer too big for a float
         value = math.nan
     if not math.isfinite(value):
-        raise invalid_map(f"{where}: '{key}' must be a finite number (got {_short(v)})")
+        raise invalid_map(f"{where}: '{key}' must be a finite number (got {short_value(v)})")
     return value
-
-
-def _short(v: Any) -> str:
-    """A value for a message, never long whatever it is (reprs of big values are cut, not built)."""
-    if isinstance(v, (str, int, float, bool)) or v is None:
-        text = repr(v) if not isinstance(v, int) or abs(v) < 10**30 else "a huge integer"
-    else:
-        text = f"a {type(v).__name__}"
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _is_plain_number(v: Any) -> bool:

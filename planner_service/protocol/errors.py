@@ -6,7 +6,11 @@ zenoh server map it to the wire in one place (:meth:`PlanningError.to_dict`).
 
 from __future__ import annotations
 
+import math
 from enum import Enum
+from typing import Any
+
+import orjson
 
 
 class ErrorCode(str, Enum):
@@ -45,3 +49,18 @@ def invalid_request(message: str) -> PlanningError:
 
 def invalid_map(message: str) -> PlanningError:
     return PlanningError(ErrorCode.INVALID_MAP, message)
+
+
+def short_value(value: Any) -> str:
+    """A value for an error message: at most 60 characters, and never built whole from a huge or
+    deep value (an integer of thousands of digits, a list nested hundreds deep)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        text = "a huge integer"
+    elif isinstance(value, float) and not math.isfinite(value):
+        text = str(value)
+    else:
+        try:
+            text = orjson.dumps(value).decode()
+        except orjson.JSONEncodeError:  # deeper than orjson writes, or not JSON at all
+            text = f"a {type(value).__name__} too deep or odd to show"
+    return text if len(text) <= 60 else text[:57] + "..."

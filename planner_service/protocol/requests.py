@@ -13,7 +13,7 @@ from typing import Annotated, Any, Optional
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from planner_service.protocol.errors import invalid_request
+from planner_service.protocol.errors import invalid_request, short_value
 from planner_service.protocol.limits import MAX_JSON_DEPTH, MAX_REQUEST_BYTES, MIN_TURNING_RADIUS
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
 Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
@@ -46,7 +46,7 @@ class PlanRequest(BaseModel):
         sizes, shape = ((3,), "[x, y, yaw]") if info.field_name == "start" else ((2, 3), "[x, y] or [x, y, yaw]")
         if not isinstance(v, (list, tuple)) or len(v) not in sizes or \
                 not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v):
-            raise ValueError(f"must be {shape}, numbers in metres and radians (got {_short(v)})")
+            raise ValueError(f"must be {shape}, numbers in metres and radians (got {short_value(v)})")
         return tuple(v)  # JSON arrays arrive as lists; strict mode takes tuples for tuple fields
 
     @property
@@ -111,18 +111,6 @@ def describe_validation_error(e: ValidationError) -> str:
         elif err["type"] == "missing":
             msg = "required field is missing"
         elif "input" in err and err["type"] not in ("missing",):
-            msg = f"{msg} (got {_short(err['input'])})"
+            msg = f"{msg} (got {short_value(err['input'])})"
         parts.append(f"{loc}: {msg}" if loc else msg)
     return "; ".join(dict.fromkeys(parts))
-
-
-def _short(value: Any) -> str:
-    """A value for a message: cut short, and never a walk of a deep value in Python."""
-    if isinstance(value, float) and not math.isfinite(value):
-        text = str(value)
-    else:
-        try:
-            text = orjson.dumps(value).decode()
-        except orjson.JSONEncodeError:  # deeper than orjson writes, or not JSON at all
-            text = f"a deeply nested {type(value).__name__}" if isinstance(value, (list, dict)) else repr(value)[:60]
-    return text if len(text) <= 60 else text[:57] + "..."
