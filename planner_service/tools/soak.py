@@ -30,7 +30,7 @@ from planner_service.tools.processes import Processes, endpoint, free_port
 from planner_service.tools.service_bench import RRT, tree_memory
 
 MIX = {"plan": 0.6, "bad_json": 0.15, "validate": 0.15, "upload": 0.1}
-CHAOS_WINDOW = 5.0  # seconds after a chaos event in which errors are put down to it
+CHAOS_WINDOW = 5.0  # seconds after a chaos event in which requests sent are put down to it
 VALIDATE = orjson.dumps({"map": "turtlebot3_world", "path": [[-1.5, -1.5, 0.0], [-1.4, -1.5, 0.0]]})
 
 
@@ -44,11 +44,13 @@ class Tally:
         self.started = time.monotonic()
         self.unanswered: list[tuple[float, str]] = []  # when (s from the start), and of which kind
 
-    def add(self, kind: str, outcome: str) -> None:
+    def add(self, kind: str, outcome: str, started: float) -> None:
+        """One request's outcome; it counts as near chaos when an event came while it was in flight
+        or up to CHAOS_WINDOW before it was sent (a query the restart dropped times out later)."""
         now = time.monotonic()
         with self.lock:
             self.kinds[kind] += 1
-            in_chaos = any(0 <= now - t <= CHAOS_WINDOW for t in self.events)
+            in_chaos = any(started - CHAOS_WINDOW <= t <= now for t in self.events)
             (self.chaos_outcomes if in_chaos and outcome != "ok" else self.outcomes)[outcome] += 1
             if outcome in ("unanswered", "answered twice"):
                 self.unanswered.append((round(now - self.started, 2), kind))
@@ -117,7 +119,8 @@ def run_soak(args) -> int:
                     done[0] += 1
                     if done[0] % max(1, total // 10) == 0:
                         say(f"  {done[0]}/{total} requests")
-                tally.add(kind, one_request(me, kind, grid))
+                started = time.monotonic()
+                tally.add(kind, one_request(me, kind, grid), started)
 
         def sample_memory() -> None:
             t0 = time.monotonic()
