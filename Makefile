@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo demo-explore bench maps clean
+.PHONY: install test demo demo-explore bench bench-suite maps clean
 
 install: $(STAMP)
 
@@ -25,6 +25,9 @@ demo-explore: install
 bench: install
 	$(BIN)/planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 \
 	    --planners rrt,rrtstar,informed_rrtstar --motion holonomic --runs 40 --time-limit 1.0 --no-simplify
+
+bench-suite: install
+	$(BIN)/planner-service bench --suite --runs 40 --json suite-results.json --plot suite-plots
 
 maps: install
 	$(BIN)/python maps/make_maps.py

@@ -30,7 +30,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="the classic exercise's table: many seeded runs per planner")
     add_request_flags(b, single_planner=False, required=False)
-    b.add_argument("--planners", default="rrt,rrtstar,informed_rrtstar")
+    b.add_argument("--planners", help="comma-separated (default: rrt,rrtstar,informed_rrtstar; with --suite: "
+                                      "the default request, rrt, rrtstar, informed_rrtstar_unguided, RRTConnect)")
+    b.add_argument("--suite", action="store_true",
+                   help="the benchmark suite instead: every case of maps/suite.json x motion x planner")
+    b.add_argument("--cases", help="with --suite: only these cases (comma-separated)")
+    b.add_argument("--motions", default="dubins,holonomic", help="with --suite: motion models")
+    b.add_argument("--ablation", action="store_true",
+                   help="with --suite: also each half of the default on its own")
+    b.add_argument("--plot", metavar="DIR", help="with --suite: length against time, and paths, per case")
+    b.add_argument("--report", metavar="FILE.json", help="with --suite: print the tables of a saved run")
+    b.add_argument("--update-references", action="store_true",
+                   help="with --suite: long Dubins runs per case (--runs seeds, --time-limit each) to find the best "
+                        "known Dubins length, written into suite.json")
     b.add_argument("--runs", type=int, default=40, help="runs per planner (with --service: round trips)")
     b.add_argument("--service", action="store_true",
                    help="measure the zenoh service instead: overhead, throughput, scale-out, memory")
@@ -266,9 +278,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else [])
         return subprocess.call([sys.executable, "-m", "clients.mapping_bench", *flags])
+    if args.suite:
+        from planner_service.tools.suite import run_suite
+
+        return run_suite(args)
     if not (args.map and args.start and args.goal):
         raise SystemExit("planner-service bench: --map, --start and --goal are required "
-                         "(or --service, or --mapping)")
+                         "(or --suite, --service, or --mapping)")
     from planner_service.tools.bench import run_bench
 
     return run_bench(args)

@@ -3,6 +3,14 @@
 Without a heading any final yaw is accepted (the classic exercise's goal). Informed RRT* needs a
 goal it can sample, and gets slow when that set is large, so a heading-free goal offers a small
 fixed set of headings to sample from while accepting every heading.
+
+A goal can also carry a guide (planning/guidance.py). OMPL 2.0.1's Python bindings cannot replace
+a state space's sampler (no ``setStateSamplerAllocator``), and the one sampling call RRT, RRT* and
+Informed RRT* make into Python is the goal's ``sampleGoal`` (with probability ``goalBias``): so
+that is where guide samples enter. The planners still decide "reached" with ``distanceGoal``
+alone, and the first ``maxSampleCount`` draws are the goal's own states, which is how OMPL's
+informed sampler reads the goal set. A guide is only set for those planners, and taken off before
+the path simplifier (which samples the goal to move the path's end) runs.
 """
 
 from __future__ import annotations
@@ -33,6 +41,8 @@ class PoseGoal(ob.GoalSampleableRegion):
             self.headings = [normalize_angle(2.0 * math.pi * i / HEADING_SAMPLES)
                              for i in range(HEADING_SAMPLES)]
         self._next = 0
+        self.guide = None  # a GuidedSampler, while an RRT-family planner runs
+        self.guide_share = 0.0  # the share of sampleGoal draws that come from it
 
     def distanceGoal(self, state) -> float:  # noqa: N802 - OMPL's name
         x, y = self.model.xy(state)
@@ -41,16 +51,26 @@ class PoseGoal(ob.GoalSampleableRegion):
             d = max(d, abs(normalize_angle(state.getYaw() - self.yaw)) * self.yaw_weight)
         return d
 
+    def set_guide(self, guide, share: float) -> None:
+        """Guide samples from now on; the goal's own states first, for OMPL's informed sampler."""
+        self.guide, self.guide_share, self._next = guide, share, 0
+
     def sampleGoal(self, state) -> None:  # noqa: N802
-        yaw = self.headings[self._next % len(self.headings)]
+        if self.guide is not None and self._next >= len(self.headings) and \
+                self.guide.rng.random() < self.guide_share:
+            self._set(state, *self.guide.sample())
+            return
+        self._set(state, self.x, self.y, self.headings[self._next % len(self.headings)])
         self._next += 1
+
+    def _set(self, state, x: float, y: float, yaw: float) -> None:
         if self.model.has_heading:
-            state.setX(self.x)
-            state.setY(self.y)
+            state.setX(x)
+            state.setY(y)
             state.setYaw(yaw)
         else:
-            state[0] = self.x
-            state[1] = self.y
+            state[0] = x
+            state[1] = y
 
     def maxSampleCount(self) -> int:  # noqa: N802
         return len(self.headings)

@@ -16,6 +16,7 @@ from ompl import base as ob, geometric as og
 
 from planner_service.planning import seeding
 from planner_service.planning.goals import PoseGoal
+from planner_service.planning.guidance import GuidedSampler, find_corridor
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import check_motion_name, make_motion_model, normalize_angle
 from planner_service.planning.planners import planner_config
@@ -26,6 +27,14 @@ from planner_service.protocol.limits import GOAL_TOLERANCE_MAP_FRACTION, MAX_WAY
 from planner_service.protocol.requests import PlanRequest
 
 SIMPLIFY_MAX_TIME = 0.5
+# A guided planner draws from the goal with this probability, and of those draws this share are
+# guide samples (the rest are the goal's own states): about 40% of all samples follow the corridor.
+GUIDE_GOAL_BIAS = 0.5
+GUIDE_SHARE = 0.9
+# The first path is handed to the optimiser as poses this far apart (or more, to stay this many).
+HAND_OVER_SPACING = 0.25
+HAND_OVER_POSES = 200
+HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
 OMPL_REFUSALS = {ob.PlannerStatus.INVALID_START: (ErrorCode.START_INVALID, "start"),
                  ob.PlannerStatus.INVALID_GOAL: (ErrorCode.GOAL_INVALID, "goal")}
 
@@ -37,10 +46,11 @@ class PlanResult:
     reply: dict
     tree_edges: np.ndarray | None = None  # (N, 2, 2) segments, when asked for
     time_to_target: float | None = None
+    cost_trace: list[tuple[float, float]] | None = None  # (seconds, best raw length) when it improved
 
 
 def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: bool = False,
-         in_this_process: bool = False) -> PlanResult:
+         in_this_process: bool = False, trace: bool = False) -> PlanResult:
     """Plan one request on one of ``maps``; see PROTOCOL.md for the request and the reply.
 
     A seeded request runs in a fresh process when OMPL was already used in this one (OMPL takes
@@ -54,8 +64,9 @@ def plan(request: PlanRequest, maps: Mapping[str, OccupancyMap], *, want_tree: b
         if in_this_process:
             raise PlanningError(ErrorCode.INTERNAL, "a seeded request reached a process that already planned")
         check_request(request, occupancy_map)  # a bad request fails here, before any fork
-        return seeding.in_fresh_process(plan, request, {request.map: occupancy_map}, want_tree=want_tree)
-    return Planning(request, occupancy_map).run(want_tree)
+        return seeding.in_fresh_process(plan, request, {request.map: occupancy_map}, want_tree=want_tree,
+                                        trace=trace)
+    return Planning(request, occupancy_map).run(want_tree, trace)
 
 
 def check_request(request: PlanRequest, occupancy_map: OccupancyMap) -> None:
@@ -119,11 +130,15 @@ class Planning:
         self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
         self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
 
-    def run(self, want_tree: bool = False) -> PlanResult:
+    def run(self, want_tree: bool = False, trace: bool = False) -> PlanResult:
+        """``trace`` records the best raw length over time (one Python call per iteration)."""
         req = self.request
         if self._start_is_at_goal():
             return self._already_there()
         started = time.perf_counter()
+        cut_off = None if req.allow_approximate else self._cut_off()
+        if cut_off:  # one lookup in the map's pieces of free space: no planner could find a path
+            raise PlanningError(ErrorCode.NO_SOLUTION, f"no path: {cut_off}")
         seeding.mark_used()
         ss = og.SimpleSetup(self.model.space)
         si = ss.getSpaceInformation()
@@ -139,35 +154,38 @@ class Planning:
         objective = ob.PathLengthOptimizationObjective(si)
         objective.setCostThreshold(ob.Cost(req.target_length if req.target_length else 0.0))
         ss.setOptimizationObjective(objective)
-        planner = self.config.make(si, self.model.name)
-        ss.setPlanner(planner)
-        ss.setup()
+        self.trace = [] if trace else None
 
         t0 = time.perf_counter()
-        status = ss.solve(self._termination()).getStatus()
+        status, planner, found = self._solve(ss, si, goal, t0)
         planning_time = time.perf_counter() - t0
         refused = OMPL_REFUSALS.get(status)
-        if refused is not None:  # our own checks passed it, OMPL did not: say what OMPL said
+        if refused is not None and not found:  # our own checks passed it, OMPL did not: say what OMPL said
             code, what = refused
             raise PlanningError(code, f"OMPL's {self.config.ompl_class} found the {what} invalid ({status.name})")
-        if not ss.haveSolutionPath():
+        if not found:
             raise PlanningError(ErrorCode.NO_SOLUTION, self._why_no_path(
                 f"no path found in {req.time_limit:g} s ({self.config.name}, {self.model.name} motion, "
                 f"robot radius {req.robot_radius:g} m)"))
-        path = ss.getSolutionPath()
-        exact = ss.haveExactSolutionPath()
-        goal_distance = goal.distanceGoal(path.getState(path.getStateCount() - 1))
-        if not exact and not req.allow_approximate:
-            raise PlanningError(ErrorCode.NO_SOLUTION, self._why_no_path(
-                f"no path reaches the goal in {req.time_limit:g} s; the closest came {goal_distance:.3f} m from it "
-                "(set allow_approximate to get that path)"))
-        raw_length = self._length(path)
+        exact = any(e for _, e in found)
+        candidates = [p for p, e in found if e == exact]
+        if not exact:
+            path = min(candidates, key=lambda p: goal.distanceGoal(p.getState(p.getStateCount() - 1)))
+            goal_distance = goal.distanceGoal(path.getState(path.getStateCount() - 1))
+            if not req.allow_approximate:
+                raise PlanningError(ErrorCode.NO_SOLUTION, self._why_no_path(
+                    f"no path reaches the goal in {req.time_limit:g} s; the closest came {goal_distance:.3f} m from "
+                    "it (set allow_approximate to get that path)"))
+            candidates = [path]
+        raw_length = min(self._length(p) for p in candidates)
         reached_target = req.target_length is not None and raw_length <= req.target_length
         simplify_time = 0.0
-        if req.simplify:
+        if req.simplify:  # each candidate (the optimiser's and the first path), the shorter kept
             t1 = time.perf_counter()
-            og.PathSimplifier(si, goal).simplify(path, min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * req.time_limit)))
+            for p in candidates:
+                og.PathSimplifier(si, goal).simplify(p, min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * req.time_limit)))
             simplify_time = time.perf_counter() - t1
+        path = min(candidates, key=self._length)
         length = self._length(path)
         check_waypoint_count(req, length, "the path found")
         waypoints = self._waypoints(path)
@@ -187,14 +205,21 @@ class Planning:
         if req.seed is not None:
             reply["seed"] = req.seed
         return PlanResult(reply, self._tree(ss) if want_tree else None,
-                          planning_time if reached_target else None)
+                          planning_time if reached_target else None, self.trace)
+
+    def _cut_off(self) -> str | None:
+        """Why no path can exist, when the goal's piece of free space is not the start's."""
+        req = self.request
+        if same_free_region(self.field, req.robot_radius, req.start[:2], req.goal[:2]):
+            return None
+        return "the goal's region is cut off from the start (no free corridor wide enough for the " \
+               f"robot{'' if req.unknown_is_free else '; unknown cells count as obstacles'})"
 
     def _why_no_path(self, found: str) -> str:
         """``found`` (what the planner ended with), and whether the goal can be reached at all."""
-        req = self.request
-        if not same_free_region(self.field, req.robot_radius, req.start[:2], req.goal[:2]):
-            return f"{found}: the goal's region is cut off from the start (no free corridor wide enough for the " \
-                   f"robot{'' if req.unknown_is_free else '; unknown cells count as obstacles'})"
+        cut_off = self._cut_off()
+        if cut_off:
+            return f"{found}: {cut_off}"
         turns = "" if self.model.name == "holonomic" else " for a robot that turns in place"
         return f"{found}; the goal is reachable through free space{turns}: give the planner more time, or try " \
                "another planner"
@@ -220,25 +245,113 @@ class Planning:
     def _goal(self, si):
         req = self.request
         gx, gy = req.goal[0], req.goal[1]
-        if not self.model.has_heading:
+        if not self.model.has_heading and not self.config.guided:
             goal = ob.GoalState(si)
             goal.setState(self.model.state(gx, gy))
             goal.setThreshold(req.goal_tolerance)
             return goal
         return PoseGoal(si, self.model, gx, gy, req.goal_yaw, req.goal_tolerance, req.goal_yaw_tolerance)
 
-    def _termination(self):
+    def _solve(self, ss, si, goal, t0: float):
+        """Run the planner (after the quick first path, if configured): OMPL's status, the planner,
+        and the paths found, each with whether it is exact."""
         req = self.request
-        ptc = ob.timedPlannerTerminationCondition(req.time_limit)
-        if req.max_iterations is None:
+        found = []
+        self.first_solution_time = None
+        if self.config.first_solution:
+            first = getattr(og, self.config.first_solution)(si)
+            status = self._solve_with(ss, first, t0)
+            if not ss.haveExactSolutionPath():
+                return status, first, self._take_paths(ss)
+            self.first_solution_time = time.perf_counter() - t0
+            found = self._take_paths(ss)
+            length = self._length(found[0][0])
+            if self.trace is not None:
+                self.trace.append((self.first_solution_time, length))
+            if (req.target_length is not None and length <= req.target_length) or \
+                    time.perf_counter() - t0 >= req.time_limit:
+                return status, first, found
+        planner = self.config.make(si, self.model.name)
+        if self.config.guided:
+            handed_over = self._hand_over(si, goal, found[0][0]) if found else None
+            self._guide(goal, planner, handed_over)
+        status = self._solve_with(ss, planner, t0)
+        if self.config.guided:
+            goal.guide = None  # the simplifier samples the goal: its own states only from here
+        if self.first_solution_time is None and ss.haveExactSolutionPath() and self.trace:
+            self.first_solution_time = self.trace[0][0]
+        return status, planner, found + self._take_paths(ss)
+
+    def _solve_with(self, ss, planner, t0: float):
+        ss.setPlanner(planner)
+        ss.setup()
+        return ss.solve(self._termination(t0, planner)).getStatus()
+
+    @staticmethod
+    def _take_paths(ss) -> list:
+        """The solution path (a copy) with its exactness; the problem is left with none."""
+        if not ss.haveSolutionPath():
+            return []
+        taken = [(og.PathGeometric(ss.getSolutionPath()), ss.haveExactSolutionPath())]
+        ss.getProblemDefinition().clearSolutionPaths()
+        return taken
+
+    def _hand_over(self, si, goal, first_path) -> np.ndarray:
+        """The first path, shortened by the simplifier, as poses for the optimiser's tree to grow
+        along (a copy: the first path itself stays the fallback)."""
+        path = og.PathGeometric(first_path)
+        og.PathSimplifier(si, goal).simplify(path, HAND_OVER_SIMPLIFY * self.request.time_limit)
+        states = [path.getState(i) for i in range(path.getStateCount())]
+        length = sum(self.model.length(a, b) for a, b in zip(states, states[1:]))
+        spacing = max(HAND_OVER_SPACING, length / HAND_OVER_POSES)
+        return np.concatenate([self.model.sample(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
+
+    def _guide(self, goal, planner, handed_over: np.ndarray | None) -> None:
+        """Guide samples through the goal (see goals.py): the path handed over, then the corridor."""
+        req = self.request
+        corridor = find_corridor(self.field, req.robot_radius, req.start[:2], req.goal[:2],
+                                 smoothing=req.turning_radius)
+        if corridor is None and handed_over is None:
+            return
+        rng = np.random.default_rng(req.seed)
+        along = None if corridor is None else corridor.middle if self.model.has_heading else corridor.taut
+        guide = GuidedSampler(along, self.field, req.robot_radius, self.checker.pose_valid, rng, handed_over)
+        if handed_over is not None:  # every sample from the path until it is handed over
+            goal.set_guide(guide, 1.0)
+            planner.setGoalBias(1.0)
+            self.handing_over = (goal, planner)
+        else:
+            goal.set_guide(guide, GUIDE_SHARE)
+            planner.setGoalBias(GUIDE_GOAL_BIAS)
+
+    def _termination(self, t0: float, planner=None):
+        """The time left of the budget, the iteration budget, and the trace of the best length."""
+        req = self.request
+        ptc = ob.timedPlannerTerminationCondition(max(req.time_limit - (time.perf_counter() - t0), 0.0))
+        tracing = self.trace is not None and planner is not None and hasattr(planner, "bestCost")
+        handing_over = getattr(self, "handing_over", None)
+        if req.max_iterations is None and not tracing and handing_over is None:
             return ptc
         budget = [req.max_iterations]
+        trace = self.trace
 
-        def out_of_iterations() -> bool:  # OMPL evaluates it once per iteration
+        def stop() -> bool:  # OMPL evaluates it once per iteration
+            nonlocal handing_over
+            if handing_over is not None and not handing_over[0].guide.handed_over:
+                goal_, planner_ = handing_over
+                goal_.guide_share = GUIDE_SHARE
+                planner_.setGoalBias(GUIDE_GOAL_BIAS)
+                handing_over = self.handing_over = None
+            if tracing:
+                cost = planner.bestCost().value()
+                if math.isfinite(cost) and (not trace or cost < trace[-1][1] - 1e-9):
+                    trace.append((time.perf_counter() - t0, cost))
+            if budget[0] is None:
+                return False
             budget[0] -= 1
             return budget[0] < 0
 
-        return ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(out_of_iterations))
+        return ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(stop))
 
     def _length(self, path) -> float:
         states = [path.getState(i) for i in range(path.getStateCount())]
@@ -268,6 +381,8 @@ class Planning:
         }
         if hasattr(planner, "numIterations"):
             stats["iterations"] = planner.numIterations()
+        if self.first_solution_time is not None:
+            stats["first_solution_time"] = round(self.first_solution_time, 6)
         return stats
 
     def _tree(self, ss) -> np.ndarray:

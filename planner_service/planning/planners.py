@@ -20,6 +20,8 @@ class PlannerConfig:
     ompl_class: str
     optimizing: bool  # uses its whole time budget unless the target length is reached
     settings: dict[str, dict] = field(default_factory=dict)  # motion model -> {setter: value}
+    first_solution: str | None = None  # an OMPL planner run first, for a quick first path
+    guided: bool = False  # samples drawn near the grid corridor too (planning/guidance.py)
 
     def make(self, si, motion: str):
         planner = getattr(og, self.ompl_class)(si)
@@ -37,12 +39,28 @@ class PlannerConfig:
 # path quality per second. Measured with `planner-service bench` (see the README).
 CURVED = {"range_fraction": 1 / 3, "setFocusSearch": True}
 
+INFORMED_SETTINGS = {"dubins": CURVED, "reeds_shepp": CURVED}
+
 REGISTRY: dict[str, PlannerConfig] = {
     "rrt": PlannerConfig("rrt", "RRT", optimizing=False),
     "rrtstar": PlannerConfig("rrtstar", "RRTstar", optimizing=True),
+    # The default: RRT-Connect's first path (kept as the fallback), then Informed RRT* guided along
+    # the grid corridor for the rest of the budget (see the README's "Planning that holds up").
     "informed_rrtstar": PlannerConfig("informed_rrtstar", "InformedRRTstar", optimizing=True,
-                                      settings={"dubins": CURVED, "reeds_shepp": CURVED}),
+                                      settings=INFORMED_SETTINGS, first_solution="RRTConnect", guided=True),
+    # Informed RRT* as OMPL has it (uniform samples), and each half of the default on its own.
+    "informed_rrtstar_unguided": PlannerConfig("informed_rrtstar_unguided", "InformedRRTstar", optimizing=True,
+                                               settings=INFORMED_SETTINGS),
+    "informed_rrtstar_corridor": PlannerConfig("informed_rrtstar_corridor", "InformedRRTstar", optimizing=True,
+                                               settings=INFORMED_SETTINGS, guided=True),
+    "informed_rrtstar_connect": PlannerConfig("informed_rrtstar_connect", "InformedRRTstar", optimizing=True,
+                                              settings=INFORMED_SETTINGS, first_solution="RRTConnect"),
+    "rrt_corridor": PlannerConfig("rrt_corridor", "RRT", optimizing=False, guided=True),
 }
+DEFAULT_PLANNER = "informed_rrtstar"
+# Planners the guide may feed: they draw from the goal only to grow toward it, and judge the goal
+# by distanceGoal (RRT-Connect, by contrast, roots its goal tree at what sampleGoal returns).
+GUIDABLE = {"RRT", "RRTstar", "InformedRRTstar"}
 
 # OMPL geometric planners that plan from a start to a goal on their own.
 OMPL_PLANNERS = ("RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC",
@@ -70,6 +88,8 @@ def planner_config(name: str, motion: str | None = None) -> PlannerConfig:
     """Our configuration for ``name``, or OMPL's defaults for an OMPL class name; with ``motion``,
     refused if that planner cannot plan with that motion model."""
     config = _find(name)
+    if config.guided and config.ompl_class not in GUIDABLE:
+        raise AssertionError(f"{config.name}: the guide cannot feed {config.ompl_class}")
     reason = UNSUPPORTED.get((config.ompl_class, motion or ""))
     if reason:
         works = ", ".join(m for m in MOTIONS if (config.ompl_class, m) not in UNSUPPORTED)
@@ -82,8 +102,8 @@ def _find(name: str) -> PlannerConfig:
     key = name.strip().lower()
     if key in REGISTRY:
         return REGISTRY[key]
-    for config in REGISTRY.values():
-        if config.ompl_class.lower() == key:
+    for config in REGISTRY.values():  # an OMPL class name: that planner, unguided
+        if config.ompl_class.lower() == key and not (config.guided or config.first_solution):
             return config
     for cls in OMPL_PLANNERS:
         if cls.lower() == key and hasattr(og, cls):

@@ -15,13 +15,22 @@ import cv2
 import numpy as np
 
 from planner_service.planning.clearance import ClearanceField
+from planner_service.planning.field_cache import FieldCache
 
 
 def same_free_region(field: ClearanceField, radius: float, a: tuple[float, float], b: tuple[float, float]) -> bool:
-    free = (np.asarray(field.values) > radius).astype(np.uint8)
-    _, labels = cv2.connectedComponents(free, connectivity=8)
+    labels = REGIONS.get(field, radius)
     la, lb = (labels[cell(field, *p)] for p in (a, b))
     return bool(la != 0 and la == lb)
+
+
+def label_free_regions(field: ClearanceField, radius: float) -> np.ndarray:
+    """Labels of the pieces of free space (0: not free)."""
+    _, labels = cv2.connectedComponents((np.asarray(field.values) > radius).astype(np.uint8), connectivity=8)
+    return labels
+
+
+REGIONS = FieldCache(label_free_regions)  # a service asks on every request; the search takes milliseconds
 
 
 def cell(field: ClearanceField, x: float, y: float) -> tuple[int, int]:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import statistics
-import sys
 import time
 
 import numpy as np
@@ -26,6 +25,7 @@ from planner_service.planning.catalog import resolve_map
 from planner_service.planning.pipeline import Planning, plan
 from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
+from planner_service.tools.progress import Progress
 
 
 def one_run(request_dict: dict, occupancy_map, per_state_baseline: bool = False) -> dict:
@@ -152,7 +152,7 @@ def run_bench(args) -> int:
     occupancy_map.clearance(args.unknown_is_free)  # built once, handed to every run
     rows, throughput = [], []
     motions = [m.strip() for m in args.motion.split(",") if m.strip()]
-    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    planners = [p.strip() for p in (args.planners or "rrt,rrtstar,informed_rrtstar").split(",") if p.strip()]
     for motion in motions:
         for planner in planners:
             request = request_from_args(args, occupancy_map.name, planner=planner, motion=motion)
@@ -160,14 +160,12 @@ def run_bench(args) -> int:
             for baseline in (False, True) if args.baseline else (False,):
                 label = f"{planner} (per-state)" if baseline else planner
                 runs = []
-                t0 = time.perf_counter()
+                progress = Progress(f"{label} {motion}", args.runs)
                 for i in range(args.runs):
                     seeded = dict(request, seed=args.first_seed + i)
                     runs.append(seeding.in_fresh_process(one_run, seeded, occupancy_map, baseline))
-                    ok = sum(r["ok"] for r in runs)
-                    print(f"\r  {label:<30} {motion:<12} run {i + 1:>3}/{args.runs}  ok {ok:>3}  "
-                          f"elapsed {time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
-                print(file=sys.stderr)
+                    progress.update(i + 1, ok=sum(r["ok"] for r in runs))
+                progress.done()
                 rows.append(summarize(label, motion, request, runs))
         if args.validator_bench:
             throughput.append(validator_throughput(occupancy_map, request_from_args(args, occupancy_map.name,

@@ -13,7 +13,8 @@ def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True
                    help="goal position, and heading if it matters")
     if single_planner:
         p.add_argument("--planner", default="informed_rrtstar",
-                       help="rrt, rrtstar, informed_rrtstar, or an OMPL class name")
+                       help="rrt, rrtstar, informed_rrtstar (the default, guided), informed_rrtstar_unguided, "
+                            "or an OMPL class name")
     p.add_argument("--motion", default="dubins", help="dubins, reeds_shepp or holonomic")
     p.add_argument("--turning-radius", type=float, default=0.2)
     p.add_argument("--robot-radius", type=float, default=0.0525)

@@ -1,0 +1,87 @@
+"""The default planner's guide (planning/guidance.py): a corridor that joins start and goal
+through free space, and a sampler that only proposes valid poses and still reaches everywhere."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor
+from planner_service.planning.maps import load_map
+from planner_service.planning.motion import make_motion_model
+from planner_service.planning.validity import ValidityChecker
+from tests.conftest import MAPS
+
+RADIUS = 0.0525
+
+
+@pytest.fixture(scope="module")
+def maze():
+    m = load_map(MAPS / "maze.yaml")
+    field = m.clearance()
+    checker = ValidityChecker(field, RADIUS, make_motion_model("dubins", 0.2, field.free_bounds), m.resolution)
+    return m, field, checker
+
+
+def test_the_corridor_joins_start_and_goal_through_free_cells(maze):
+    _, field, _ = maze
+    corridor = find_corridor(field, RADIUS, (0.4, 0.4), (3.6, 3.6))
+    assert corridor is not None
+    assert np.allclose(corridor.middle[0, :2], (0.4, 0.4)) and np.allclose(corridor.middle[-1, :2], (3.6, 3.6))
+    grid = GRIDS.get(field, RADIUS)
+    for a, b in zip(corridor.taut, corridor.taut[1:]):
+        assert grid.line_free(tuple(a), tuple(b))
+    # The serpentine is about 14.2 m long taut; the middle line is longer but not absurdly so.
+    assert 14.0 < corridor.length < 15.5
+    middle = np.linalg.norm(np.diff(corridor.middle[:, :2], axis=0), axis=1).sum()
+    assert corridor.length < middle < 1.3 * corridor.length
+
+
+def test_no_corridor_to_a_sealed_goal():
+    sealed = load_map(MAPS / "sealed.yaml")
+    assert find_corridor(sealed.clearance(), RADIUS, (1.5, 1.5), (13.5, 13.5)) is None
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), share=st.sampled_from([0.0, 0.2, 1.0]))
+def test_the_sampler_never_proposes_an_invalid_pose(maze, seed, share):
+    _, field, checker = maze
+    corridor = find_corridor(field, RADIUS, (0.4, 0.4), (3.6, 3.6))
+    sampler = GuidedSampler(corridor.middle, field, RADIUS, checker.pose_valid, np.random.default_rng(seed),
+                            uniform_share=share)
+    for _ in range(300):
+        x, y, yaw = sampler.sample()
+        assert checker.pose_valid(x, y), (x, y)
+        assert -math.pi <= yaw <= math.pi
+
+
+def test_the_sampler_reaches_all_of_the_free_space_not_only_the_corridor(maze):
+    """Probabilistic completeness: a share of samples is uniform, so every part of the free space
+    (here: every 0.5 m square with free room in it, dead ends included) gets samples."""
+    _, field, checker = maze
+    corridor = find_corridor(field, RADIUS, (0.4, 0.4), (3.6, 3.6))
+    sampler = GuidedSampler(corridor.middle, field, RADIUS, checker.pose_valid, np.random.default_rng(1))
+    poses = np.array([sampler.sample() for _ in range(20000)])
+    hit = {(int(x // 0.5), int(y // 0.5)) for x, y, _ in poses}
+    free_squares = set()
+    for i in range(8):
+        for j in range(8):
+            xs, ys = np.meshgrid(np.linspace(i * 0.5, i * 0.5 + 0.5, 20), np.linspace(j * 0.5, j * 0.5 + 0.5, 20))
+            if (field.at_many(xs.ravel(), ys.ravel()) > RADIUS + 0.05).any():
+                free_squares.add((i, j))
+    assert free_squares <= hit
+    # ... while most samples stay near the corridor.
+    near = sum(np.min(np.hypot(*(corridor.middle[:, :2] - p[:2]).T)) < 0.15 for p in poses[:2000])
+    assert near > 0.6 * 2000
+
+
+def test_a_handed_over_path_comes_first_and_in_order(maze):
+    _, field, checker = maze
+    path = np.array([[0.4, 0.4 + 0.1 * i, math.pi / 2] for i in range(20)])
+    sampler = GuidedSampler(None, field, RADIUS, checker.pose_valid, np.random.default_rng(0), handed_over=path)
+    drawn = [sampler.sample() for _ in range(len(path) * 3)]
+    offered = [p for i, p in enumerate(drawn) if i == 0 or p != drawn[i - 1]]
+    assert np.allclose(offered, path)
