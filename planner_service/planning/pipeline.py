@@ -31,9 +31,10 @@ SIMPLIFY_MAX_TIME = 0.5
 # guide samples (the rest are the goal's own states): about 40% of all samples follow the corridor.
 GUIDE_GOAL_BIAS = 0.5
 GUIDE_SHARE = 0.9
-# The first path is handed to the optimiser as poses this far apart (or more, to stay this many).
+# The first path is handed to the optimiser as poses this far apart, or farther so that there are
+# at most this many: on a long path, handing it over would otherwise take most of the budget.
 HAND_OVER_SPACING = 0.25
-HAND_OVER_POSES = 200
+HAND_OVER_POSES = 60
 HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
 OMPL_REFUSALS = {ob.PlannerStatus.INVALID_START: (ErrorCode.START_INVALID, "start"),
                  ob.PlannerStatus.INVALID_GOAL: (ErrorCode.GOAL_INVALID, "goal")}
