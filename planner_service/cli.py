@@ -7,6 +7,7 @@ import json
 import os
 import sys
 
+from planner_service.ros2.flags import add_ros2_flags
 from planner_service.tools.request_flags import add_request_flags, request_from_args
 
 EXIT_OK, EXIT_NO_SOLUTION, EXIT_ERROR = 0, 1, 2
@@ -70,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--queue", type=int, help="requests that may wait for a worker (default: 4 x workers)")
     s.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     s.add_argument("--id-file", help="write this instance's id to a file (for a container's health check)")
+    add_ros2_flags(s)
+    s.add_argument("--ros-map-name", default="map", help="with --ros2: the map each /map message replaces")
     s.add_argument("--protect-maps", action="store_true",
                    help="the maps loaded at start-up cannot be replaced by uploads (other names still can)")
     s.set_defaults(run=cmd_serve)

@@ -14,7 +14,8 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner_service", "clients")
 
 # Each layer of planner_service may use the layers to its right, never to its left.
-LAYERS = ["planner_service.cli", "planner_service.tools", "planner_service.service", "planner_service.planning",
+LAYERS = ["planner_service.cli", "planner_service.tools", "planner_service.service", "planner_service.ros2",
+          "planner_service.planning",
           "planner_service.protocol"]
 
 

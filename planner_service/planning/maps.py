@@ -309,6 +309,16 @@ def map_from_occupancy_grid(grid: Any, name: str) -> OccupancyMap:
         values = np.array(data, dtype=np.int64)
     except OverflowError:
         raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100") from None
+    return map_from_occupancy_values(values, width, height, resolution, origin, name, where)
+
+
+def map_from_occupancy_values(values: np.ndarray, width: int, height: int, resolution, origin, name: str,
+                              where: str) -> OccupancyMap:
+    """OccupancyGrid values (width x height of them, row-major from the bottom-left cell) as a map."""
+    check_cell_count(width, height, where)
+    resolution, origin = _check_geometry(resolution, origin, where)
+    if values.size != width * height:
+        raise invalid_map(f"{where}: {values.size} values for width x height = {width * height}")
     if values.size and (values.min() < -1 or values.max() > 100):
         raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100")
     occupancy = np.flipud(values.astype(np.int8).reshape(height, width)).copy()

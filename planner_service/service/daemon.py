@@ -38,6 +38,20 @@ class StopSignals:
         return self.received[0]
 
 
+def start_ros2_face(args, service):
+    """The ROS 2 face beside the JSON keys, with --ros2 (else None)."""
+    from planner_service.ros2.flags import wire_from_args
+
+    wire = wire_from_args(args)
+    if wire is None:
+        return None
+    from planner_service.service.ros2_face import RosFace
+
+    face = RosFace(service, wire, args.ros_map_name)
+    face.start()
+    return face
+
+
 def serve(args) -> int:
     from planner_service.planning.catalog import default_maps_dir
     from planner_service.service.mapstore import MapStore
@@ -66,6 +80,7 @@ def serve(args) -> int:
             service = PlannerService(session, store, pool, args.prefix,
                                      protected=set(store.names()) if args.protect_maps else set())
             service.start()
+            face = start_ros2_face(args, service)
             if args.id_file:
                 with open(args.id_file, "w") as f:
                     f.write(service.instance)
@@ -74,6 +89,8 @@ def serve(args) -> int:
                   + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
                   + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
             log.info("%s received: stopping", signals.wait())
+            if face is not None:
+                face.stop()
             service.stop()
         finally:
             session.close()

@@ -124,10 +124,22 @@ class PlannerService:
         self._guard(query, "plan", lambda: self._plan(query))
 
     def _plan(self, query: zenoh.Query) -> None:
-        if self._closing:
-            raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
         request = parse_plan_request(_payload(query))
         client = client_of(query.attachment.to_bytes() if query.attachment is not None else None)
+
+        def done(result) -> None:
+            if isinstance(result, PlanningError):
+                self._fail(query, result)
+            else:
+                self._reply(query, result)
+
+        self.submit_plan(request, client, done)
+
+    def submit_plan(self, request, client: str, done) -> None:
+        """Check a parsed request and hand it to the pool; ``done(reply JSON bytes or PlanningError)``
+        is called once, from the pool's thread. Raises PlanningError for a request refused at once."""
+        if self._closing:
+            raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
         self.admission.enter(client)
         try:
             handle, shared = self.store.acquire(request.map, request.unknown_is_free)
@@ -136,7 +148,7 @@ class PlannerService:
             raise
         t0 = time.perf_counter()
 
-        def done(result):
+        def finished(result):
             self.store.release(handle)
             self.admission.leave(client)
             self.served += 1
@@ -144,15 +156,14 @@ class PlannerService:
             if isinstance(result, PlanningError):
                 log.info("plan map=%s planner=%s motion=%s -> %s (%.3f s): %s", request.map, request.planner,
                          request.motion, result.code.value, elapsed, result.message)
-                self._fail(query, result)
             else:
                 log.info("plan map=%s planner=%s motion=%s -> ok (%.3f s)", request.map, request.planner,
                          request.motion, elapsed)
-                self._reply(query, result)
+            done(result)
 
         try:
             check_request(request, shared)
-            self.pool.submit(Job(request, handle, done))
+            self.pool.submit(Job(request, handle, finished))
         except BaseException:
             self.store.release(handle)
             self.admission.leave(client)
@@ -195,10 +206,15 @@ class PlannerService:
         else:
             raise invalid_map(f"uploaded map {name!r}: give either 'yaml' (text) and 'image' (base64), "
                               "or 'occupancy_grid'")
+        return self.install_map(occupancy_map, "uploaded")
+
+    def install_map(self, occupancy_map, how: str) -> dict:
+        """Put a map received at run time in the store and tell controllers on it that it changed."""
+        name = occupancy_map.name
         # Fields are built for the first request, for the variant it needs, a little coarser than
         # for maps loaded at start-up: a mapper uploads every second.
         self.store.put(occupancy_map, fields=(), subcell=UPLOAD_SUBCELL)
-        log.info("map %s uploaded (%d x %d cells)", name, occupancy_map.width, occupancy_map.height)
+        log.info("map %s %s (%d x %d cells)", name, how, occupancy_map.width, occupancy_map.height)
         info = self.store.get(name).info()
         # Tell controllers driving on this map that it changed (so they replan).
         self.session.put(f"{self.prefix}/events/maps/{name}", orjson.dumps(info))

@@ -1,0 +1,154 @@
+"""ROS 2 messages as CDR bytes, with rosbags' typestore (pure Python, no ROS installed).
+
+Payloads are CDR little-endian with the 4-byte encapsulation header, as ROS 2 sends them over
+both zenoh-bridge-ros2dds and rmw_zenoh (../shared/ROS2.md). rosbags bundles the message types;
+it has no service types, so nav_msgs/srv/GetPlan's request, response and event messages are
+registered here from their definitions, and the service itself as the message REP 2011 hashes
+(its request, response and event messages as fields).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from planner_service.planning.maps import OccupancyMap, map_from_occupancy_values
+from planner_service.protocol.errors import invalid_map
+
+GET_PLAN = "nav_msgs/srv/GetPlan"
+GET_PLAN_DEFINITIONS = {
+    "nav_msgs/srv/GetPlan_Request": "geometry_msgs/PoseStamped start\ngeometry_msgs/PoseStamped goal\n"
+                                    "float32 tolerance\n",
+    "nav_msgs/srv/GetPlan_Response": "nav_msgs/Path plan\n",
+    "nav_msgs/srv/GetPlan_Event": "service_msgs/ServiceEventInfo info\nnav_msgs/srv/GetPlan_Request[<=1] request\n"
+                                  "nav_msgs/srv/GetPlan_Response[<=1] response\n",
+    GET_PLAN: "nav_msgs/srv/GetPlan_Request request_message\nnav_msgs/srv/GetPlan_Response response_message\n"
+              "nav_msgs/srv/GetPlan_Event event_message\n",
+}
+
+
+def _typestore():
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for name, text in GET_PLAN_DEFINITIONS.items():
+        store.register({service_name(k): _renamed(v) for k, v in get_types_from_msg(text, name).items()})
+    return store
+
+
+def service_name(name: str) -> str:
+    """rosbags files a service's messages as ``pkg/srv/msg/Name``; REP 2011 (and the hash) says
+    ``pkg/srv/Name``."""
+    return name.replace("/srv/msg/", "/srv/")
+
+
+def _renamed(definition):
+    """A rosbags (constants, fields) definition with its references to service messages renamed."""
+    if isinstance(definition, str):
+        return service_name(definition)
+    if isinstance(definition, (tuple, list)):
+        return type(definition)(_renamed(part) for part in definition)
+    return definition
+
+
+TYPES = _typestore()
+T = TYPES.types  # message classes by ROS name, e.g. T["nav_msgs/msg/Path"]
+
+
+def encode(msg, typename: str) -> bytes:
+    return bytes(TYPES.serialize_cdr(msg, typename))
+
+
+def decode(data: bytes, typename: str):
+    """The message, or ValueError (any decoding failure) saying which type did not decode."""
+    try:
+        return TYPES.deserialize_cdr(data, typename)
+    except Exception as e:  # noqa: BLE001 - rosbags raises several kinds on bad bytes
+        raise ValueError(f"{len(data)} bytes are not a CDR {typename} ({type(e).__name__}: {e})") from None
+
+
+def type_hash(typename: str) -> str:
+    return _HASHING.hash_rihs01(typename)
+
+
+def _hashing_typestore():
+    """TYPES as REP 2011 hashes it: rosidl turns ``char`` into ``uint8`` before hashing, so
+    ServiceEventInfo's ``char[16] client_gid`` hashes as a uint8 array (rosbags hashes it as char)."""
+    store = get_typestore(Stores.EMPTY)
+    store.register({name: _char_as_uint8(definition) for name, definition in TYPES.fielddefs.items()})
+    return store
+
+
+def _char_as_uint8(definition):
+    if definition == ("char", 0):
+        return ("uint8", 0)
+    if isinstance(definition, (tuple, list)):
+        return type(definition)(_char_as_uint8(part) for part in definition)
+    return definition
+
+
+_HASHING = _hashing_typestore()
+
+
+def stamp(seconds: float | None = None):
+    t = time.time() if seconds is None else seconds
+    sec = math.floor(t)
+    return T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int((t - sec) * 1e9))
+
+
+def header(frame: str, at=None):
+    return T["std_msgs/msg/Header"](stamp=at or stamp(), frame_id=frame)
+
+
+def pose(x: float, y: float, yaw: float):
+    return T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)))
+
+
+def pose_stamped(x: float, y: float, yaw: float, frame: str = "map", at=None):
+    return T["geometry_msgs/msg/PoseStamped"](header=header(frame, at), pose=pose(x, y, yaw))
+
+
+def yaw_of(q) -> float | None:
+    """The heading of a quaternion about z; None for the zero quaternion (no heading given)."""
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if norm < 1e-9:
+        return None
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def path_message(waypoints, frame: str = "map", at=None):
+    """A nav_msgs/Path of [x, y, yaw] waypoints."""
+    when = at or stamp()
+    return T["nav_msgs/msg/Path"](header=header(frame, when),
+                                  poses=[pose_stamped(x, y, yaw, frame, when) for x, y, yaw in waypoints])
+
+
+def occupancy_grid_to_map(grid, name: str) -> OccupancyMap:
+    """An OccupancyGrid message as a map, checked as an upload is (invalid_map on anything wrong)."""
+    info = grid.info
+    where = f"OccupancyGrid for map {name!r}"
+    q = info.origin.orientation
+    yaw = yaw_of(q)
+    if yaw is None or abs(q.x) > 1e-6 or abs(q.y) > 1e-6:
+        raise invalid_map(f"{where}: its origin's orientation is not a rotation about z")
+    data = np.asarray(grid.data)
+    if data.size != int(info.width) * int(info.height):
+        raise invalid_map(f"{where}: data holds {data.size} values, width x height is "
+                          f"{int(info.width)} x {int(info.height)} = {int(info.width) * int(info.height)}")
+    origin = [float(info.origin.position.x), float(info.origin.position.y), yaw]
+    return map_from_occupancy_values(data.astype(np.int64), int(info.width), int(info.height),
+                                     float(info.resolution), origin, name, where)
+
+
+def map_to_occupancy_grid(occupancy_map: OccupancyMap, frame: str = "map", at=None):
+    """A map as an OccupancyGrid (row-major from the bottom-left cell, -1 unknown)."""
+    xmin, ymin, _, _ = occupancy_map.bounds
+    when = at or stamp()
+    info = T["nav_msgs/msg/MapMetaData"](map_load_time=when, resolution=float(occupancy_map.resolution),
+                                         width=occupancy_map.width, height=occupancy_map.height,
+                                         origin=pose(xmin, ymin, 0.0))
+    data = np.flipud(occupancy_map.occupancy).astype(np.int8).ravel()
+    return T["nav_msgs/msg/OccupancyGrid"](header=header(frame, when), info=info, data=data)

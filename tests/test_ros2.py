@@ -1,0 +1,213 @@
+"""The ROS 2 face on loopback, checked by someone else's code.
+
+rmw_zenoh mode: zenoh-ros2-sdk (an independent Python implementation of rmw_zenoh's wire, with
+message definitions written to a temporary folder) plays the ROS 2 side: its publisher's /map
+reaches the service, its service client calls /planner/get_plan and gets a path the exact-geometry
+checker accepts, its subscriber receives /plan. bridge mode: a plain zenoh session with rosbags CDR
+plays zenoh-bridge-ros2dds."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from planner_service.planning.maps import load_map
+from planner_service.ros2.messages import (GET_PLAN, T, decode, encode, map_to_occupancy_grid, pose_stamped,
+                                           type_hash)
+from planner_service.ros2.wire import Gid, Wire, qos_chunk
+from planner_service.service.client import PlannerClient
+from planner_service.service.zenoh_config import make_config
+from planner_service.tools.processes import Processes, wait_until
+from tests.conftest import TB3_YAML
+from tests.exact_geometry import check_path
+from tests.ros2_definitions import DEFINITIONS, write_definitions
+
+START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
+
+
+def serve_with_ros2(group: Processes, mode: str):
+    from planner_service.tools.processes import endpoint, free_port
+
+    connect = endpoint(free_port())
+    group.start("router", "--listen", connect)
+    group.start("serve", "--mode", "client", "--connect", connect, "--workers", "1", "--ros2", mode,
+                "--log-level", "info")
+    return connect
+
+
+def wait_for_map(connect: str, name: str = "map") -> dict:
+    with PlannerClient(connect=[connect], timeout=10) as client:
+        client.wait_for_service()
+        return wait_until(lambda: next((m for m in client.maps() if m["name"] == name), None), 20,
+                          f"map {name!r} installed from /map")
+
+
+def plan_request_for_check(goal_tolerance: float = 0.1) -> dict:
+    return {"start": list(START), "goal": list(GOAL), "motion": "dubins", "goal_tolerance": goal_tolerance}
+
+
+def path_as_reply(path_msg) -> dict:
+    """A nav_msgs/Path as the plan reply the exact-geometry checker judges (its length: the chords')."""
+    waypoints = []
+    for p in path_msg.poses:
+        yaw = math.remainder(2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w), 2 * math.pi)
+        waypoints.append([p.pose.position.x, p.pose.position.y, math.pi if yaw <= -math.pi else yaw])
+    xy = np.array(waypoints)[:, :2]
+    return {"status": "exact", "path": waypoints, "length": float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())}
+
+
+# ------------------------------------------------------------------------------ rmw_zenoh
+
+
+@pytest.fixture(scope="module")
+def rmw():
+    folder = Path(tempfile.mkdtemp(prefix="ps-", dir="/tmp"))
+    try:
+        with Processes() as group:
+            connect = serve_with_ros2(group, "rmw_zenoh")
+            import zenoh_ros2_sdk as sdk
+
+            sdk.get_registry(str(write_definitions(folder)))
+            port = int(connect.rsplit(":", 1)[1])
+            yield sdk, port, connect, group
+            sdk.ZenohSession.get_instance(router_port=port).close()
+    finally:
+        shutil.rmtree(folder)
+
+
+def get_plan_client(sdk, port: int):
+    request, response = DEFINITIONS["nav_msgs/srv/GetPlan.srv"].split("---\n")
+    return sdk.ROS2ServiceClient("/planner/get_plan", GET_PLAN, request_definition=request,
+                                 response_definition=response, router_port=port, timeout=20)
+
+
+def sdk_grid(sdk, occupancy_map):
+    """Our map as the SDK's own OccupancyGrid message fields."""
+    ours = map_to_occupancy_grid(occupancy_map)
+    return {"header": ours.header, "info": ours.info, "data": ours.data}
+
+
+def test_rmw_zenoh_map_in_get_plan_and_plan_out(rmw):
+    sdk, port, connect, _ = rmw
+    received = []
+    got_plan = threading.Event()
+
+    def on_plan(msg):
+        received.append(msg)
+        got_plan.set()
+
+    subscriber = sdk.ROS2Subscriber("/plan", "nav_msgs/msg/Path", on_plan, router_port=port)
+    publisher = sdk.ROS2Publisher("/map", "nav_msgs/msg/OccupancyGrid", router_port=port)
+    client = get_plan_client(sdk, port)
+    try:
+        tb3 = load_map(TB3_YAML)
+
+        def publish_until_installed():
+            publisher.publish(**sdk_grid(sdk, tb3))
+            with PlannerClient(connect=[connect], timeout=5) as c:
+                return next((m for m in c.maps() if m["name"] == "map"), None)
+
+        info = wait_until(publish_until_installed, 20, "the SDK's /map installed")
+        assert info["width"] == 384 and info["height"] == 384
+        response = client.call(start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0), tolerance=0.0)
+        assert response is not None and len(response.plan.poses) > 10
+        check_path(path_as_reply(response.plan), plan_request_for_check(), TB3_YAML)
+        assert got_plan.wait(10), "the plan was not published on /plan"
+        assert len(received[0].poses) == len(response.plan.poses)
+    finally:
+        for endpoint in (client, publisher, subscriber):
+            endpoint.close()
+
+
+def test_rmw_zenoh_nodes_appear_in_the_ros_graph(rmw):
+    sdk, port, _, _ = rmw
+    topics = dict(wait_until(lambda: [t for t in sdk.get_topic_names_and_types(router_port=port, timeout=1.0)
+                                      if t[0] == "/plan"] or None, 10, "/plan in the graph"))
+    assert topics["/plan"] == ["nav_msgs/msg/Path"]
+    everything = dict(sdk.get_topic_names_and_types(router_port=port, timeout=1.0))
+    assert everything.get("/map") == ["nav_msgs/msg/OccupancyGrid"]
+    services = dict(sdk.get_service_names_and_types(router_port=port, timeout=1.0))
+    assert services.get("/planner/get_plan") == [GET_PLAN]
+
+
+def test_rmw_zenoh_bad_samples_are_ignored_and_bad_requests_get_an_empty_plan(rmw):
+    sdk, port, connect, group = rmw
+    wire = Wire("rmw_zenoh")
+    gid = Gid()
+    key = wire.key("/map", "nav_msgs/msg/OccupancyGrid")
+    with zenoh.open(make_config(mode="client", connect=[connect])) as session:
+        session.put(key, b"\x00\x01\x00\x00garbage", attachment=gid.attachment())  # CDR that does not decode
+        session.put(key.rsplit("/", 1)[0] + "/RIHS01_" + "0" * 64, b"\x00\x01\x00\x00", attachment=gid.attachment())
+        grid = map_to_occupancy_grid(load_map(TB3_YAML))
+        grid.info.width = 10  # data no longer width x height
+        session.put(key, encode(grid, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
+        session.put(key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"))  # no attachment
+    client = get_plan_client(sdk, port)
+    try:
+        in_wall = client.call(start=pose_stamped(-1.1, -1.1, 0.0), goal=pose_stamped(1.5, 1.5, 0.0), tolerance=0.0)
+        assert in_wall is not None and len(in_wall.plan.poses) == 0, "a start in a wall gets an empty plan"
+        odd_frame = pose_stamped(*START, frame="odom")
+        assert len(client.call(start=odd_frame, goal=pose_stamped(1.5, 1.5, 0.0), tolerance=0.0).plan.poses) == 0
+        good = client.call(start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0), tolerance=0.0)
+        assert len(good.plan.poses) > 10, "the service keeps serving after bad input"
+    finally:
+        client.close()
+    server = next(p for p in group.running if "serve" in p.args)
+    log = wait_until(lambda: server.output() if "type hash RIHS01_000" in server.output() else None, 10,
+                     "the wrong type hash logged")
+    for reason in ("not a CDR nav_msgs/msg/OccupancyGrid", "width x height", "33-byte attachment",
+                   "in collision", "frame 'odom'"):
+        assert reason in log, reason
+    assert log.count("type hash RIHS01_000") == 1, "logged once"
+
+
+# ------------------------------------------------------------------------------ bridge
+
+
+def test_bridge_map_in_get_plan_and_plan_out(processes):
+    """A plain zenoh session with rosbags CDR plays zenoh-bridge-ros2dds: keys are the ROS names."""
+    connect = serve_with_ros2(processes, "bridge")
+    plans = []
+    with zenoh.open(make_config(mode="client", connect=[connect])) as session:
+        session.declare_subscriber("plan", lambda s: plans.append(decode(s.payload.to_bytes(), "nav_msgs/msg/Path")))
+        grid = encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid")
+
+        def installed():
+            session.put("map", grid)
+            with PlannerClient(connect=[connect], timeout=5) as c:
+                return next((m for m in c.maps() if m["name"] == "map"), None)
+
+        wait_until(installed, 20, "/map installed through the bridge's key")
+        request = T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
+                                                     tolerance=0.0)
+        replies = list(session.get("planner/get_plan", payload=encode(request, "nav_msgs/srv/GetPlan_Request"),
+                                   timeout=20))
+        assert len(replies) == 1 and replies[0].ok is not None
+        response = decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response")
+        check_path(path_as_reply(response.plan), plan_request_for_check(), TB3_YAML)
+        wait_until(lambda: plans or None, 10, "/plan published")
+        assert len(plans[0].poses) == len(response.plan.poses)
+        tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@/**/@ros2_lv/MP/**", timeout=5) if r.ok]
+        assert any(t.endswith("/MP/plan/nav_msgs§msg§Path/:::") for t in tokens), tokens
+
+
+def test_wire_keys_and_qos_chunks():
+    assert Wire("bridge", namespace="/robot1").key("/cmd_vel", "geometry_msgs/msg/Twist") == "robot1/cmd_vel"
+    assert Wire("rmw_zenoh", domain=3).key("/cmd_vel", "geometry_msgs/msg/Twist") == \
+        "3/cmd_vel/geometry_msgs::msg::dds_::Twist_/" + type_hash("geometry_msgs/msg/Twist")
+    assert type_hash("geometry_msgs/msg/Twist") == \
+        "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a"  # ROS2.md's table
+    assert qos_chunk(10) == "::,10:,:,:,,"
+    assert qos_chunk(1, transient_local=True) == ":1:,1:,:,:,,"
+    assert len(Gid().attachment()) == 33
+    with pytest.raises(ValueError):
+        Wire("dds")
+    with pytest.raises(ValueError):
+        Wire("bridge", namespace="robot1/")
