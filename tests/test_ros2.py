@@ -9,6 +9,7 @@ plays zenoh-bridge-ros2dds."""
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import tempfile
 import threading
@@ -69,6 +70,8 @@ def path_as_reply(path_msg) -> dict:
 @pytest.fixture(scope="module")
 def rmw():
     folder = Path(tempfile.mkdtemp(prefix="ps-", dir="/tmp"))
+    # The SDK's own session: loopback only, no multicast (its defaults already say so; this says it here).
+    os.environ["ZENOH_CONFIG_OVERRIDE"] = 'listen/endpoints=["tcp/127.0.0.1:0"];scouting/multicast/enabled=false'
     try:
         with Processes() as group:
             connect = serve_with_ros2(group, "rmw_zenoh")
@@ -79,6 +82,7 @@ def rmw():
             yield sdk, port, connect, group
             sdk.ZenohSession.get_instance(router_port=port).close()
     finally:
+        os.environ.pop("ZENOH_CONFIG_OVERRIDE", None)
         shutil.rmtree(folder)
 
 
