@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+
 from .geometry import ObstacleGeometry
 
 BURGER_SPEED, BURGER_TURN_RATE = 0.22, 2.84
@@ -110,6 +112,7 @@ class SimNode:
         self.stop_event = threading.Event()
         self.publisher = session.declare_publisher(f"robot/{robot_id}/pose")
         self.subscriber = session.declare_subscriber(f"robot/{robot_id}/cmd_vel", self._on_cmd)
+        self.faces: list = []  # more outputs of each pose and scan (the ROS 2 face)
 
     def now(self) -> float:
         return time.monotonic() - self.t0
@@ -131,11 +134,17 @@ class SimNode:
             self.robot.step(now - last, now)  # the actual elapsed time: exact for constant commands
             last = now
             if tick % self.pose_every == 0:
-                self.publisher.put(json.dumps(self.robot.pose(now)))
+                pose = self.robot.pose(now)
+                self.publisher.put(json.dumps(pose))
+                for face in self.faces:
+                    face.on_pose(pose)
             if self.lidar and tick % self.scan_every == 0:
                 with self.robot.lock:
                     x, y, yaw = self.robot.x, self.robot.y, self.robot.yaw
-                self.scans.put(json.dumps(self.lidar.scan(x, y, yaw, now)))
+                scan = self.lidar.scan(x, y, yaw, now)
+                self.scans.put(json.dumps(scan))
+                for face in self.faces:
+                    face.on_scan(scan)
             tick += 1
             next_time += dt
             self.stop_event.wait(max(0.0, next_time - time.monotonic()))
@@ -169,6 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", action="append", metavar="ENDPOINT")
     p.add_argument("--connect", action="append", metavar="ENDPOINT")
     p.add_argument("--mode", default="peer", choices=["peer", "client"])
+    add_ros2_flags(p)
+    p.add_argument("--stamped-cmd-vel", action="store_true", help="with --ros2: /cmd_vel is TwistStamped")
     return p
 
 
@@ -201,6 +212,11 @@ def main(argv: list[str] | None = None) -> None:
                                     args.lidar_noise), seed=args.seed)
     session = zenoh.open(make_config(mode=args.mode, listen=args.listen or [], connect=args.connect or []))
     node = SimNode(session, robot, args.robot, args.rate, args.pose_rate, lidar)
+    wire = wire_from_args(args)
+    if wire is not None:
+        from .ros2_sim import SimRosFace
+
+        node.faces.append(SimRosFace(session, wire, robot, node.now, args.stamped_cmd_vel, lidar is not None))
     thread = threading.Thread(target=node.run, name="sim", daemon=True)
     thread.start()
     print(f"planner-sim ready: robot {args.robot!r} on {occupancy_map.name} at {tuple(args.pose)}", flush=True)
@@ -209,6 +225,8 @@ def main(argv: list[str] | None = None) -> None:
     finally:
         node.close()
         thread.join(2.0)
+        for face in node.faces:
+            face.close()
         session.close()
     sys.stdout.flush()
 

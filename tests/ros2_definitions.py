@@ -21,6 +21,17 @@ DEFINITIONS = {
     "nav_msgs/msg/OccupancyGrid.msg": "std_msgs/Header header\nMapMetaData info\nint8[] data\n",
     "nav_msgs/srv/GetPlan.srv": "geometry_msgs/PoseStamped start\ngeometry_msgs/PoseStamped goal\nfloat32 tolerance\n"
                                 "---\nnav_msgs/Path plan\n",
+    "geometry_msgs/msg/TwistStamped.msg": "std_msgs/Header header\nTwist twist\n",
+    "geometry_msgs/msg/PoseWithCovariance.msg": "Pose pose\nfloat64[36] covariance\n",
+    "geometry_msgs/msg/TwistWithCovariance.msg": "Twist twist\nfloat64[36] covariance\n",
+    "geometry_msgs/msg/Transform.msg": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/msg/TransformStamped.msg": "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    "tf2_msgs/msg/TFMessage.msg": "geometry_msgs/TransformStamped[] transforms\n",
+    "nav_msgs/msg/Odometry.msg": "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n"
+                                 "geometry_msgs/TwistWithCovariance twist\n",
+    "sensor_msgs/msg/LaserScan.msg": "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\n"
+                                     "float32 angle_increment\nfloat32 time_increment\nfloat32 scan_time\n"
+                                     "float32 range_min\nfloat32 range_max\nfloat32[] ranges\nfloat32[] intensities\n",
     "service_msgs/msg/ServiceEventInfo.msg": "uint8 REQUEST_SENT = 0\nuint8 REQUEST_RECEIVED = 1\n"
                                              "uint8 RESPONSE_SENT = 2\nuint8 RESPONSE_RECEIVED = 3\nuint8 event_type\n"
                                              "builtin_interfaces/Time stamp\nchar[16] client_gid\nint64 sequence_number\n",

@@ -21,7 +21,7 @@ import zenoh
 
 from planner_service.planning.maps import load_map
 from planner_service.ros2.messages import (GET_PLAN, T, decode, encode, map_to_occupancy_grid, pose_stamped,
-                                           type_hash)
+                                           twist, type_hash)
 from planner_service.ros2.wire import Gid, Wire, qos_chunk
 from planner_service.service.client import PlannerClient
 from planner_service.service.zenoh_config import make_config
@@ -215,3 +215,31 @@ def test_wire_keys_and_qos_chunks():
         Wire("dds")
     with pytest.raises(ValueError):
         Wire("bridge", namespace="robot1/")
+
+
+def test_rmw_zenoh_sim_drives_on_cmd_vel_and_publishes_odom_tf_and_scan(rmw):
+    sdk, port, connect, group = rmw
+    group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--mode", "client",
+                "--connect", connect, "--ros2", "rmw_zenoh", module="clients.sim")
+    odoms, scans, tfs = [], [], []
+    subscribers = [sdk.ROS2Subscriber("/odom", "nav_msgs/msg/Odometry", odoms.append, router_port=port),
+                   sdk.ROS2Subscriber("/scan", "sensor_msgs/msg/LaserScan", scans.append, router_port=port),
+                   sdk.ROS2Subscriber("/tf", "tf2_msgs/msg/TFMessage", tfs.append, router_port=port)]
+    cmd = sdk.ROS2Publisher("/cmd_vel", "geometry_msgs/msg/Twist", router_port=port)
+    try:
+        wait_until(lambda: odoms and scans and tfs or None, 15, "odom, scan and tf from the simulator")
+        assert odoms[-1].header.frame_id == "odom" and odoms[-1].child_frame_id == "base_footprint"
+        assert odoms[-1].pose.pose.position.x == pytest.approx(-1.5, abs=1e-6)
+        assert scans[-1].header.frame_id == "base_scan" and len(scans[-1].ranges) == 360
+        assert tfs[-1].transforms[0].child_frame_id == "base_footprint"
+
+        def moved():
+            forward = twist(0.1, 0.0)
+            cmd.publish(linear=forward.linear, angular=forward.angular)
+            return odoms[-1].pose.pose.position.x > -1.45 or None
+
+        wait_until(moved, 15, "the robot driving forward on /cmd_vel")
+        assert odoms[-1].twist.twist.linear.x == pytest.approx(0.1, abs=1e-6)
+    finally:
+        for endpoint in subscribers + [cmd]:
+            endpoint.close()

@@ -152,3 +152,45 @@ def map_to_occupancy_grid(occupancy_map: OccupancyMap, frame: str = "map", at=No
                                          origin=pose(xmin, ymin, 0.0))
     data = np.flipud(occupancy_map.occupancy).astype(np.int8).ravel()
     return T["nav_msgs/msg/OccupancyGrid"](header=header(frame, when), info=info, data=data)
+
+
+def _vector(x: float = 0.0, y: float = 0.0, z: float = 0.0):
+    return T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
+
+
+def twist(v: float, w: float):
+    return T["geometry_msgs/msg/Twist"](linear=_vector(v), angular=_vector(z=w))
+
+
+def twist_stamped(v: float, w: float, frame: str = "base_footprint", at=None):
+    return T["geometry_msgs/msg/TwistStamped"](header=header(frame, at), twist=twist(v, w))
+
+
+def odometry(x: float, y: float, yaw: float, v: float, w: float, at=None, frame: str = "odom",
+             child: str = "base_footprint"):
+    covariance = np.zeros(36, np.float64)
+    return T["nav_msgs/msg/Odometry"](
+        header=header(frame, at), child_frame_id=child,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose(x, y, yaw), covariance=covariance),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist(v, w), covariance=covariance.copy()))
+
+
+def transform(x: float, y: float, yaw: float, parent: str, child: str, at=None):
+    q = pose(x, y, yaw).orientation
+    return T["geometry_msgs/msg/TransformStamped"](
+        header=header(parent, at), child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](translation=_vector(x, y), rotation=q))
+
+
+def tf_message(*transforms):
+    return T["tf2_msgs/msg/TFMessage"](transforms=list(transforms))
+
+
+def laser_scan(scan: dict, frame: str = "base_scan", at=None):
+    """A sensor_msgs/LaserScan from the simulator's scan fields (PROTOCOL.md's JSON form)."""
+    ranges = np.asarray(scan["ranges"], np.float32)
+    return T["sensor_msgs/msg/LaserScan"](
+        header=header(frame, at), angle_min=float(scan["angle_min"]), angle_max=float(scan["angle_max"]),
+        angle_increment=float(scan["angle_increment"]), time_increment=0.0, scan_time=0.0,
+        range_min=float(scan["range_min"]), range_max=float(scan["range_max"]), ranges=ranges,
+        intensities=np.zeros(0, np.float32))
