@@ -19,8 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+
 from .control import FieldController, FieldSettings, PathTracker, TrackerSettings
 from .geometry import ObstacleGeometry
+from .latest_pose import LatestPose
 from planner_service.service.client import PlannerClient, PlannerError
 from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
 
@@ -28,14 +31,11 @@ CONTROL_RATE = 10.0
 POSE_STALE = 1.0
 
 
-class PoseFeed:
+class PoseFeed(LatestPose):
     """The robot's newest pose, as the simulator (or a real robot) publishes it."""
 
     def __init__(self, session, robot_id: str, on_pose=None):
-        self._cond = threading.Condition()
-        self.latest: dict | None = None
-        self.received = 0.0
-        self.on_pose = on_pose
+        super().__init__(on_pose)
         self.sub = session.declare_subscriber(f"robot/{robot_id}/pose", self._on_pose)
 
     def _on_pose(self, sample) -> None:
@@ -44,20 +44,7 @@ class PoseFeed:
             float(pose["x"]), float(pose["y"]), float(pose["yaw"])
         except (ValueError, KeyError, TypeError):
             return
-        with self._cond:
-            self.latest, self.received = pose, time.monotonic()
-            self._cond.notify_all()
-        if self.on_pose is not None:
-            self.on_pose(pose)
-
-    def wait_first(self, timeout: float) -> dict | None:
-        with self._cond:
-            self._cond.wait_for(lambda: self.latest is not None, timeout)
-            return self.latest
-
-    def get(self) -> tuple[dict | None, float]:
-        with self._cond:
-            return self.latest, time.monotonic() - self.received
+        self.store(pose)
 
     def close(self) -> None:
         self.sub.undeclare()
@@ -103,13 +90,21 @@ class Controller:
             self.recorder = Recorder(args.record, args.foxglove)
             if occupancy_map is not None:
                 self.recorder.log_map(occupancy_map)
-        self.poses = PoseFeed(session, args.robot, on_pose=self._record_pose if self.recorder else None)
+        on_pose = self._record_pose if self.recorder else None
+        self.ros = None
+        wire = wire_from_args(args)
+        if wire is not None:
+            from .ros2_controller import RosRobot
+
+            self.ros = self.poses = RosRobot(session, wire, args.stamped_cmd_vel, on_pose)
+        else:
+            self.poses = PoseFeed(session, args.robot, on_pose=on_pose)
         self.cmd = session.declare_publisher(f"robot/{args.robot}/cmd_vel")
         self.map_changed = threading.Event()
         self.events = session.declare_subscriber(f"{args.prefix}/events/maps/{args.map}",
                                                  lambda _sample: self.map_changed.set())
         self.log = open(args.log, "w") if args.log else None
-        self.goal = tuple(args.goal)
+        self.goal = tuple(args.goal) if args.goal else None
 
     def _record_pose(self, pose: dict) -> None:
         self.recorder.log_pose(pose["x"], pose["y"], pose["yaw"])
@@ -125,7 +120,10 @@ class Controller:
             self.log.close()
 
     def send(self, v: float, w: float) -> None:
-        self.cmd.put(json.dumps({"v": v, "w": w}))
+        if self.ros is not None:
+            self.ros.send(v, w)
+        else:
+            self.cmd.put(json.dumps({"v": v, "w": w}))
         if self.recorder:
             self.recorder.log_cmd(v, w)
 
@@ -156,6 +154,8 @@ class Controller:
             result.path_length = reply.length
         if self.recorder:
             self.recorder.log_plan(reply.path)
+        if self.ros is not None:
+            self.ros.publish_plan(reply.path)
         return PathTracker(reply.path, TrackerSettings(epsilon=a.epsilon, max_speed=a.max_speed,
                                                        max_turn_rate=a.max_turn_rate))
 
@@ -196,8 +196,11 @@ class Controller:
             if age > POSE_STALE:
                 result.reason = f"no pose from robot {a.robot!r} for {age:.1f} s"
                 break
+            if self.ros is not None and self.ros.new_goal.is_set():
+                result.reason = "a new goal on /goal_pose replaced this one"
+                break
             if elapsed > a.timeout:
-                result.reason = f"timed out after {a.timeout:g} s, {math.dist((x, y), self.goal):.2f} m from the goal"
+                result.reason = f"timed out after {a.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m from the goal"
                 break
             if tracker is not None and self.map_changed.is_set():
                 self.map_changed.clear()
@@ -211,7 +214,7 @@ class Controller:
             if command["done"]:
                 self.send(0.0, 0.0)
                 result.drive_time = elapsed
-                error = math.dist((x, y), self.goal)
+                error = math.dist((x, y), self.goal[:2])
                 result.reached = error <= a.goal_tolerance
                 result.reason = (f"reached the goal ({error:.3f} m from it) in {elapsed:.1f} s" if result.reached
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
@@ -300,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unknown-is-free", action="store_true", help="plan through unknown cells (exploring)")
     p.add_argument("--map-timeout", type=float, default=30.0,
                    help="how long to wait for the map to appear on the service (when a mapper builds it)")
-    p.add_argument("--goal", required=True, nargs="+", type=float, metavar="X Y [YAW]")
+    p.add_argument("--goal", nargs="+", type=float, metavar="X Y [YAW]",
+                   help="the goal (required without --ros2; with it, goals also come from /goal_pose)")
     p.add_argument("--planner", default="informed_rrtstar")
     p.add_argument("--motion", default="dubins")
     p.add_argument("--turning-radius", type=float, default=0.2)
@@ -323,6 +327,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", metavar="FILE.mcap")
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                    help="also serve the recording live on ws://127.0.0.1:PORT")
+    add_ros2_flags(p)
+    p.add_argument("--stamped-cmd-vel", action="store_true", help="with --ros2: send TwistStamped on /cmd_vel")
+    p.add_argument("--goals", type=int, help="with --ros2: stop after driving this many goals (default: serve "
+                                            "goals until stopped)")
     p.add_argument("--prefix", default="planner")
     p.add_argument("--connect", action="append", metavar="ENDPOINT")
     p.add_argument("--zenoh-mode", default="client", choices=["peer", "client"])
@@ -353,6 +361,8 @@ def run(args) -> DriveResult:
             except PlannerError as e:
                 return DriveResult(False, f"no planning service: {e.message}")
         start = controller.poses.wait_first(args.pose_timeout)
+        if controller.ros is not None and controller.goal is None:
+            return drive_ros_goals(controller, args)
         result = controller.drive()
         if args.plot and start is not None and occupancy_map is not None:
             plot_drive(args.plot, occupancy_map, result, (start["x"], start["y"], start["yaw"]), args.goal,
@@ -365,11 +375,33 @@ def run(args) -> DriveResult:
         session.close()
 
 
+def drive_ros_goals(controller: "Controller", args) -> DriveResult:
+    """Drive to each goal from /goal_pose (a new one replaces the running one), until --goals are done."""
+    result = DriveResult(False, "no goal arrived on /goal_pose")
+    driven = 0
+    print("planner-controller: waiting for a goal on /goal_pose", file=sys.stderr, flush=True)
+    while args.goals is None or driven < args.goals:
+        goal = controller.ros.wait_goal(timeout=1.0)
+        if goal is None:
+            continue
+        while goal is not None:  # a goal that arrives mid-drive is driven next
+            controller.goal = goal
+            controller.ros.new_goal.clear()
+            print(f"planner-controller: driving to {goal}", file=sys.stderr, flush=True)
+            result = controller.drive()
+            goal = controller.ros.goal if controller.ros.new_goal.is_set() else None
+        driven += 1
+        print(f"planner-controller: {result.reason}", file=sys.stderr, flush=True)
+    return result
+
+
 def main(argv: list[str] | None = None) -> None:
     import os
 
     args = build_parser().parse_args(argv)
-    if len(args.goal) not in (2, 3):
+    if args.goal is None and not args.ros2:
+        raise SystemExit("planner-controller: --goal is required (or --ros2, to take goals from /goal_pose)")
+    if args.goal is not None and len(args.goal) not in (2, 3):
         raise SystemExit("planner-controller: --goal takes X Y or X Y YAW")
     from planner_service.protocol.errors import PlanningError
 

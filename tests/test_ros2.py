@@ -8,6 +8,7 @@ plays zenoh-bridge-ros2dds."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -25,7 +26,7 @@ from planner_service.ros2.messages import (GET_PLAN, T, decode, encode, map_to_o
 from planner_service.ros2.wire import Gid, Wire, qos_chunk
 from planner_service.service.client import PlannerClient
 from planner_service.service.zenoh_config import make_config
-from planner_service.tools.processes import Processes, wait_until
+from planner_service.tools.processes import Process, Processes, wait_until
 from tests.conftest import TB3_YAML
 from tests.exact_geometry import check_path
 from tests.ros2_definitions import DEFINITIONS, write_definitions
@@ -219,8 +220,8 @@ def test_wire_keys_and_qos_chunks():
 
 def test_rmw_zenoh_sim_drives_on_cmd_vel_and_publishes_odom_tf_and_scan(rmw):
     sdk, port, connect, group = rmw
-    group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--mode", "client",
-                "--connect", connect, "--ros2", "rmw_zenoh", module="clients.sim")
+    sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--mode", "client",
+                      "--connect", connect, "--ros2", "rmw_zenoh", module="clients.sim")
     odoms, scans, tfs = [], [], []
     subscribers = [sdk.ROS2Subscriber("/odom", "nav_msgs/msg/Odometry", odoms.append, router_port=port),
                    sdk.ROS2Subscriber("/scan", "sensor_msgs/msg/LaserScan", scans.append, router_port=port),
@@ -242,4 +243,36 @@ def test_rmw_zenoh_sim_drives_on_cmd_vel_and_publishes_odom_tf_and_scan(rmw):
         assert odoms[-1].twist.twist.linear.x == pytest.approx(0.1, abs=1e-6)
     finally:
         for endpoint in subscribers + [cmd]:
+            endpoint.close()
+        group.stop(sim)  # one robot on the module's ROS graph at a time
+
+
+def test_rmw_zenoh_controller_drives_to_a_goal_pose_on_cmd_vel(rmw, short_tmp):
+    """The whole loop on ROS 2 topics: the SDK's map and goal in, the controller's /cmd_vel driving
+    the simulator (which reads only /cmd_vel), its /plan out; the drive reaches the goal."""
+    sdk, port, connect, group = rmw
+    publisher = sdk.ROS2Publisher("/map", "nav_msgs/msg/OccupancyGrid", router_port=port)
+    goal_pub = sdk.ROS2Publisher("/goal_pose", "geometry_msgs/msg/PoseStamped", router_port=port)
+    plans = []
+    plan_sub = sdk.ROS2Subscriber("/plan", "nav_msgs/msg/Path", plans.append, router_port=port)
+    try:
+        tb3 = load_map(TB3_YAML)
+        wait_until(lambda: (publisher.publish(**sdk_grid(sdk, tb3)), wait_for_map(connect))[1], 20, "map")
+        sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--mode", "client",
+                          "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "ros", module="clients.sim")
+        result_file = short_tmp / "drive.json"
+        controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--zenoh-mode", "client",
+                                       "--connect", connect, "--ros2", "rmw_zenoh", "--goals", "1", "--robot",
+                                       "unused", "--result", str(result_file), "--timeout", "60",
+                                       module="clients.controller", ready="waiting for a goal"))
+        goal = pose_stamped(0.5, -1.5, 0.0)
+        wait_until(lambda: (goal_pub.publish(header=goal.header, pose=goal.pose),
+                            plans or None)[1], 20, "a plan for the goal on /plan")
+        code = controller.proc.wait(90)
+        summary = json.loads(result_file.read_text())["summary"]
+        assert code == 0 and summary["reached"], summary
+        assert summary["max_cross_track"] <= 0.05
+        group.stop(sim)
+    finally:
+        for endpoint in (publisher, goal_pub, plan_sub):
             endpoint.close()

@@ -1,0 +1,101 @@
+"""The controller's ROS 2 face (``planner-controller --ros2``, ../shared/ROS2.md).
+
+Goals come from ``/goal_pose`` (PoseStamped in frame ``map``, what RViz's "2D Goal Pose" sends; a
+new goal replaces the running one). The pose is ``/odom`` composed with the newest ``map -> odom``
+from ``/tf`` when someone (SLAM, AMCL) publishes it. Commands go out on ``/cmd_vel`` (Twist, or
+TwistStamped with ``--stamped-cmd-vel``), and each path followed on ``/plan``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from planner_service.ros2.messages import path_message, twist, twist_stamped, yaw_of
+from planner_service.ros2.node import Node
+from planner_service.ros2.wire import Wire
+
+from .latest_pose import LatestPose
+
+GOAL_FRAMES = ("map", "")
+
+
+def compose(parent: tuple[float, float, float], child: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The pose ``child`` (given in the frame whose pose is ``parent``) in ``parent``'s frame."""
+    px, py, pyaw = parent
+    x, y, yaw = child
+    c, s = math.cos(pyaw), math.sin(pyaw)
+    return px + c * x - s * y, py + s * x + c * y, math.remainder(pyaw + yaw, 2 * math.pi)
+
+
+class RosRobot(LatestPose):
+    """Pose in, commands and plans out, goals in: the same interface as the JSON feeds."""
+
+    def __init__(self, session, wire: Wire, stamped_cmd_vel: bool = False, on_pose=None):
+        super().__init__(on_pose)
+        self.node = Node(session, wire, "planner_controller")
+        self.stamped = stamped_cmd_vel
+        self.map_to_odom = (0.0, 0.0, 0.0)
+        self.goal: tuple | None = None
+        self.new_goal = threading.Event()
+        cmd_type = "geometry_msgs/msg/TwistStamped" if stamped_cmd_vel else "geometry_msgs/msg/Twist"
+        self.cmd = self.node.publisher("/cmd_vel", cmd_type)
+        self.plan = self.node.publisher("/plan", "nav_msgs/msg/Path")
+        self.node.subscribe("/odom", "nav_msgs/msg/Odometry", self._on_odom)
+        self.node.subscribe("/tf", "tf2_msgs/msg/TFMessage", self._on_tf)
+        self.node.subscribe("/goal_pose", "geometry_msgs/msg/PoseStamped", self._on_goal)
+
+    # ------------------------------------------------------------------ pose (PoseFeed's interface)
+
+    def _on_odom(self, odom) -> None:
+        p = odom.pose.pose
+        yaw = yaw_of(p.orientation)
+        values = (p.position.x, p.position.y, yaw if yaw is not None else math.nan)
+        if not all(math.isfinite(v) for v in values):
+            self.node.warn_once(self.node.wire.name("/odom"), "an odometry pose that is not finite")
+            return
+        x, y, heading = compose(self.map_to_odom, values)
+        self.store({"x": x, "y": y, "yaw": heading, "v": float(odom.twist.twist.linear.x),
+                    "w": float(odom.twist.twist.angular.z), "t": time.monotonic()})
+
+    def _on_tf(self, message) -> None:
+        for t in message.transforms:
+            if t.header.frame_id.lstrip("/") == "map" and t.child_frame_id.lstrip("/") == "odom":
+                yaw = yaw_of(t.transform.rotation)
+                values = (t.transform.translation.x, t.transform.translation.y, yaw if yaw is not None else math.nan)
+                if all(math.isfinite(v) for v in values):
+                    self.map_to_odom = values
+
+    # ------------------------------------------------------------------ goals
+
+    def _on_goal(self, stamped) -> None:
+        frame = stamped.header.frame_id
+        p = stamped.pose
+        if frame not in GOAL_FRAMES:
+            self.node.warn_once(self.node.wire.name("/goal_pose"), f"a goal in frame {frame!r} (goals must be in "
+                                                                   "frame 'map')")
+            return
+        if not (math.isfinite(p.position.x) and math.isfinite(p.position.y)):
+            self.node.warn_once(self.node.wire.name("/goal_pose"), "a goal that is not finite")
+            return
+        yaw = yaw_of(p.orientation)
+        self.goal = (p.position.x, p.position.y) + ((yaw,) if yaw is not None else ())
+        self.new_goal.set()
+
+    def wait_goal(self, timeout: float | None = None) -> tuple | None:
+        if not self.new_goal.wait(timeout):
+            return None
+        self.new_goal.clear()
+        return self.goal
+
+    # ------------------------------------------------------------------ out
+
+    def send(self, v: float, w: float) -> None:
+        self.cmd.publish(twist_stamped(v, w) if self.stamped else twist(v, w))
+
+    def publish_plan(self, waypoints) -> None:
+        self.plan.publish(path_message(waypoints))
+
+    def close(self) -> None:
+        self.node.close()
