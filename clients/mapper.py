@@ -15,6 +15,8 @@ import sys
 import threading
 import time
 
+from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+
 from .mapping import GridSpec, OccupancyGridMapper
 from planner_service.service.client import PlannerClient, PlannerError
 
@@ -31,6 +33,12 @@ class MapperNode:
         self.stop_event = threading.Event()
         self.subs = [session.declare_subscriber(f"robot/{args.robot}/pose", self._on_pose),
                      session.declare_subscriber(f"robot/{args.robot}/scan", self._on_scan)]
+        self.ros = None
+        wire = wire_from_args(args)
+        if wire is not None:
+            from .ros2_mapper import MapperRosFace
+
+            self.ros = MapperRosFace(session, wire, self.fold_scan)
 
     def _on_pose(self, sample) -> None:
         try:
@@ -45,16 +53,21 @@ class MapperNode:
             pose = tuple(map(float, scan["pose"])) if "pose" in scan else self.pose
             if pose is None:
                 return
-            with self.lock:
-                self.mapper.update(scan, pose)
+            self.fold_scan(scan, pose)
         except (ValueError, KeyError, TypeError) as e:
             print(f"planner-mapper: ignored a bad scan ({type(e).__name__}: {e})", file=sys.stderr)
+
+    def fold_scan(self, scan: dict, pose: tuple[float, float, float]) -> None:
+        with self.lock:
+            self.mapper.update(scan, pose)
 
     def upload(self) -> bool:
         with self.lock:
             if self.mapper.scans == 0:
                 return False
             grid = self.mapper.occupancy_grid()
+        if self.ros is not None:
+            self.ros.publish(grid)
         try:
             self.client.upload_map(self.args.name, occupancy_grid=grid)
         except PlannerError as e:
@@ -81,6 +94,8 @@ class MapperNode:
         self.stop_event.set()
         for sub in self.subs:
             sub.undeclare()
+        if self.ros is not None:
+            self.ros.close()
         self.client.close()
 
 
@@ -98,6 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--prefix", default="planner")
     p.add_argument("--connect", action="append", metavar="ENDPOINT")
     p.add_argument("--zenoh-mode", default="client", choices=["peer", "client"])
+    add_ros2_flags(p)
     return p
 
 
@@ -109,7 +125,7 @@ def main(argv: list[str] | None = None) -> None:
 
     args = build_parser().parse_args(argv)
     signals = StopSignals()
-    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or []))
+    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or [], timestamping=bool(args.ros2)))
     node = MapperNode(session, args)
     thread = threading.Thread(target=node.run, name="mapper", daemon=True)
     thread.start()

@@ -276,3 +276,26 @@ def test_rmw_zenoh_controller_drives_to_a_goal_pose_on_cmd_vel(rmw, short_tmp):
     finally:
         for endpoint in (publisher, goal_pub, plan_sub):
             endpoint.close()
+
+
+def test_rmw_zenoh_mapper_maps_from_scan_and_odom_and_publishes_map_and_tf(rmw):
+    sdk, port, connect, group = rmw
+    sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--mode", "client",
+                      "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "mapping", module="clients.sim")
+    mapper = group.start("--name", "ros_built", "--size", "5", "5", "--origin", "-2.5", "-2.5", "--period", "0.5",
+                         "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "nobody", module="clients.mapper")
+    maps, tfs = [], []
+    subscribers = [sdk.ROS2Subscriber("/map", "nav_msgs/msg/OccupancyGrid", maps.append, router_port=port),
+                   sdk.ROS2Subscriber("/tf", "tf2_msgs/msg/TFMessage", tfs.append, router_port=port)]
+    try:
+        grid = wait_until(lambda: maps[-1] if maps and (np.asarray(maps[-1].data) >= 65).sum() > 50 else None, 20,
+                          "a /map with walls seen by the lidar")
+        assert grid.info.width == 100 and grid.info.height == 100 and len(grid.data) == 100 * 100
+        assert grid.header.frame_id == "map"
+        assert any(t.header.frame_id == "map" and t.child_frame_id == "odom" for m in tfs for t in m.transforms)
+        wait_for_map(connect, "ros_built")  # the JSON upload goes on beside it
+    finally:
+        for endpoint in subscribers:
+            endpoint.close()
+        group.stop(mapper)
+        group.stop(sim)

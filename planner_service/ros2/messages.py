@@ -146,12 +146,9 @@ def occupancy_grid_to_map(grid, name: str) -> OccupancyMap:
 def map_to_occupancy_grid(occupancy_map: OccupancyMap, frame: str = "map", at=None):
     """A map as an OccupancyGrid (row-major from the bottom-left cell, -1 unknown)."""
     xmin, ymin, _, _ = occupancy_map.bounds
-    when = at or stamp()
-    info = T["nav_msgs/msg/MapMetaData"](map_load_time=when, resolution=float(occupancy_map.resolution),
-                                         width=occupancy_map.width, height=occupancy_map.height,
-                                         origin=pose(xmin, ymin, 0.0))
-    data = np.flipud(occupancy_map.occupancy).astype(np.int8).ravel()
-    return T["nav_msgs/msg/OccupancyGrid"](header=header(frame, when), info=info, data=data)
+    return occupancy_grid_message({"width": occupancy_map.width, "height": occupancy_map.height,
+                                   "resolution": occupancy_map.resolution, "origin": [xmin, ymin, 0.0],
+                                   "data": np.flipud(occupancy_map.occupancy).ravel()}, frame, at)
 
 
 def _vector(x: float = 0.0, y: float = 0.0, z: float = 0.0):
@@ -194,3 +191,21 @@ def laser_scan(scan: dict, frame: str = "base_scan", at=None):
         angle_increment=float(scan["angle_increment"]), time_increment=0.0, scan_time=0.0,
         range_min=float(scan["range_min"]), range_max=float(scan["range_max"]), ranges=ranges,
         intensities=np.zeros(0, np.float32))
+
+
+def occupancy_grid_message(grid: dict, frame: str = "map", at=None):
+    """An OccupancyGrid message from PROTOCOL.md's JSON form (width, height, resolution, origin
+    [x, y, yaw], data row-major from the bottom-left cell)."""
+    when = at or stamp()
+    x, y, yaw = grid["origin"]
+    info = T["nav_msgs/msg/MapMetaData"](map_load_time=when, resolution=float(grid["resolution"]),
+                                         width=int(grid["width"]), height=int(grid["height"]), origin=pose(x, y, yaw))
+    return T["nav_msgs/msg/OccupancyGrid"](header=header(frame, when), info=info,
+                                           data=np.asarray(grid["data"], np.int8))
+
+
+def scan_fields(message) -> dict:
+    """A LaserScan message as the scan fields the mapper reads."""
+    return {"angle_min": float(message.angle_min), "angle_increment": float(message.angle_increment),
+            "range_min": float(message.range_min), "range_max": float(message.range_max),
+            "ranges": np.asarray(message.ranges, float)}

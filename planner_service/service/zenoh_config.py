@@ -18,16 +18,21 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 def make_config(mode: str = "peer", listen: Iterable[str] = (), connect: Iterable[str] = (),
                 config_file: str | None = None, multicast_scouting: bool = False,
-                max_message_bytes: int | None = None, settings: Iterable[str] = ()) -> zenoh.Config:
+                max_message_bytes: int | None = None, settings: Iterable[str] = (),
+                timestamping: bool = False) -> zenoh.Config:
     """``max_message_bytes`` bounds what the transport accepts: a larger message is dropped
-    before it is held in memory (its sender times out; the link stays up). ``settings`` are
-    zenoh's own ``KEY:VALUE`` overrides (VALUE in JSON5), applied last."""
+    before it is held in memory (its sender times out; the link stays up). ``timestamping`` stamps
+    what this session sends (a ROS 2 transient-local publisher, zenoh's advanced publisher with a
+    cache, needs it). ``settings`` are zenoh's own ``KEY:VALUE`` overrides (VALUE in JSON5),
+    applied last."""
     config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     if max_message_bytes is not None:
         config.insert_json5("transport/link/rx/max_message_size", json.dumps(max_message_bytes))
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
     config.insert_json5("transport/shared_memory/enabled", "false")
+    if timestamping:
+        config.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": True, "client": True}))
     listen, connect = list(listen), list(connect)
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(listen))

@@ -1,0 +1,43 @@
+"""The mapper's ROS 2 face (``planner-mapper --ros2``): ``/scan`` and ``/odom`` in (each scan is
+folded in at the newest odometry pose: known-pose mapping, exact with the simulator's odometry),
+``/map`` out (transient local: a late subscriber gets the last one) with ``map -> odom`` on ``/tf``
+(the identity: this mapper does not correct odometry). The JSON upload to the service goes on too.
+"""
+
+from __future__ import annotations
+
+import math
+
+from planner_service.ros2.messages import occupancy_grid_message, scan_fields, tf_message, transform, yaw_of
+from planner_service.ros2.node import Node
+from planner_service.ros2.wire import Wire
+
+
+class MapperRosFace:
+    def __init__(self, session, wire: Wire, fold_scan):
+        """``fold_scan(scan_fields, pose)`` adds one scan to the map."""
+        self.fold_scan = fold_scan
+        self.pose: tuple[float, float, float] | None = None
+        self.node = Node(session, wire, "planner_mapper")
+        self.map = self.node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True)
+        self.tf = self.node.publisher("/tf", "tf2_msgs/msg/TFMessage")
+        self.node.subscribe("/odom", "nav_msgs/msg/Odometry", self._on_odom)
+        self.node.subscribe("/scan", "sensor_msgs/msg/LaserScan", self._on_scan)
+
+    def _on_odom(self, odom) -> None:
+        p = odom.pose.pose
+        yaw = yaw_of(p.orientation)
+        if yaw is not None and math.isfinite(p.position.x) and math.isfinite(p.position.y):
+            self.pose = (float(p.position.x), float(p.position.y), yaw)
+
+    def _on_scan(self, message) -> None:
+        if self.pose is None:
+            return  # no odometry yet: the scan cannot be placed
+        self.fold_scan(scan_fields(message), self.pose)
+
+    def publish(self, grid: dict) -> None:
+        self.map.publish(occupancy_grid_message(grid))
+        self.tf.publish(tf_message(transform(0.0, 0.0, 0.0, "map", "odom")))
+
+    def close(self) -> None:
+        self.node.close()
