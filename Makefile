@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo demo-explore bench bench-suite maps clean
+.PHONY: install test demo demo-explore demo-ros2 bench bench-suite maps clean
 
 install: $(STAMP)
 
@@ -21,6 +21,9 @@ demo: install
 
 demo-explore: install
 	$(BIN)/planner-service demo --explore
+
+demo-ros2: install
+	$(BIN)/planner-service demo --ros2
 
 bench: install
 	$(BIN)/planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 \

@@ -108,6 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--explore", action="store_true",
                    help="start with no map: map with the simulated lidar while driving (writes to --explore-dir)")
     d.add_argument("--explore-dir", default="explore")
+    d.add_argument("--ros2", action="store_true",
+                   help="the loop on ROS 2 topics (rmw_zenoh): a goal on /goal_pose, driven on /cmd_vel; "
+                        "records a rosbag2 folder (--bag)")
+    d.add_argument("--bag", default="demo_ros2_bag", help="with --ros2: the rosbag2 folder to write (MCAP)")
     d.set_defaults(run=cmd_demo)
     return parser
 
@@ -294,6 +298,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    if args.ros2:
+        from planner_service.tools.demo_ros2 import run_ros2_demo
+
+        return run_ros2_demo(args)
     from planner_service.tools.demo import run_demo, run_explore_demo
 
     return run_explore_demo(args) if args.explore else run_demo(args)

@@ -299,3 +299,27 @@ def test_rmw_zenoh_mapper_maps_from_scan_and_odom_and_publishes_map_and_tf(rmw):
             endpoint.close()
         group.stop(mapper)
         group.stop(sim)
+
+
+def test_demo_ros2_reaches_the_goal_and_writes_a_rosbag2_folder(short_tmp):
+    """``make demo-ros2``: the loop on ROS 2 topics; the bag reads back (rosbags' reader, MCAP with
+    ros2msg schemas) with every recorded topic in it."""
+    import subprocess
+    import sys
+
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    bag = short_tmp / "bag"
+    run = subprocess.run([sys.executable, "-m", "planner_service", "demo", "--ros2", "--bag", str(bag)],
+                         capture_output=True, text=True, timeout=120, cwd=short_tmp)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    summary = json.loads(run.stdout.strip().splitlines()[-1])
+    assert summary["reached"] and summary["max_cross_track"] <= 0.05
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        plan = next(raw for c, _, raw in reader.messages() if c.topic == "/plan")
+    assert set(counts) == {"/map", "/plan", "/odom", "/cmd_vel", "/scan", "/tf"} and min(counts.values()) >= 1
+    assert len(decode(plan, "nav_msgs/msg/Path").poses) > 10
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        assert {s.encoding for s in make_reader(f).get_summary().schemas.values()} == {"ros2msg"}

@@ -1,0 +1,111 @@
+"""``planner-service demo --ros2``: the whole loop on ROS 2 topics, rmw_zenoh convention, loopback.
+
+A zenoh router, the planning service and the simulated robot (both with ``--ros2 rmw_zenoh``) and
+the controller run as processes; this process plays the rest of a ROS 2 system: a map server
+(``/map``, transient local), RViz's "2D Goal Pose" (one goal on ``/goal_pose``) and ``ros2 bag
+record``: /map, /plan, /odom, /cmd_vel, /scan and /tf go into a rosbag2 folder (MCAP storage,
+ros2msg schemas, written by rosbags) that ``ros2 bag play`` and Foxglove open.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+from planner_service.planning.catalog import resolve_map
+from planner_service.ros2.messages import TYPES, map_to_occupancy_grid, pose_stamped
+from planner_service.ros2.node import Node
+from planner_service.ros2.wire import Wire
+from planner_service.service.zenoh_config import make_config
+from planner_service.tools.demo import START, drive
+from planner_service.tools.processes import Processes, router_and_instances
+
+GOAL = (1.5, 1.5, 0.0)
+RECORDED = {"/map": "nav_msgs/msg/OccupancyGrid", "/plan": "nav_msgs/msg/Path", "/odom": "nav_msgs/msg/Odometry",
+            "/cmd_vel": "geometry_msgs/msg/Twist", "/scan": "sensor_msgs/msg/LaserScan",
+            "/tf": "tf2_msgs/msg/TFMessage"}
+GOAL_REPEAT = 2.0  # seconds between goal messages until the controller answers with a plan
+
+
+class BagRecorder:
+    """The raw CDR of each recorded topic, written as it arrives (rosbags' rosbag2 writer, MCAP)."""
+
+    def __init__(self, session, wire: Wire, folder: Path):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        if folder.exists():
+            shutil.rmtree(folder)
+        self.writer = Writer(folder, version=8, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.lock = threading.Lock()
+        self.counts = dict.fromkeys(RECORDED, 0)
+        self.subscribers = []
+        for topic, msgtype in RECORDED.items():
+            connection = self.writer.add_connection(topic, msgtype, typestore=TYPES)
+            self.subscribers.append(session.declare_subscriber(
+                wire.key_any_hash(topic, msgtype), self._writer_for(topic, connection)))
+
+    def _writer_for(self, topic: str, connection):
+        def write(sample: zenoh.Sample) -> None:
+            with self.lock:
+                if self.writer is not None:
+                    self.writer.write(connection, time.time_ns(), sample.payload.to_bytes())
+                    self.counts[topic] += 1
+        return write
+
+    def close(self) -> None:
+        for subscriber in self.subscribers:
+            subscriber.undeclare()
+        with self.lock:
+            self.writer.close()
+            self.writer = None
+
+
+def run_ros2_demo(args) -> int:
+    say = lambda text: print(text, flush=True)  # noqa: E731
+    wire = Wire("rmw_zenoh")
+    bag = Path(args.bag)
+    world = resolve_map("turtlebot3_world")
+    with Processes() as group:
+        say("starting a zenoh router, the planning service and the simulated robot, all speaking ROS 2 (rmw_zenoh) ...")
+        connect, _ = router_and_instances(group, 1, "--workers", "2", "--log-level", "warning", "--ros2", "rmw_zenoh")
+        group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", "--mode", "client",
+                    "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "ros2_demo", module="clients.sim")
+        with zenoh.open(make_config(mode="client", connect=[connect], timestamping=True)) as session:
+            node = Node(session, wire, "demo")
+            recorder = BagRecorder(session, wire, bag)
+            node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
+                map_to_occupancy_grid(world))
+            goal_pub = node.publisher("/goal_pose", "geometry_msgs/msg/PoseStamped")
+            planned = threading.Event()
+            node.subscribe("/plan", "nav_msgs/msg/Path", lambda _path: planned.set())
+            stop = threading.Event()
+
+            def send_goal() -> None:  # as RViz would, once the controller listens
+                while not stop.is_set() and not planned.is_set():
+                    goal_pub.publish(pose_stamped(*GOAL))
+                    planned.wait(GOAL_REPEAT)
+
+            threading.Thread(target=send_goal, daemon=True).start()
+            say(f"a goal {GOAL[:2]} on /goal_pose; the controller plans on /map and drives on /cmd_vel ...")
+            try:
+                result = drive(connect, "--map", "map", "--local-map", "turtlebot3_world", "--ros2", "rmw_zenoh",
+                               "--goals", "1", "--robot", "unused", "--seed", "1", timeout=50)
+            finally:
+                stop.set()
+                recorder.close()
+                node.close()
+    s = result.summary
+    say("")
+    say(f"  {result.reason}")
+    say(f"  path length      {s['path_length']:.3f} m, drive time {s['drive_time']:.1f} s")
+    say(f"  max cross-track  {s['max_cross_track']:.3f} m, min clearance {s['min_clearance']:.3f} m")
+    say("  recorded         " + ", ".join(f"{topic} {n}" for topic, n in recorder.counts.items()))
+    say(f"  wrote the rosbag2 folder {bag} (MCAP; ros2 bag play {bag}, or open it in Foxglove)")
+    print(json.dumps({**s, "recorded": recorder.counts}), flush=True)
+    return 0 if result.reached else 1
