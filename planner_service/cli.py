@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_request_flags(b, single_planner=False, required=False)
     b.add_argument("--planners", help="comma-separated (default: rrt,rrtstar,informed_rrtstar; with --suite: "
                                       "the default request, rrt, rrtstar, informed_rrtstar_unguided, RRTConnect)")
+    b.add_argument("--ros2", action="store_true",
+                   help="measure the ROS 2 face instead: /map decode + install, GetPlan round trips")
     b.add_argument("--suite", action="store_true",
                    help="the benchmark suite instead: every case of maps/suite.json x motion x planner")
     b.add_argument("--cases", help="with --suite: only these cases (comma-separated)")
@@ -73,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--id-file", help="write this instance's id to a file (for a container's health check)")
     add_ros2_flags(s)
     s.add_argument("--ros-map-name", default="map", help="with --ros2: the map each /map message replaces")
+    s.add_argument("--ros-request", metavar="JSON", help="with --ros2: plan request fields every GetPlan uses, "
+                                                           "e.g. '{\"robot_radius\": 0.105, \"motion\": \"dubins\"}'")
     s.add_argument("--protect-maps", action="store_true",
                    help="the maps loaded at start-up cannot be replaced by uploads (other names still can)")
     s.set_defaults(run=cmd_serve)
@@ -285,6 +289,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else [])
         return subprocess.call([sys.executable, "-m", "clients.mapping_bench", *flags])
+    if args.ros2:
+        from planner_service.tools.ros2_bench import run_ros2_bench
+
+        return run_ros2_bench(args)
     if args.suite:
         from planner_service.tools.suite import run_suite
 

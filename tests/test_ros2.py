@@ -323,3 +323,15 @@ def test_demo_ros2_reaches_the_goal_and_writes_a_rosbag2_folder(short_tmp):
     assert len(decode(plan, "nav_msgs/msg/Path").poses) > 10
     with open(next(bag.glob("*.mcap")), "rb") as f:
         assert {s.encoding for s in make_reader(f).get_summary().schemas.values()} == {"ros2msg"}
+
+
+def test_serve_refuses_a_bad_ros_request_with_its_reason():
+    import subprocess
+    import sys
+
+    from planner_service.tools.processes import endpoint, free_port
+
+    run = subprocess.run([sys.executable, "-m", "planner_service", "serve", "--listen", endpoint(free_port()),
+                          "--ros2", "rmw_zenoh", "--ros-request", '{"robot_radius": -1}'],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode != 0 and "--ros-request: robot_radius" in run.stderr

@@ -38,6 +38,25 @@ class StopSignals:
         return self.received[0]
 
 
+def ros_request_fields(text: str | None) -> dict:
+    """--ros-request: a JSON object of plan request fields, checked now on a sample request."""
+    import json
+
+    from planner_service.protocol.errors import PlanningError
+    from planner_service.protocol.requests import parse_plan_request
+
+    if not text:
+        return {}
+    try:
+        fields = json.loads(text)
+        if not isinstance(fields, dict) or {"map", "start", "goal"} & set(fields):
+            raise ValueError("give a JSON object of request fields other than map, start and goal")
+        parse_plan_request({"map": "m", "start": [0, 0, 0], "goal": [1, 1], **fields})
+    except (ValueError, PlanningError) as e:
+        raise SystemExit(f"planner-service serve: --ros-request: {getattr(e, 'message', e)}") from None
+    return fields
+
+
 def start_ros2_face(args, service):
     """The ROS 2 face beside the JSON keys, with --ros2 (else None)."""
     from planner_service.ros2.flags import wire_from_args
@@ -47,7 +66,8 @@ def start_ros2_face(args, service):
         return None
     from planner_service.service.ros2_face import RosFace
 
-    face = RosFace(service, wire, args.ros_map_name)
+    fields = ros_request_fields(args.ros_request)
+    face = RosFace(service, wire, args.ros_map_name, request_fields=fields)
     face.start()
     return face
 

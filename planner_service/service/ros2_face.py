@@ -26,8 +26,12 @@ ROS_CLIENT = "ros2"  # the admission share every ROS caller counts against
 
 
 class RosFace:
-    def __init__(self, service, wire: Wire, map_name: str = "map", node_name: str = "planner_service"):
+    def __init__(self, service, wire: Wire, map_name: str = "map", node_name: str = "planner_service",
+                 request_fields: dict | None = None):
+        """``request_fields``: plan request fields every GetPlan adds (planner, motion, robot_radius,
+        ...), as PROTOCOL.md names them (``serve --ros-request``)."""
         self.service, self.wire, self.map_name, self.node_name = service, wire, map_name, node_name
+        self.request_fields = dict(request_fields or {})
         self.node: Node | None = None
         self.plan_publisher = None
         self.maps_installed = 0
@@ -82,7 +86,7 @@ class RosFace:
         start, goal = request.start.pose, request.goal.pose
         start_yaw = yaw_of(start.orientation)
         goal_yaw = yaw_of(goal.orientation)
-        body = {"map": self.map_name,
+        body = {**self.request_fields, "map": self.map_name,
                 "start": [float(start.position.x), float(start.position.y), start_yaw or 0.0],
                 "goal": [float(goal.position.x), float(goal.position.y)] + ([goal_yaw] if goal_yaw is not None else [])}
         if request.tolerance > 0:

@@ -1,0 +1,136 @@
+"""``planner-service bench --ros2``: what the ROS 2 face costs, measured (issue #10's targets).
+
+1. /map: decoding an OccupancyGrid's CDR and installing it as a map, exactly the service's work
+   on a /map sample (decode, check, convert, put in the map store), in this process, for the
+   384 x 384 TurtleBot3 world and the 2000 x 2000 warehouse; medians and worst cases.
+2. GetPlan: round trips of ``/planner/get_plan`` (rmw_zenoh convention, with attachments, as a
+   ROS 2 client sends them) to a real service on loopback whose GetPlan plans with RRT
+   (``serve --ros-request``), against the worker's own time for the same request (its
+   ``compute_time``: OMPL set-up, planning, simplification, waypoints) measured in this process;
+   and the JSON key's round trip in the same run, for comparison.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+
+import numpy as np
+import zenoh
+
+from planner_service.planning.catalog import resolve_map
+from planner_service.planning.pipeline import plan
+from planner_service.protocol.requests import parse_plan_request
+from planner_service.ros2.messages import (GET_PLAN, T, decode, encode, map_to_occupancy_grid,
+                                           occupancy_grid_to_map, pose_stamped)
+from planner_service.ros2.node import Node
+from planner_service.ros2.wire import Gid, Wire
+from planner_service.service.client import PlannerClient
+from planner_service.service.mapstore import MapStore
+from planner_service.service.zenoh_config import make_config
+from planner_service.tools.processes import Processes, router_and_instances, wait_until
+
+ROS_REQUEST = {"planner": "rrt", "motion": "holonomic"}
+START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
+
+
+def map_install_times(name: str, runs: int) -> dict:
+    payload = encode(map_to_occupancy_grid(resolve_map(name)), "nav_msgs/msg/OccupancyGrid")
+    store = MapStore()
+    times = []
+    try:
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            store.put(occupancy_grid_to_map(decode(payload, "nav_msgs/msg/OccupancyGrid"), "map"), fields=())
+            times.append(time.perf_counter() - t0)
+    finally:
+        store.close()
+    return {"map": name, "cdr_bytes": len(payload), "runs": runs, "median_ms": ms(statistics.median(times)),
+            "worst_ms": ms(max(times))}
+
+
+def ms(seconds: float) -> float:
+    return round(seconds * 1000.0, 3)
+
+
+def percentile(values, q: float) -> float:
+    return float(np.percentile(np.asarray(values), q))
+
+
+def get_plan_round_trips(session, runs: int) -> list[float]:
+    wire, gid = Wire("rmw_zenoh"), Gid()
+    key = wire.key("/planner/get_plan", GET_PLAN)
+    request = encode(T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
+                                                       tolerance=0.0), "nav_msgs/srv/GetPlan_Request")
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        replies = list(session.get(key, payload=request, attachment=gid.attachment(), timeout=10.0))
+        times.append(time.perf_counter() - t0)
+        response = decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response")
+        if not response.plan.poses:
+            raise SystemExit("planner-service bench --ros2: GetPlan returned an empty plan")
+    return times
+
+
+def run_ros2_bench(args) -> int:
+    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    results = {"map_install": [map_install_times("turtlebot3_world", args.runs),
+                               map_install_times("warehouse", max(5, args.runs // 4))]}
+    say("  /map decode + install measured; GetPlan round trips ...")
+    request = {"map": "map", "start": list(START), "goal": list(GOAL), **ROS_REQUEST}
+    world = resolve_map("turtlebot3_world")
+    # The worker's whole time on the request (OMPL set-up, planning, simplification, waypoints).
+    planning = [plan(parse_plan_request(request), {"map": world}).reply["stats"]["compute_time"]
+                for _ in range(args.runs)]
+    with Processes() as group:
+        connect, _ = router_and_instances(group, 1, "--workers", "1", "--log-level", "warning", "--ros2", "rmw_zenoh",
+                                          "--ros-request", json.dumps(ROS_REQUEST))
+        with zenoh.open(make_config(mode="client", connect=[connect], timestamping=True)) as session:
+            node = Node(session, Wire("rmw_zenoh"), "bench")
+            node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
+                map_to_occupancy_grid(world))
+            with PlannerClient(session=session, timeout=10) as client:
+                client.wait_for_service()
+                wait_until(lambda: any(m["name"] == "map" for m in client.maps()), 20, "/map installed")
+                get_plan_round_trips(session, 20)  # warm up: the worker maps the map, imports settle
+                ros = get_plan_round_trips(session, args.runs)
+                json_rtt, json_overhead = [], []
+                for _ in range(args.runs):
+                    t0 = time.perf_counter()
+                    reply = client.plan("map", START, GOAL, **ROS_REQUEST)
+                    rtt = time.perf_counter() - t0
+                    json_rtt.append(rtt)
+                    json_overhead.append(rtt - reply.raw["stats"]["compute_time"])
+            node.close()
+    planner = statistics.median(planning)
+    results["get_plan"] = {
+        "runs": args.runs, "request": ROS_REQUEST, "planner_median_ms": ms(planner),
+        "round_trip_p50_ms": ms(percentile(ros, 50)), "round_trip_p99_ms": ms(percentile(ros, 99)),
+        "overhead_p50_ms": ms(percentile(ros, 50) - planner), "overhead_p99_ms": ms(percentile(ros, 99) - planner),
+        "json_round_trip_p50_ms": ms(percentile(json_rtt, 50)),
+        "json_overhead_p50_ms": ms(percentile(json_overhead, 50)), "json_overhead_p99_ms": ms(percentile(json_overhead, 99))}
+    print(report(results))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+    return 0
+
+
+def report(results: dict) -> str:
+    lines = ["| /map | CDR bytes | decode + install, median | worst | target |", "|---|---|---|---|---|"]
+    for r, target in zip(results["map_install"], (20, 150)):
+        lines.append(f"| {r['map']} | {r['cdr_bytes']} | {r['median_ms']:.1f} ms | {r['worst_ms']:.1f} ms | "
+                     f"<= {target} ms ({'met' if r['median_ms'] <= target else 'MISSED'}) |")
+    g = results["get_plan"]
+    lines += ["", f"GetPlan ({g['runs']} round trips, RRT holonomic on the classic query; the worker's own time, "
+                  f"median {g['planner_median_ms']:.2f} ms):",
+              f"- round trip p50 {g['round_trip_p50_ms']:.2f} ms, p99 {g['round_trip_p99_ms']:.2f} ms",
+              f"- minus the worker's time: p50 {g['overhead_p50_ms']:.2f} ms (target <= 2: "
+              f"{'met' if g['overhead_p50_ms'] <= 2 else 'MISSED'}), p99 {g['overhead_p99_ms']:.2f} ms (target <= 10: "
+              f"{'met' if g['overhead_p99_ms'] <= 10 else 'MISSED'})",
+              f"- the JSON key, same run: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms, overhead p50 "
+              f"{g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms"]
+    return "\n".join(lines)
