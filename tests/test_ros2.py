@@ -253,8 +253,9 @@ def test_rmw_zenoh_controller_drives_to_a_goal_pose_on_cmd_vel(rmw, short_tmp):
     sdk, port, connect, group = rmw
     publisher = sdk.ROS2Publisher("/map", "nav_msgs/msg/OccupancyGrid", router_port=port)
     goal_pub = sdk.ROS2Publisher("/goal_pose", "geometry_msgs/msg/PoseStamped", router_port=port)
-    plans = []
+    plans, commands = [], []
     plan_sub = sdk.ROS2Subscriber("/plan", "nav_msgs/msg/Path", plans.append, router_port=port)
+    cmd_sub = sdk.ROS2Subscriber("/cmd_vel", "geometry_msgs/msg/Twist", commands.append, router_port=port)
     try:
         tb3 = load_map(TB3_YAML)
         wait_until(lambda: (publisher.publish(**sdk_grid(sdk, tb3)), wait_for_map(connect))[1], 20, "map")
@@ -272,9 +273,10 @@ def test_rmw_zenoh_controller_drives_to_a_goal_pose_on_cmd_vel(rmw, short_tmp):
         summary = json.loads(result_file.read_text())["summary"]
         assert code == 0 and summary["reached"], summary
         assert summary["max_cross_track"] <= 0.05
+        assert max(c.linear.x for c in commands) > 0.1, "the SDK decodes the controller's /cmd_vel"
         group.stop(sim)
     finally:
-        for endpoint in (publisher, goal_pub, plan_sub):
+        for endpoint in (publisher, goal_pub, plan_sub, cmd_sub):
             endpoint.close()
 
 
