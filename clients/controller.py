@@ -169,9 +169,10 @@ class Controller:
             result.reason = f"no pose from robot {a.robot!r} within {a.pose_timeout:g} s"
             return result
         tracker = None
-        field = FieldController(self.geometry, self.goal[:2], FieldSettings(
+        obstacles = self.ros if self.ros is not None else self.geometry  # with ROS 2, what /scan shows
+        field = FieldController(obstacles, self.goal[:2], FieldSettings(
             epsilon=a.epsilon, max_speed=a.max_speed, max_turn_rate=a.max_turn_rate), a.radius) \
-            if self.geometry is not None else None
+            if obstacles is not None else None
         if a.mode == "path":
             try:
                 tracker = self.plan_from(pose, result)

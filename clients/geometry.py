@@ -56,11 +56,15 @@ class ObstacleGeometry:
         py = np.clip(y, cy - half, cy + half) - y
         d = np.hypot(px, py)
         near = d <= up_to
-        px, py, d = px[near], py[near], d[near]
-        sector = ((np.arctan2(py, px) + np.pi) / (2 * np.pi) * sectors).astype(int) % sectors
-        found = []
-        for k in np.unique(sector):
-            i = np.flatnonzero(sector == k)
-            j = i[np.argmin(d[i])]
-            found.append((float(px[j]), float(py[j])))
-        return found
+        return nearest_per_sector(px[near], py[near], d[near], sectors)
+
+
+def nearest_per_sector(dx: np.ndarray, dy: np.ndarray, d: np.ndarray, sectors: int) -> list[tuple[float, float]]:
+    """Of obstacle points at offsets (dx, dy) and distances d, the nearest in each direction sector."""
+    sector = ((np.arctan2(dy, dx) + np.pi) / (2 * np.pi) * sectors).astype(int) % sectors
+    found = []
+    for k in np.unique(sector):
+        i = np.flatnonzero(sector == k)
+        j = i[np.argmin(d[i])]
+        found.append((float(dx[j]), float(dy[j])))
+    return found

@@ -3,7 +3,8 @@
 Goals come from ``/goal_pose`` (PoseStamped in frame ``map``, what RViz's "2D Goal Pose" sends; a
 new goal replaces the running one). The pose is ``/odom`` composed with the newest ``map -> odom``
 from ``/tf`` when someone (SLAM, AMCL) publishes it. Commands go out on ``/cmd_vel`` (Twist, or
-TwistStamped with ``--stamped-cmd-vel``), and each path followed on ``/plan``.
+TwistStamped with ``--stamped-cmd-vel``), and each path followed on ``/plan``. In field mode the
+obstacles are what the newest ``/scan`` shows (the lidar taken to sit at the robot's centre).
 """
 
 from __future__ import annotations
@@ -12,10 +13,13 @@ import math
 import threading
 import time
 
-from planner_service.ros2.messages import path_message, twist, twist_stamped, yaw_of
+import numpy as np
+
+from planner_service.ros2.messages import path_message, scan_fields, twist, twist_stamped, yaw_of
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Wire
 
+from .geometry import nearest_per_sector
 from .latest_pose import LatestPose
 
 GOAL_FRAMES = ("map", "")
@@ -45,6 +49,8 @@ class RosRobot(LatestPose):
         self.node.subscribe("/odom", "nav_msgs/msg/Odometry", self._on_odom)
         self.node.subscribe("/tf", "tf2_msgs/msg/TFMessage", self._on_tf)
         self.node.subscribe("/goal_pose", "geometry_msgs/msg/PoseStamped", self._on_goal)
+        self.scan: dict | None = None
+        self.node.subscribe("/scan", "sensor_msgs/msg/LaserScan", self._on_scan)
 
     # ------------------------------------------------------------------ pose (PoseFeed's interface)
 
@@ -66,6 +72,23 @@ class RosRobot(LatestPose):
                 values = (t.transform.translation.x, t.transform.translation.y, yaw if yaw is not None else math.nan)
                 if all(math.isfinite(v) for v in values):
                     self.map_to_odom = values
+
+    # ------------------------------------------------------------------ obstacles (field mode)
+
+    def _on_scan(self, message) -> None:
+        self.scan = scan_fields(message)
+
+    def nearby_obstacles(self, x: float, y: float, up_to: float, sectors: int = 16) -> list[tuple[float, float]]:
+        """ObstacleGeometry's answer from the newest scan: per sector, the offset (dx, dy) to the
+        nearest return within ``up_to`` (beams that are NaN, inf or out of range are no return)."""
+        scan, pose = self.scan, self.latest
+        if scan is None or pose is None:
+            return []
+        ranges = scan["ranges"]
+        angles = pose["yaw"] + scan["angle_min"] + np.arange(len(ranges)) * scan["angle_increment"]
+        hit = np.isfinite(ranges) & (ranges >= scan["range_min"]) & (ranges < scan["range_max"]) & (ranges <= up_to)
+        d = ranges[hit]
+        return nearest_per_sector(d * np.cos(angles[hit]), d * np.sin(angles[hit]), d, sectors)
 
     # ------------------------------------------------------------------ goals
 

@@ -337,3 +337,23 @@ def test_serve_refuses_a_bad_ros_request_with_its_reason():
                           "--ros2", "rmw_zenoh", "--ros-request", '{"robot_radius": -1}'],
                          capture_output=True, text=True, timeout=60)
     assert run.returncode != 0 and "--ros-request: robot_radius" in run.stderr
+
+
+def test_rmw_zenoh_field_mode_avoids_what_scan_shows(rmw, short_tmp):
+    """The potential-field exercise on ROS topics: a cylinder exactly on the start-goal line, seen
+    only through /scan; the robot slides round it to the goal without touching it."""
+    sdk, port, connect, group = rmw
+    sim = group.start("--map", "cylinder_arena", "--pose", "1", "2", "0", "--lidar", "--mode", "client",
+                      "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "field", module="clients.sim")
+    result_file = short_tmp / "field.json"
+    import subprocess
+    import sys
+
+    code = subprocess.run([sys.executable, "-m", "clients.controller", "--map", "cylinder_arena", "--mode", "field",
+                           "--goal", "5", "2", "--zenoh-mode", "client", "--connect", connect, "--ros2", "rmw_zenoh",
+                           "--robot", "unused", "--result", str(result_file), "--timeout", "60"],
+                          capture_output=True, timeout=90).returncode
+    summary = json.loads(result_file.read_text())["summary"]
+    assert code == 0 and summary["reached"], summary
+    assert summary["min_clearance"] > 0.0, "the disc never touched the cylinder"
+    group.stop(sim)
