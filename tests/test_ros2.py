@@ -357,3 +357,34 @@ def test_rmw_zenoh_field_mode_avoids_what_scan_shows(rmw, short_tmp):
     assert code == 0 and summary["reached"], summary
     assert summary["min_clearance"] > 0.0, "the disc never touched the cylinder"
     group.stop(sim)
+
+
+def test_a_late_subscriber_gets_the_last_map_and_a_namespace_prefixes_every_key(processes):
+    """/map is transient local (a subscriber that comes later still gets the last one), and with
+    --ros-namespace /robot1 the service's keys are robot1/... (bridge convention)."""
+    from planner_service.ros2.node import Node
+    from planner_service.tools.processes import endpoint, free_port
+
+    connect = endpoint(free_port())
+    processes.start("router", "--listen", connect)
+    processes.start("serve", "--mode", "client", "--connect", connect, "--workers", "1", "--ros2", "bridge",
+                    "--ros-namespace", "/robot1")
+    wire = Wire("bridge", namespace="/robot1")
+    with zenoh.open(make_config(mode="client", connect=[connect], timestamping=True)) as session:
+        node = Node(session, wire, "map_server")
+        node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
+            map_to_occupancy_grid(load_map(TB3_YAML)))  # published once, before anyone listens
+        late = []
+        with zenoh.open(make_config(mode="client", connect=[connect])) as other:
+            listener = Node(other, wire, "late")
+            listener.subscribe("/map", "nav_msgs/msg/OccupancyGrid", late.append, transient_local=True)
+            wait_until(lambda: late or None, 10, "the last /map for a late subscriber")
+            listener.close()
+        assert late[0].info.width == 384
+        wait_for_map(connect)  # the service, under /robot1, got it too
+        request = T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
+                                                     tolerance=0.0)
+        replies = list(session.get("robot1/planner/get_plan", payload=encode(request, "nav_msgs/srv/GetPlan_Request"),
+                                   timeout=20))
+        assert len(decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response").plan.poses) > 10
+        node.close()
