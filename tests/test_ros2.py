@@ -388,3 +388,46 @@ def test_a_late_subscriber_gets_the_last_map_and_a_namespace_prefixes_every_key(
                                    timeout=20))
         assert len(decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response").plan.poses) > 10
         node.close()
+
+
+def test_a_new_goal_pose_replaces_the_running_one_and_a_goal_in_another_frame_is_ignored(rmw, short_tmp):
+    sdk, port, connect, group = rmw
+    publisher = sdk.ROS2Publisher("/map", "nav_msgs/msg/OccupancyGrid", router_port=port)
+    goal_pub = sdk.ROS2Publisher("/goal_pose", "geometry_msgs/msg/PoseStamped", router_port=port)
+    plans = []
+    plan_sub = sdk.ROS2Subscriber("/plan", "nav_msgs/msg/Path", plans.append, router_port=port)
+    try:
+        wait_until(lambda: (publisher.publish(**sdk_grid(sdk, load_map(TB3_YAML))), wait_for_map(connect))[1], 20,
+                   "map")
+        sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--mode", "client",
+                          "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "goals", module="clients.sim")
+        result_file = short_tmp / "goals.json"
+        controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--zenoh-mode", "client",
+                                       "--connect", connect, "--ros2", "rmw_zenoh", "--goals", "1", "--robot",
+                                       "unused", "--result", str(result_file), "--timeout", "60",
+                                       module="clients.controller", ready="waiting for a goal"))
+        odd = pose_stamped(0.5, -1.5, 0.0, frame="odom")
+        goal_pub.publish(header=odd.header, pose=odd.pose)  # ignored: goals are in frame map
+        far = pose_stamped(1.5, 1.5, 0.0)
+        wait_until(lambda: (goal_pub.publish(header=far.header, pose=far.pose), plans or None)[1], 20,
+                   "a plan for the first goal")
+        near = pose_stamped(-0.5, -1.6, 0.0)
+        goal_pub.publish(header=near.header, pose=near.pose)  # replaces the far goal mid-drive
+        code = controller.proc.wait(90)
+        summary = json.loads(result_file.read_text())["summary"]
+        assert code == 0 and summary["reached"], summary
+        last = plans[-1].poses[-1].pose.position
+        assert math.dist((last.x, last.y), (-0.5, -1.6)) <= 0.1, "the last plan goes to the new goal"
+        assert "frame 'odom'" in controller.output()
+        group.stop(sim)
+    finally:
+        for endpoint in (publisher, goal_pub, plan_sub):
+            endpoint.close()
+
+
+def test_compose_puts_an_odometry_pose_in_the_map_frame():
+    from clients.ros2_controller import compose
+
+    x, y, yaw = compose((1.0, 2.0, math.pi / 2), (1.0, 0.0, 0.0))
+    assert (x, y) == pytest.approx((1.0, 3.0)) and yaw == pytest.approx(math.pi / 2)
+    assert compose((0.0, 0.0, 0.0), (0.3, -0.2, 1.0)) == pytest.approx((0.3, -0.2, 1.0))
