@@ -154,6 +154,17 @@ def test_rmw_zenoh_bad_samples_are_ignored_and_bad_requests_get_an_empty_plan(rm
         grid.info.width = 10  # data no longer width x height
         session.put(key, encode(grid, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
         session.put(key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"))  # no attachment
+        humble = key.rsplit("/", 1)[0] + "/TypeHashNotSupported"  # Humble's rmw_zenoh: accepted
+        maze = map_to_occupancy_grid(load_map(TB3_YAML.parent / "maze.yaml"))
+        session.put(humble, encode(maze, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
+        with PlannerClient(connect=[connect], timeout=5) as planner:
+            def map_width():
+                return next((m["width"] for m in planner.maps() if m["name"] == "map"), None)
+
+            wait_until(lambda: map_width() == 80, 10, "the map of Humble's rmw_zenoh (no type hash) installed")
+            session.put(key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"),
+                        attachment=gid.attachment())
+            wait_until(lambda: map_width() == 384, 10, "the world back")
     client = get_plan_client(sdk, port)
     try:
         in_wall = client.call(start=pose_stamped(-1.1, -1.1, 0.0), goal=pose_stamped(1.5, 1.5, 0.0), tolerance=0.0)

@@ -22,7 +22,8 @@ from planner_service.ros2.wire import Gid, Wire, endpoint_token, node_token, par
 log = logging.getLogger("planner_service.ros2")
 BRIDGE_QOS = ":::"  # what the bridge's own tokens carry for a default (volatile, reliable) topic
 _NODE_IDS = itertools.count(1)
-TRANSIENT_HISTORY = 1  # samples a transient-local publisher keeps for late subscribers
+TRANSIENT_HISTORY = 1
+NO_HASH = "TypeHashNotSupported"  # what Humble's rmw_zenoh writes instead of a hash: accepted  # samples a transient-local publisher keeps for late subscribers
 
 
 class Node:
@@ -93,7 +94,7 @@ class Node:
     def _accept(self, topic: str, typename: str, expected_hash: str, key: str, payload: bytes, attachment):
         if self.wire.mode == "rmw_zenoh":
             got = self.wire.hash_in(key)
-            if got != expected_hash:
+            if got not in (expected_hash, NO_HASH):
                 self.warn_once(topic, f"a sample of type hash {got} where {typename} is {expected_hash}")
                 return None
             if parse_attachment(attachment.to_bytes() if attachment is not None else None) is None:
