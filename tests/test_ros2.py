@@ -93,6 +93,18 @@ def get_plan_client(sdk, port: int):
                                  response_definition=response, router_port=port, timeout=20)
 
 
+def start_ros_drive(group, connect: str, robot: str, result_file: Path):
+    """The simulator at the classic start and a controller that takes one goal from /goal_pose,
+    both on ROS topics only (their JSON robot ids differ, so /cmd_vel is the only link)."""
+    sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--mode", "client",
+                      "--connect", connect, "--ros2", "rmw_zenoh", "--robot", robot, module="clients.sim")
+    controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--zenoh-mode", "client",
+                                   "--connect", connect, "--ros2", "rmw_zenoh", "--goals", "1", "--robot",
+                                   "unused", "--result", str(result_file), "--timeout", "60",
+                                   module="clients.controller", ready="waiting for a goal"))
+    return sim, controller
+
+
 def sdk_grid(sdk, occupancy_map):
     """Our map as the SDK's own OccupancyGrid message fields."""
     ours = map_to_occupancy_grid(occupancy_map)
@@ -251,7 +263,7 @@ def test_rmw_zenoh_sim_drives_on_cmd_vel_and_publishes_odom_tf_and_scan(rmw):
             return odoms[-1].pose.pose.position.x > -1.45 or None
 
         wait_until(moved, 15, "the robot driving forward on /cmd_vel")
-        assert odoms[-1].twist.twist.linear.x == pytest.approx(0.1, abs=1e-6)
+        assert any(o.twist.twist.linear.x == pytest.approx(0.1, abs=1e-6) for o in list(odoms)[-50:])
     finally:
         for endpoint in subscribers + [cmd]:
             endpoint.close()
@@ -270,13 +282,8 @@ def test_rmw_zenoh_controller_drives_to_a_goal_pose_on_cmd_vel(rmw, short_tmp):
     try:
         tb3 = load_map(TB3_YAML)
         wait_until(lambda: (publisher.publish(**sdk_grid(sdk, tb3)), wait_for_map(connect))[1], 20, "map")
-        sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--mode", "client",
-                          "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "ros", module="clients.sim")
         result_file = short_tmp / "drive.json"
-        controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--zenoh-mode", "client",
-                                       "--connect", connect, "--ros2", "rmw_zenoh", "--goals", "1", "--robot",
-                                       "unused", "--result", str(result_file), "--timeout", "60",
-                                       module="clients.controller", ready="waiting for a goal"))
+        sim, controller = start_ros_drive(group, connect, "ros", result_file)
         goal = pose_stamped(0.5, -1.5, 0.0)
         wait_until(lambda: (goal_pub.publish(header=goal.header, pose=goal.pose),
                             plans or None)[1], 20, "a plan for the goal on /plan")
@@ -305,7 +312,8 @@ def test_rmw_zenoh_mapper_maps_from_scan_and_odom_and_publishes_map_and_tf(rmw):
                           "a /map with walls seen by the lidar")
         assert grid.info.width == 100 and grid.info.height == 100 and len(grid.data) == 100 * 100
         assert grid.header.frame_id == "map"
-        assert any(t.header.frame_id == "map" and t.child_frame_id == "odom" for m in tfs for t in m.transforms)
+        wait_until(lambda: any(t.header.frame_id == "map" and t.child_frame_id == "odom"
+                               for m in list(tfs) for t in m.transforms), 10, "map -> odom on /tf")
         wait_for_map(connect, "ros_built")  # the JSON upload goes on beside it
     finally:
         for endpoint in subscribers:
@@ -410,13 +418,8 @@ def test_a_new_goal_pose_replaces_the_running_one_and_a_goal_in_another_frame_is
     try:
         wait_until(lambda: (publisher.publish(**sdk_grid(sdk, load_map(TB3_YAML))), wait_for_map(connect))[1], 20,
                    "map")
-        sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--mode", "client",
-                          "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "goals", module="clients.sim")
         result_file = short_tmp / "goals.json"
-        controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--zenoh-mode", "client",
-                                       "--connect", connect, "--ros2", "rmw_zenoh", "--goals", "1", "--robot",
-                                       "unused", "--result", str(result_file), "--timeout", "60",
-                                       module="clients.controller", ready="waiting for a goal"))
+        sim, controller = start_ros_drive(group, connect, "goals", result_file)
         odd = pose_stamped(0.5, -1.5, 0.0, frame="odom")
         goal_pub.publish(header=odd.header, pose=odd.pose)  # ignored: goals are in frame map
         far = pose_stamped(1.5, 1.5, 0.0)

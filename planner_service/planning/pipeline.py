@@ -259,6 +259,7 @@ class Planning:
         req = self.request
         found = []
         self.first_solution_time = None
+        self.handing_over = None  # (goal, planner) while a first path is being handed over
         if self.config.first_solution:
             first = getattr(og, self.config.first_solution)(si)
             status = self._solve_with(ss, first, t0)
@@ -330,7 +331,7 @@ class Planning:
         req = self.request
         ptc = ob.timedPlannerTerminationCondition(max(req.time_limit - (time.perf_counter() - t0), 0.0))
         tracing = self.trace is not None and planner is not None and hasattr(planner, "bestCost")
-        handing_over = getattr(self, "handing_over", None)
+        handing_over = self.handing_over
         if req.max_iterations is None and not tracing and handing_over is None:
             return ptc
         budget = [req.max_iterations]
