@@ -101,7 +101,12 @@ class SimNode:
     """The robot on zenoh: commands in, poses out, physics at a fixed rate in real time."""
 
     def __init__(self, session, robot: SimRobot, robot_id: str, rate: float = 100.0, pose_rate: float = 50.0,
-                 lidar=None):
+                 lidar=None, odometry=None):
+        """``odometry``: a WheelOdometry; its pose goes out on ``robot/<id>/odom`` and with each
+        scan (the true pose stays on ``robot/<id>/pose``, for scoring)."""
+        self.odometry = odometry
+        self.odom = session.declare_publisher(f"robot/{robot_id}/odom") if odometry else None
+        self.odom_pose: list[float] | None = None
         self.robot = robot
         self.rate = rate
         self.pose_every = max(1, round(rate / pose_rate))
@@ -136,12 +141,15 @@ class SimNode:
             if tick % self.pose_every == 0:
                 pose = self.robot.pose(now)
                 self.publisher.put(json.dumps(pose))
+                odom = self._odometry(pose) if self.odometry else pose
                 for face in self.faces:
-                    face.on_pose(pose)
+                    face.on_pose(odom)
             if self.lidar and tick % self.scan_every == 0:
                 with self.robot.lock:
                     x, y, yaw = self.robot.x, self.robot.y, self.robot.yaw
                 scan = self.lidar.scan(x, y, yaw, now)
+                if self.odom_pose is not None:  # the scan carries what the robot believes, not the truth
+                    scan["pose"] = self.odom_pose
                 self.scans.put(json.dumps(scan))
                 for face in self.faces:
                     face.on_scan(scan)
@@ -149,9 +157,19 @@ class SimNode:
             next_time += dt
             self.stop_event.wait(max(0.0, next_time - time.monotonic()))
 
+    def _odometry(self, pose: dict) -> dict:
+        with self.robot.lock:  # from the true pose, not the noisy one --noise publishes
+            x, y, yaw = self.odometry.update(self.robot.x, self.robot.y, self.robot.yaw)
+        self.odom_pose = [x, y, yaw]
+        odom = {"x": x, "y": y, "yaw": yaw, "v": pose["v"], "w": pose["w"], "t": pose["t"]}
+        self.odom.put(json.dumps(odom))
+        return odom
+
     def close(self) -> None:
         self.stop_event.set()
         self.subscriber.undeclare()
+        if self.odom is not None:
+            self.odom.undeclare()
         self.publisher.undeclare()
         if self.scans is not None:
             self.scans.undeclare()
@@ -171,6 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=float, default=0.0, help="std-dev of Gaussian pose noise [m, rad]")
     p.add_argument("--seed", type=int)
     p.add_argument("--lidar", action="store_true", help="publish laser scans on robot/<id>/scan")
+    p.add_argument("--odom-noise", action="store_true",
+                   help="publish wheel odometry with a real base's errors on robot/<id>/odom, and give each scan "
+                        "the odometry pose instead of the truth (see clients/odometry.py for the model)")
+    p.add_argument("--odom-bias", type=float, default=1.0,
+                   help="with --odom-noise: scale the systematic errors (wheel radius, wheelbase)")
     p.add_argument("--lidar-beams", type=int, default=360)
     p.add_argument("--lidar-range", nargs=2, type=float, default=(0.12, 3.5), metavar=("MIN", "MAX"))
     p.add_argument("--lidar-rate", type=float, default=5.0, help="scans per second")
@@ -211,7 +234,13 @@ def main(argv: list[str] | None = None) -> None:
                       LidarSettings(args.lidar_beams, args.lidar_range[0], args.lidar_range[1], args.lidar_rate,
                                     args.lidar_noise), seed=args.seed)
     session = zenoh.open(make_config(mode=args.mode, listen=args.listen or [], connect=args.connect or []))
-    node = SimNode(session, robot, args.robot, args.rate, args.pose_rate, lidar)
+    odometry = None
+    if args.odom_noise:
+        from .odometry import OdometryNoise, WheelOdometry
+
+        odometry = WheelOdometry(*args.pose, OdometryNoise(bias=args.odom_bias),
+                                 np.random.default_rng(None if args.seed is None else args.seed + 1))
+    node = SimNode(session, robot, args.robot, args.rate, args.pose_rate, lidar, odometry)
     wire = wire_from_args(args)
     if wire is not None:
         from .ros2_sim import SimRosFace
