@@ -117,7 +117,7 @@ class SimNode:
         self.stop_event = threading.Event()
         self.publisher = session.declare_publisher(f"robot/{robot_id}/pose")
         self.subscriber = session.declare_subscriber(f"robot/{robot_id}/cmd_vel", self._on_cmd)
-        self.faces: list = []  # more outputs of each pose and scan (the ROS 2 face)
+        self.faces: list = []  # more outputs of each pose and scan (the ROS 2 face, the log)
 
     def now(self) -> float:
         return time.monotonic() - self.t0
@@ -194,6 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "the odometry pose instead of the truth (see clients/odometry.py for the model)")
     p.add_argument("--odom-bias", type=float, default=1.0,
                    help="with --odom-noise: scale the systematic errors (wheel radius, wheelbase)")
+    p.add_argument("--record-log", metavar="FILE.jsonl",
+                   help="write odometry, scans and the true pose as JSON lines (the SLAM replay's input)")
     p.add_argument("--lidar-beams", type=int, default=360)
     p.add_argument("--lidar-range", nargs=2, type=float, default=(0.12, 3.5), metavar=("MIN", "MAX"))
     p.add_argument("--lidar-rate", type=float, default=5.0, help="scans per second")
@@ -241,6 +243,10 @@ def main(argv: list[str] | None = None) -> None:
         odometry = WheelOdometry(*args.pose, OdometryNoise(bias=args.odom_bias),
                                  np.random.default_rng(None if args.seed is None else args.seed + 1))
     node = SimNode(session, robot, args.robot, args.rate, args.pose_rate, lidar, odometry)
+    if args.record_log:
+        from .sensor_log import SensorLog
+
+        node.faces.append(SensorLog(args.record_log, robot))
     wire = wire_from_args(args)
     if wire is not None:
         from .ros2_sim import SimRosFace

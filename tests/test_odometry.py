@@ -106,3 +106,29 @@ def test_sim_publishes_odometry_and_scans_carry_it(processes):
             "each scan carries an odometry pose"
         for sub in subs:
             sub.undeclare()
+
+
+def test_sim_records_a_sensor_log_a_replay_can_read(processes, short_tmp):
+    log = short_tmp / "drive.jsonl"
+    connect = endpoint(free_port())
+    processes.start("router", "--listen", connect)
+    sim = processes.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--odom-noise",
+                          "--seed", "5", "--robot", "logged", "--mode", "client", "--connect", connect,
+                          "--record-log", str(log), module="clients.sim")
+    with zenoh.open(make_config(mode="client", connect=[connect])) as session:
+        def scans_logged():
+            session.put("robot/logged/cmd_vel", json.dumps({"v": 0.1, "w": 0.0}))
+            return log.exists() and log.read_text().count('"scan"') >= 3 or None
+
+        wait_until(scans_logged, 15, "scans in the log")
+    processes.stop(sim)
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    kinds = {k for line in lines for k in line if k != "t"}
+    assert kinds == {"odom", "truth", "scan"}
+    scan = next(line["scan"] for line in lines if "scan" in line)
+    assert {"angle_min", "angle_increment", "range_min", "range_max", "ranges", "pose"} <= set(scan)
+    odoms = [line for line in lines if "odom" in line]
+    assert all(b["t"] >= a["t"] for a, b in zip(odoms, odoms[1:]))
+    last_odom = odoms[-1]["odom"]
+    last_truth = [line for line in lines if "truth" in line][-1]["truth"]
+    assert last_truth["x"] > -1.5 and math.dist((last_odom["x"], last_odom["y"]), (last_truth["x"], last_truth["y"])) < 0.1
