@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from planner_service.ros2.messages import path_message, scan_fields, twist, twist_stamped, yaw_of
+from planner_service.ros2.messages import path_message, planar_pose, scan_fields, twist, twist_stamped, yaw_of
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Wire
 
@@ -55,10 +55,8 @@ class RosRobot(LatestPose):
     # ------------------------------------------------------------------ pose (PoseFeed's interface)
 
     def _on_odom(self, odom) -> None:
-        p = odom.pose.pose
-        yaw = yaw_of(p.orientation)
-        values = (p.position.x, p.position.y, yaw if yaw is not None else math.nan)
-        if not all(math.isfinite(v) for v in values):
+        values = planar_pose(odom.pose.pose.position, odom.pose.pose.orientation)
+        if values is None:
             self.node.warn_once(self.node.wire.name("/odom"), "an odometry pose that is not finite")
             return
         x, y, heading = compose(self.map_to_odom, values)
@@ -68,9 +66,8 @@ class RosRobot(LatestPose):
     def _on_tf(self, message) -> None:
         for t in message.transforms:
             if t.header.frame_id.lstrip("/") == "map" and t.child_frame_id.lstrip("/") == "odom":
-                yaw = yaw_of(t.transform.rotation)
-                values = (t.transform.translation.x, t.transform.translation.y, yaw if yaw is not None else math.nan)
-                if all(math.isfinite(v) for v in values):
+                values = planar_pose(t.transform.translation, t.transform.rotation)
+                if values is not None:
                     self.map_to_odom = values
 
     # ------------------------------------------------------------------ obstacles (field mode)

@@ -6,9 +6,7 @@ folded in at the newest odometry pose: known-pose mapping, exact with the simula
 
 from __future__ import annotations
 
-import math
-
-from planner_service.ros2.messages import occupancy_grid_message, scan_fields, tf_message, transform, yaw_of
+from planner_service.ros2.messages import occupancy_grid_message, planar_pose, scan_fields, tf_message, transform
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Wire
 
@@ -25,10 +23,9 @@ class MapperRosFace:
         self.node.subscribe("/scan", "sensor_msgs/msg/LaserScan", self._on_scan)
 
     def _on_odom(self, odom) -> None:
-        p = odom.pose.pose
-        yaw = yaw_of(p.orientation)
-        if yaw is not None and math.isfinite(p.position.x) and math.isfinite(p.position.y):
-            self.pose = (float(p.position.x), float(p.position.y), yaw)
+        pose = planar_pose(odom.pose.pose.position, odom.pose.pose.orientation)
+        if pose is not None:
+            self.pose = pose
 
     def _on_scan(self, message) -> None:
         if self.pose is None:

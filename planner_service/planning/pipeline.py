@@ -259,7 +259,7 @@ class Planning:
         req = self.request
         found = []
         self.first_solution_time = None
-        self.handing_over = None  # (goal, planner) while a first path is being handed over
+        self.handing_over = None  # the goal, while its guide hands a first path over
         if self.config.first_solution:
             first = getattr(og, self.config.first_solution)(si)
             status = self._solve_with(ss, first, t0)
@@ -304,8 +304,7 @@ class Planning:
         path = og.PathGeometric(first_path)
         og.PathSimplifier(si, goal).simplify(path, HAND_OVER_SIMPLIFY * self.request.time_limit)
         states = [path.getState(i) for i in range(path.getStateCount())]
-        length = sum(self.model.length(a, b) for a, b in zip(states, states[1:]))
-        spacing = max(HAND_OVER_SPACING, length / HAND_OVER_POSES)
+        spacing = max(HAND_OVER_SPACING, self._length(path) / HAND_OVER_POSES)
         return np.concatenate([self.model.sample(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
 
     def _guide(self, goal, planner, handed_over: np.ndarray | None) -> None:
@@ -321,7 +320,7 @@ class Planning:
         if handed_over is not None:  # every sample from the path until it is handed over
             goal.set_guide(guide, 1.0)
             planner.setGoalBias(1.0)
-            self.handing_over = (goal, planner)
+            self.handing_over = goal
         else:
             goal.set_guide(guide, GUIDE_SHARE)
             planner.setGoalBias(GUIDE_GOAL_BIAS)
@@ -339,10 +338,9 @@ class Planning:
 
         def stop() -> bool:  # OMPL evaluates it once per iteration
             nonlocal handing_over
-            if handing_over is not None and not handing_over[0].guide.handed_over:
-                goal_, planner_ = handing_over
-                goal_.guide_share = GUIDE_SHARE
-                planner_.setGoalBias(GUIDE_GOAL_BIAS)
+            if handing_over is not None and not handing_over.guide.handed_over:  # handed over: guide as usual
+                handing_over.guide_share = GUIDE_SHARE
+                planner.setGoalBias(GUIDE_GOAL_BIAS)
                 handing_over = self.handing_over = None
             if tracing:
                 cost = planner.bestCost().value()

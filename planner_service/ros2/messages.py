@@ -119,6 +119,14 @@ def yaw_of(q) -> float | None:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
+def planar_pose(position, orientation) -> tuple[float, float, float] | None:
+    """(x, y, yaw) of a position and a rotation about z, or None when not finite or no rotation."""
+    yaw = yaw_of(orientation)
+    if yaw is None or not all(math.isfinite(v) for v in (position.x, position.y, yaw)):
+        return None
+    return float(position.x), float(position.y), yaw
+
+
 def path_message(waypoints, frame: str = "map", at=None):
     """A nav_msgs/Path of [x, y, yaw] waypoints."""
     when = at or stamp()

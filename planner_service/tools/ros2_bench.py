@@ -17,7 +17,6 @@ import statistics
 import sys
 import time
 
-import numpy as np
 import zenoh
 
 from planner_service.planning.catalog import resolve_map
@@ -31,6 +30,7 @@ from planner_service.service.client import PlannerClient
 from planner_service.service.mapstore import MapStore
 from planner_service.service.zenoh_config import make_config
 from planner_service.tools.processes import Processes, router_and_instances, wait_until
+from planner_service.tools.service_bench import percentile
 
 ROS_REQUEST = {"planner": "rrt", "motion": "holonomic"}
 START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
@@ -53,10 +53,6 @@ def map_install_times(name: str, runs: int) -> dict:
 
 def ms(seconds: float) -> float:
     return round(seconds * 1000.0, 3)
-
-
-def percentile(values, q: float) -> float:
-    return float(np.percentile(np.asarray(values), q))
 
 
 def get_plan_round_trips(session, runs: int) -> list[float]:
