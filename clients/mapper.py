@@ -25,20 +25,24 @@ class MapperNode:
     def __init__(self, session, args):
         self.args = args
         width, height = (round(v / args.resolution) for v in args.size)
-        self.mapper = OccupancyGridMapper(GridSpec(width, height, args.resolution, tuple(args.origin)))
         self.lock = threading.Lock()
         self.pose = None
         self.client = PlannerClient(session=session, prefix=args.prefix, timeout=30.0)
         self.uploads = 0
         self.stop_event = threading.Event()
-        self.subs = [session.declare_subscriber(f"robot/{args.robot}/pose", self._on_pose),
-                     session.declare_subscriber(f"robot/{args.robot}/scan", self._on_scan)]
+        self.subs = self._start(session, GridSpec(width, height, args.resolution, tuple(args.origin)))
         self.ros = None
-        wire = wire_from_args(args)
+        wire = wire_from_args(args) if hasattr(args, "ros2") else None
         if wire is not None:
             from .ros2_mapper import MapperRosFace
 
             self.ros = MapperRosFace(session, wire, self.fold_scan)
+
+    def _start(self, session, spec: GridSpec) -> list:
+        """Make the grid and subscribe to what folds into it; the subscriptions."""
+        self.mapper = OccupancyGridMapper(spec)
+        return [session.declare_subscriber(f"robot/{self.args.robot}/pose", self._on_pose),
+                session.declare_subscriber(f"robot/{self.args.robot}/scan", self._on_scan)]
 
     def _on_pose(self, sample) -> None:
         try:
@@ -101,6 +105,13 @@ class MapperNode:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-mapper", description=__doc__.split("\n")[0])
+    add_map_flags(p)
+    add_ros2_flags(p)
+    return p
+
+
+def add_map_flags(p: argparse.ArgumentParser) -> None:
+    """The flags of the grid, its uploads and its saving (shared with ``planner-slam``)."""
     p.add_argument("--robot", default="robot1")
     p.add_argument("--name", required=True, help="the map's name on the service")
     p.add_argument("--resolution", type=float, default=0.05)
@@ -113,23 +124,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--prefix", default="planner")
     p.add_argument("--connect", action="append", metavar="ENDPOINT")
     p.add_argument("--zenoh-mode", default="client", choices=["peer", "client"])
-    add_ros2_flags(p)
-    return p
 
 
 def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    run_node(MapperNode, args, "planner-mapper")
+
+
+def run_node(node_class, args, prog: str) -> None:
+    """Open the session, run the node's upload loop until SIGINT / SIGTERM, save, close."""
     import zenoh
 
     from planner_service.service.daemon import StopSignals
     from planner_service.service.zenoh_config import make_config
 
-    args = build_parser().parse_args(argv)
     signals = StopSignals()
-    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or [], timestamping=bool(args.ros2)))
-    node = MapperNode(session, args)
-    thread = threading.Thread(target=node.run, name="mapper", daemon=True)
+    ros2 = bool(getattr(args, "ros2", None))
+    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or [], timestamping=ros2))
+    node = node_class(session, args)
+    thread = threading.Thread(target=node.run, name=prog, daemon=True)
     thread.start()
-    print(f"planner-mapper ready: robot {args.robot!r} -> map {args.name!r} "
+    print(f"{prog} ready: robot {args.robot!r} -> map {args.name!r} "
           f"({node.mapper.spec.width} x {node.mapper.spec.height} cells)", flush=True)
     try:
         signals.wait()
@@ -138,7 +153,7 @@ def main(argv: list[str] | None = None) -> None:
         thread.join(5.0)
         node.save()
         session.close()
-    print(f"planner-mapper stopped after {node.mapper.scans} scans and {node.uploads} uploads", flush=True)
+    print(f"{prog} stopped after {node.mapper.scans} scans and {node.uploads} uploads", flush=True)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ an obstacle would otherwise look good.
 - occupied precision: of the cells the built map calls occupied, the share the true map calls occupied;
 - occupied recall: of the true map's obstacle surfaces the robot saw (occupied cells that share an edge
   with a cell the built map calls free), the share the built map calls occupied;
-- free agreement: of the cells the built map calls free, the share the true map calls free.
+- free agreement: of the cells the built map calls free, the share the true map calls free;
+- agreement: of the cells both maps decide (occupied or free), the share where they say the same.
 
 Each built cell is compared with the true map's cell under its centre.
 """
@@ -28,6 +29,7 @@ class MapAgreement:
     occupied_precision: float
     occupied_recall: float
     free_agreement: float
+    agreement: float
     occupied_cells: int  # the built map's
     free_cells: int  # the built map's
     seen_surface_cells: int  # true obstacle cells sharing an edge with a built free cell
@@ -46,6 +48,7 @@ def map_agreement(built, truth) -> MapAgreement:
         occupied_precision=_share(true_occ[built_occ]),
         occupied_recall=_share(built_occ[surface]),
         free_agreement=_share(true_cells[built_free] == FREE),
+        agreement=_share((built.cells == true_cells)[(built_occ | built_free) & (true_occ | (true_cells == FREE))]),
         occupied_cells=int(built_occ.sum()), free_cells=int(built_free.sum()),
         seen_surface_cells=int(surface.sum()))
 

@@ -93,3 +93,27 @@ def plot_plan(path_png: str, occupancy_map: OccupancyMap, request, reply: dict |
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def plot_slam_paths(path_png: str, built: OccupancyMap, truth: OccupancyMap, paths: dict[str, np.ndarray],
+                    title: str, view: Sequence[float] | None = None) -> None:
+    """The map SLAM built and the true map side by side, with the true, odometry and SLAM paths
+    (``paths``: label -> (N, >=2) positions, drawn in order) on both."""
+    import matplotlib.pyplot as plt
+
+    colours = {"true": "tab:green", "odometry": "tab:red", "SLAM": "tab:blue"}
+    fig, axes = figure(2, 6.0)
+    for ax, m, name in zip(axes, (built, truth), ("map built by SLAM", "true map")):
+        draw_map(ax, m, view)
+        for label, xy in paths.items():
+            xy = np.asarray(xy)
+            if len(xy):
+                true = label.startswith("true")  # wide and pale underneath, so SLAM on top of it shows
+                ax.plot(xy[:, 0], xy[:, 1], "-", lw=4 if true else 1.4, alpha=0.45 if true else 1.0,
+                        color=colours.get(label.split()[0]), label=label)
+        ax.set_title(name)
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path_png, dpi=100)
+    plt.close(fig)

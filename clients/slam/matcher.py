@@ -1,0 +1,144 @@
+"""Correlative scan matching (Olson, "Real-time correlative scan matching", ICRA 2009; Karto's form).
+
+A scan's points are scored against a :class:`LikelihoodField` built from reference points (the
+recent keyframes' scans at their estimated poses): each point scores ``exp(-d^2 / 2 sigma^2)`` for
+its distance ``d`` to the nearest reference point, and a pose's response is the mean over the
+points, 1 when every point lies on a reference surface.
+
+The search is exhaustive over a window around a prior pose, coarse to fine: every heading step
+and every ``coarse`` translation step on a max-pooled copy of the field (an upper bound of the
+fine response over the step's square, so the best coarse cells contain the best pose), then every
+fine step around the best few coarse candidates. As in Karto, the response is multiplied by a
+penalty for straying from the prior, ``max(floor, 1 - 0.2 d^2 / variance)`` for distance and for
+heading (slam_toolbox's defaults: variances 0.5 m^2 and 1.0 rad^2, floors 0.5 and 0.9), so a
+corridor that looks the same all along keeps the odometry's guess. The covariance comes from the
+response around the best pose (Olson, section IV-B): the spread of the poses whose response is
+within a tenth of the best, weighted by response.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from .se2 import transform, wrap
+
+DISTANCE_VARIANCE, ANGLE_VARIANCE = 0.5, 1.0
+DISTANCE_FLOOR, ANGLE_FLOOR = 0.5, 0.9
+PENALTY_GAIN = 0.2
+
+
+@dataclass(frozen=True)
+class SearchWindow:
+    xy: float  # half width of the translation window [m]
+    yaw: float  # half width of the heading window [rad]
+    coarse_xy: float = 0.1  # [m], a multiple of the field's resolution
+    coarse_yaw: float = 0.02  # [rad]
+    fine_yaw: float = 0.005  # [rad]; the fine translation step is the field's resolution
+    candidates: int = 3  # coarse poses refined
+
+
+@dataclass(frozen=True)
+class Match:
+    pose: np.ndarray  # (x, y, yaw) of the scan
+    response: float  # without the prior's penalty, 0..1
+    covariance: np.ndarray  # 3 x 3
+
+
+class LikelihoodField:
+    """exp(-d^2 / 2 sigma^2) on a grid around reference points (world frame)."""
+
+    def __init__(self, points: np.ndarray, resolution: float = 0.02, sigma: float = 0.05, margin: float = 0.5):
+        self.resolution = resolution
+        margin = margin + 4 * sigma  # beyond it the field is ~0, so clipping to the border scores 0
+        low = points.min(axis=0) - margin
+        high = points.max(axis=0) + margin
+        self.origin = low
+        self.shape = tuple(np.ceil((high - low) / resolution).astype(int)[::-1] + 1)  # rows (y), cols (x)
+        hit = np.zeros(self.shape, bool)
+        cells = np.floor((points - low) / resolution).astype(int)
+        hit[cells[:, 1], cells[:, 0]] = True
+        distance = ndimage.distance_transform_edt(~hit) * resolution
+        self.values = np.exp(-0.5 * (distance / sigma) ** 2).astype(np.float32)
+        self._pooled: dict[int, np.ndarray] = {}
+
+    def pooled(self, cells: int) -> np.ndarray:
+        """The field max-pooled over squares of ``cells`` x ``cells`` centred on each cell."""
+        if cells <= 1:
+            return self.values
+        if cells not in self._pooled:
+            self._pooled[cells] = ndimage.maximum_filter(self.values, size=cells, mode="constant")
+        return self._pooled[cells]
+
+    def cell_coordinates(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = np.floor((world - self.origin) / self.resolution).astype(np.intp)
+        return c[:, 0], c[:, 1]
+
+    def scores(self, values: np.ndarray, cols: np.ndarray, rows: np.ndarray,
+               offsets: np.ndarray) -> np.ndarray:
+        """Mean field value of the points (cols, rows) moved by each offset (K, 2) of whole cells."""
+        h, w = self.shape
+        c = np.clip(cols[None, :] + offsets[:, :1], 0, w - 1)
+        r = np.clip(rows[None, :] + offsets[:, 1:], 0, h - 1)
+        return values[r, c].mean(axis=1)
+
+
+def _penalty(dx: np.ndarray, dy: np.ndarray, dyaw: float) -> np.ndarray:
+    distance = np.maximum(DISTANCE_FLOOR, 1 - PENALTY_GAIN * (dx * dx + dy * dy) / DISTANCE_VARIANCE)
+    return distance * max(ANGLE_FLOOR, 1 - PENALTY_GAIN * dyaw * dyaw / ANGLE_VARIANCE)
+
+
+def _offsets(half: int, step: int) -> np.ndarray:
+    k = np.arange(-half, half + 1, step)
+    ox, oy = np.meshgrid(k, k)
+    return np.column_stack((ox.ravel(), oy.ravel()))
+
+
+def match_scan(points: np.ndarray, prior, field: LikelihoodField, window: SearchWindow,
+               use_penalty: bool = True) -> Match:
+    """The pose near ``prior`` at which the scan's points (robot frame) best fit the field."""
+    prior = np.asarray(prior, float)
+    res = field.resolution
+    coarse = max(1, round(window.coarse_xy / res))
+    half = int(math.ceil(window.xy / res / coarse)) * coarse
+    pooled = field.pooled(2 * (coarse // 2) + 1)
+    coarse_offsets = _offsets(half, coarse)
+    headings = prior[2] + np.arange(-window.yaw, window.yaw + 1e-9, window.coarse_yaw)
+    found = []  # (penalised response, heading, offset)
+    for yaw in headings:
+        cols, rows = field.cell_coordinates(transform((prior[0], prior[1], yaw), points))
+        response = field.scores(pooled, cols, rows, coarse_offsets)
+        if use_penalty:
+            response = response * _penalty(coarse_offsets[:, 0] * res, coarse_offsets[:, 1] * res, yaw - prior[2])
+        best = np.argsort(response)[-window.candidates:]
+        found.extend((float(response[i]), float(yaw), coarse_offsets[i]) for i in best)
+    found.sort(key=lambda f: f[0], reverse=True)
+    fine_offsets = _offsets(coarse // 2 + 1, 1)
+    poses, raw, penalised = [], [], []
+    for _, yaw0, offset0 in found[:window.candidates]:
+        for yaw in yaw0 + np.arange(-window.coarse_yaw / 2, window.coarse_yaw / 2 + 1e-9, window.fine_yaw):
+            cols, rows = field.cell_coordinates(transform((prior[0], prior[1], yaw), points))
+            offsets = fine_offsets + offset0
+            response = field.scores(field.values, cols, rows, offsets)
+            dx, dy = offsets[:, 0] * res, offsets[:, 1] * res
+            poses.append(np.column_stack((prior[0] + dx, prior[1] + dy, np.full(len(dx), yaw))))
+            raw.append(response)
+            penalised.append(response * _penalty(dx, dy, yaw - prior[2]) if use_penalty else response)
+    poses, raw, penalised = np.vstack(poses), np.concatenate(raw), np.concatenate(penalised)
+    best = int(np.argmax(penalised))
+    pose = poses[best].copy()
+    pose[2] = wrap(pose[2])
+    return Match(pose, float(raw[best]), _covariance(poses, penalised, best, res, window.fine_yaw))
+
+
+def _covariance(poses: np.ndarray, response: np.ndarray, best: int, res: float, yaw_step: float) -> np.ndarray:
+    near = response >= response[best] - 0.1 * max(response[best], 1e-9)
+    weights = response[near] / response[near].sum()
+    d = poses[near] - poses[best]
+    d[:, 2] = np.remainder(d[:, 2] + np.pi, 2 * np.pi) - np.pi
+    cov = (d * weights[:, None]).T @ d
+    floor = np.diag([res ** 2, res ** 2, yaw_step ** 2])  # no better than the search's own steps
+    return cov + floor

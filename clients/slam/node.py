@@ -1,0 +1,163 @@
+"""``planner-slam``: graph SLAM on a live robot, beside (and like) ``planner-mapper``.
+
+It subscribes to ``robot/<id>/odom`` (wheel odometry, ``planner-sim --odom-noise``) and
+``robot/<id>/scan`` (scans carrying the odometry pose), runs :class:`~.graph_slam.GraphSlam` on
+them in one worker thread, in arrival order, and publishes its pose estimate on
+``robot/<id>/slam_pose`` (``{"x", "y", "yaw", "v", "w", "t"}``, at each odometry message: the
+newest keyframe's pose composed with the odometry since) for a controller to drive on
+(``planner-controller --pose-topic slam_pose``). The map (keyframes at their optimised poses,
+rebuilt after each loop closure) is uploaded to the service under ``--name`` every ``--period``
+seconds, as the mapper does; ``--save DIR`` also writes ``DIR/trajectory.jsonl``.
+
+``planner-slam replay LOG.jsonl --out DIR`` runs the same SLAM offline (:mod:`.sensor_replay`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import sys
+import threading
+from pathlib import Path
+
+from clients.mapper import MapperNode, add_map_flags, run_node
+
+from .graph_slam import GraphSlam, SlamSettings
+
+
+class SlamNode(MapperNode):
+    def _start(self, session, spec) -> list:
+        self.slam = GraphSlam(SlamSettings(resolution=spec.resolution), map_spec=spec, log=self._log)
+        self.inbox: queue.Queue = queue.Queue()
+        self.pose_out = session.declare_publisher(f"robot/{self.args.robot}/slam_pose")
+        self.worker = threading.Thread(target=self._work, name="slam", daemon=True)
+        self.worker.start()
+        return [session.declare_subscriber(f"robot/{self.args.robot}/odom", self._on_odom),
+                session.declare_subscriber(f"robot/{self.args.robot}/scan", self._on_scan)]
+
+    @property
+    def mapper(self):
+        return self.slam.map
+
+    def _log(self, line: str) -> None:
+        print(f"planner-slam: {line}", file=sys.stderr, flush=True)
+
+    def _on_odom(self, sample) -> None:
+        self.inbox.put(("odom", sample.payload.to_bytes()))
+
+    def _on_scan(self, sample) -> None:
+        self.inbox.put(("scan", sample.payload.to_bytes()))
+
+    def _work(self) -> None:
+        while (item := self.inbox.get()) is not None:
+            kind, payload = item
+            try:
+                message = json.loads(payload)
+                if not isinstance(message, dict):
+                    raise ValueError("not a JSON object")
+                t = float(message.get("t" if kind == "odom" else "time", float("nan")))
+            except (ValueError, TypeError) as e:
+                self.slam._skip(f"a {kind} message that is not JSON with a time ({e})")
+                continue
+            with self.lock:
+                if kind == "scan":
+                    self.slam.add_scan(t, message)
+                    continue
+                known = self.slam.add_odometry(t, message)
+                pose = self.slam.current_pose()
+            if known and pose is not None:
+                self.pose_out.put(json.dumps({"x": pose[0], "y": pose[1], "yaw": pose[2], "v": message.get("v", 0.0),
+                                              "w": message.get("w", 0.0), "t": t}))
+
+    def save(self) -> None:
+        super().save()
+        if self.args.save:
+            with self.lock:
+                trajectory = self.slam.trajectory()
+            with open(Path(self.args.save) / "trajectory.jsonl", "w") as f:
+                for t, x, y, yaw in trajectory:
+                    f.write(json.dumps({"t": t, "x": x, "y": y, "yaw": yaw}) + "\n")
+
+    def close(self) -> None:
+        self.inbox.put(None)
+        self.worker.join(5.0)
+        super().close()
+        self.pose_out.undeclare()
+        print(f"planner-slam: {json.dumps(self.slam.summary())}", flush=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0])
+    add_map_flags(p)
+    return p
+
+
+def build_replay_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="planner-slam replay", description="run planner-slam offline over a sensor log")
+    p.add_argument("log", metavar="LOG.jsonl")
+    p.add_argument("--out", required=True, metavar="DIR", help="trajectory.jsonl, map.yaml + map.pgm, summary.json")
+    p.add_argument("--truth", action="store_true", help="score the trajectory against the log's truth lines")
+    p.add_argument("--truth-map", metavar="MAP", help="score the map against this map (name or YAML path)")
+    p.add_argument("--resolution", type=float, default=0.05, help="of the map [m]")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["replay"]:
+        raise SystemExit(run_replay(build_replay_parser().parse_args(argv[1:])))
+    run_node(SlamNode, build_parser().parse_args(argv), "planner-slam")
+
+
+def run_replay(args) -> int:
+    from .sensor_replay import read_log, replay, score, write_outputs
+
+    if not Path(args.log).is_file():
+        print(f"planner-slam replay: no log file {args.log}", file=sys.stderr)
+        return 2
+    say = lambda line: print(f"planner-slam: {line}", file=sys.stderr, flush=True)  # noqa: E731
+    progress = lambda n: n % 500 == 0 and say(f"{n} scans ...")  # noqa: E731
+    run = replay(read_log(args.log), SlamSettings(resolution=args.resolution), log=say, progress=progress)
+    if not run.slam.keyframes:
+        print("planner-slam replay: the log has no usable scan with odometry", file=sys.stderr)
+        return 1
+    summary = write_outputs(run, args.out)
+    if args.truth:
+        try:
+            summary["score"] = score(run)
+        except ValueError as e:
+            say(f"not scored: {e}")
+    if args.truth_map:
+        summary["map"] = _map_score(Path(args.out) / "map.yaml", args.truth_map)
+    (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
+    print_summary(summary, args.out)
+    return 0
+
+
+def _map_score(built_yaml: Path, truth_name: str) -> dict:
+    from planner_service.planning.catalog import resolve_map
+    from planner_service.planning.maps import load_map
+    from planner_service.tools.map_agreement import map_agreement
+
+    return map_agreement(load_map(built_yaml), resolve_map(truth_name)).as_dict()
+
+
+def print_summary(s: dict, out: str) -> None:
+    print(f"  scans            {s['scans']} ({sum(s['skipped'].values())} skipped)")
+    print(f"  keyframes        {s['keyframes']}")
+    print(f"  loop closures    {s['loop_closures']}")
+    if s["kidnaps"]:
+        print(f"  kidnappings      {s['kidnaps']}")
+    print(f"  time per scan    median {s['ms_per_scan_median']} ms, p99 {s['ms_per_scan_p99']} ms "
+          f"(keyframes {s['ms_per_keyframe_median']} ms, loop closures {s['ms_per_loop_closure_median']} ms)")
+    if "score" in s:
+        sl, od = s["score"]["slam"], s["score"]["odometry"]
+        print(f"  ATE RMSE         {sl['ate_rmse_m']:.3f} m (odometry alone {od['ate_rmse_m']:.3f} m)")
+        print(f"  RPE              {sl['rpe_per_m']:.4f} m/m (odometry alone {od['rpe_per_m']:.4f} m/m)")
+        print(f"  end error        {sl['end_error_m']:.3f} m (odometry alone {od['end_error_m']:.3f} m)")
+    if "map" in s:
+        m = s["map"]
+        print(f"  map agreement    {m['agreement']:.1%} of the cells both maps decide (occupied precision "
+              f"{m['occupied_precision']:.1%}, free {m['free_agreement']:.1%})")
+    print(f"  wrote {out}/trajectory.jsonl, map.yaml, map.pgm, summary.json")
