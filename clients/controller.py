@@ -1,6 +1,6 @@
 """``planner-controller``: drive a robot to a goal over zenoh, with a plan from the service.
 
-It reads ``robot/<id>/pose``, asks ``planner/plan`` for a path from where the robot is (``path``
+It reads ``robot/<id>/pose`` (or ``slam_pose``, see ``--pose-topic``), asks ``planner/plan`` for a path from where the robot is (``path``
 mode) and sends ``robot/<id>/cmd_vel`` at 10 Hz until the robot is within the goal tolerance.
 ``field`` mode needs no plan: a potential field on the map's obstacles. It replans when the robot
 strays from the path or the map is replaced (a new upload). Exit 0 at the goal, 1 on failure
@@ -34,9 +34,9 @@ POSE_STALE = 1.0
 class PoseFeed(LatestPose):
     """The robot's newest pose, as the simulator (or a real robot) publishes it."""
 
-    def __init__(self, session, robot_id: str, on_pose=None):
+    def __init__(self, session, robot_id: str, on_pose=None, topic: str = "pose"):
         super().__init__(on_pose)
-        self.sub = session.declare_subscriber(f"robot/{robot_id}/pose", self._on_pose)
+        self.sub = session.declare_subscriber(f"robot/{robot_id}/{topic}", self._on_pose)
 
     def _on_pose(self, sample) -> None:
         try:
@@ -98,7 +98,7 @@ class Controller:
 
             self.ros = self.poses = RosRobot(session, wire, args.stamped_cmd_vel, on_pose)
         else:
-            self.poses = PoseFeed(session, args.robot, on_pose=on_pose)
+            self.poses = PoseFeed(session, args.robot, on_pose=on_pose, topic=args.pose_topic)
         self.cmd = session.declare_publisher(f"robot/{args.robot}/cmd_vel")
         self.map_changed = threading.Event()
         self.events = session.declare_subscriber(f"{args.prefix}/events/maps/{args.map}",
@@ -321,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replan-distance", type=float, default=0.15, help="replan when this far off the path [m]")
     p.add_argument("--timeout", type=float, default=120.0)
     p.add_argument("--pose-timeout", type=float, default=10.0)
+    p.add_argument("--pose-topic", default="pose", choices=["pose", "slam_pose"],
+                   help="drive on robot/<id>/pose (the simulator's truth, or a robot's localisation) or on "
+                        "robot/<id>/slam_pose (planner-slam's estimate)")
     p.add_argument("--plot", metavar="FILE.png")
     p.add_argument("--log", metavar="FILE.jsonl")
     p.add_argument("--result", metavar="FILE.json",

@@ -44,8 +44,9 @@ class OccupancyGridMapper:
         inside = (cols >= 0) & (cols < self.spec.width) & (rows >= 0) & (rows < self.spec.height)
         return rows[inside] * self.spec.width + cols[inside], inside
 
-    def update(self, scan: dict, pose: tuple[float, float, float]) -> None:
-        """Fold one scan (sensor_msgs/LaserScan fields) taken at ``pose`` into the grid."""
+    def update(self, scan: dict, pose: tuple[float, float, float], weight: float = 1.0) -> None:
+        """Fold one scan (sensor_msgs/LaserScan fields) taken at ``pose`` into the grid, its
+        evidence counted ``weight`` times (SLAM folds sparse keyframes, each worth several scans)."""
         x, y, yaw = pose
         ranges = np.asarray(scan["ranges"], float)
         angles = yaw + scan["angle_min"] + np.arange(len(ranges)) * scan["angle_increment"]
@@ -69,12 +70,12 @@ class OccupancyGridMapper:
         mask[free] = True
         mask[hit] = False
         flat = self.log_odds.ravel()
-        flat[mask] += L_FREE
+        flat[mask] += weight * L_FREE
         seen = self.observed.ravel()
         seen |= mask
         mask[:] = False
         mask[hit] = True
-        flat[mask] += L_OCCUPIED
+        flat[mask] += weight * L_OCCUPIED
         seen |= mask
         np.clip(flat, L_MIN, L_MAX, out=flat)
         self.scans += 1

@@ -51,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the zenoh service instead: overhead, throughput, scale-out, memory")
     b.add_argument("--mapping", action="store_true",
                    help="measure mapping instead: ray casting, grid updates, uploads")
+    b.add_argument("--slam", action="store_true",
+                   help="measure SLAM instead: simulated runs scored against the truth (--runs seeds per route; "
+                        "--plot DIR, --json FILE, --solvers)")
+    b.add_argument("--solvers", action="store_true", help="with --slam: also compare scipy and GTSAM on the loop graphs")
     b.add_argument("--soak", type=int, metavar="N",
                    help="with --service: N mixed requests from --clients clients, with an instance killed and "
                         "the router restarted mid-run (memory, answers, errors)")
@@ -112,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--explore", action="store_true",
                    help="start with no map: map with the simulated lidar while driving (writes to --explore-dir)")
     d.add_argument("--explore-dir", default="explore")
+    d.add_argument("--known-poses", action="store_true",
+                   help="with --explore: map at the simulator's true pose (planner-mapper) instead of SLAM from "
+                        "drifting odometry (planner-slam)")
     d.add_argument("--ros2", action="store_true",
                    help="the loop on ROS 2 topics (rmw_zenoh): a goal on /goal_pose, driven on /cmd_vel; "
                         "records a rosbag2 folder (--bag)")
@@ -289,6 +296,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else [])
         return subprocess.call([sys.executable, "-m", "clients.mapping_bench", *flags])
+    if args.slam:
+        import subprocess  # robot-side code too
+
+        flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else []) \
+            + (["--plot", args.plot] if args.plot else []) + (["--solvers"] if args.solvers else [])
+        return subprocess.call([sys.executable, "-m", "clients.slam.bench", *flags])
     if args.ros2:
         from planner_service.tools.ros2_bench import run_ros2_bench
 
@@ -299,7 +312,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return run_suite(args)
     if not (args.map and args.start and args.goal):
         raise SystemExit("planner-service bench: --map, --start and --goal are required "
-                         "(or --suite, --service, or --mapping)")
+                         "(or --suite, --service, --mapping, --slam or --ros2)")
     from planner_service.tools.bench import run_bench
 
     return run_bench(args)

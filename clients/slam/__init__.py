@@ -5,6 +5,5 @@
 - :mod:`.pose_graph`: the SE(2) pose graph and its optimisation;
 - :mod:`.graph_slam`: keyframes, matching, loop closure and the map, put together;
 - :mod:`.sensor_replay`: reading a ``planner-sim --record-log`` file and replaying it offline;
-- :mod:`.trajectory_error`: ATE and RPE against the truth;
 - :mod:`.node`: ``planner-slam`` live on zenoh.
 """

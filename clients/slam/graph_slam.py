@@ -56,6 +56,7 @@ class SlamSettings:
     loop_cooldown: int = 5  # keyframes after a closure before the next try
     kidnap_distance: float = 1.0  # [m] of odometry in one step
     resolution: float = 0.05  # of the map
+    keyframe_weight: float = 2.0  # a keyframe's scan counts as this many: one look decides a cell
 
 
 @dataclass
@@ -160,7 +161,7 @@ class GraphSlam:
     def build_map(self, spec: GridSpec) -> OccupancyGridMapper:
         mapper = OccupancyGridMapper(spec)
         for keyframe, pose in zip(self.keyframes, self.graph.poses):
-            mapper.update(keyframe.scan, tuple(pose))
+            mapper.update(keyframe.scan, tuple(pose), self.settings.keyframe_weight)
         return mapper
 
     def map_spec(self, margin: float | None = None) -> GridSpec:
@@ -261,7 +262,7 @@ class GraphSlam:
 
     def _fold(self, k: int) -> None:
         if self.map is not None:
-            self.map.update(self.keyframes[k].scan, tuple(self.graph.poses[k]))
+            self.map.update(self.keyframes[k].scan, tuple(self.graph.poses[k]), self.settings.keyframe_weight)
 
     def _rebuild_map(self) -> None:
         if self.map is not None:

@@ -161,3 +161,7 @@ def print_summary(s: dict, out: str) -> None:
         print(f"  map agreement    {m['agreement']:.1%} of the cells both maps decide (occupied precision "
               f"{m['occupied_precision']:.1%}, free {m['free_agreement']:.1%})")
     print(f"  wrote {out}/trajectory.jsonl, map.yaml, map.pgm, summary.json")
+
+
+if __name__ == "__main__":
+    main()

@@ -26,7 +26,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from .graph_slam import GraphSlam, SlamSettings
-from .trajectory_error import ate_rmse, end_error, rpe_per_metre
+from planner_service.tools.trajectory_error import ate_rmse, end_error, rpe_per_metre
 
 MAX_WARNINGS = 10
 

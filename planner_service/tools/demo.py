@@ -76,42 +76,96 @@ def run_demo(args) -> int:
 
 
 def run_explore_demo(args) -> int:
-    """Start with no map in the service; map with the simulated lidar while driving the classic query."""
+    """Start with no map in the service; build it while driving the classic query: with SLAM from
+    drifting odometry (the default), or at the simulator's true pose with ``--known-poses``."""
     from planner_service.planning.catalog import resolve_map
     from planner_service.planning.maps import load_map
     from planner_service.tools.map_agreement import map_agreement
 
     out = Path(args.explore_dir)
     out.mkdir(parents=True, exist_ok=True)
+    slam = not args.known_poses
     say = lambda text: print(text, flush=True)  # noqa: E731
+    sensing = ["--odom-noise", "--odom-bias", str(EXPLORE_ODOM_BIAS), "--seed", "1",
+               "--record-log", str(out / "sensors.jsonl")] if slam else []
     with tempfile.TemporaryDirectory() as no_maps, Processes() as group:
-        say("starting a router, a service with no map, the robot with a lidar and the mapper ...")
+        say(f"starting a router, a service with no map, the robot with a lidar{' and drifting odometry' if slam else ''} "
+            f"and {'planner-slam' if slam else 'the mapper (true poses)'} ...")
         connect, _ = router_and_instances(group, 1, "--maps", no_maps, "--workers", "2", "--log-level", "warning")
-        group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", "--mode", "client",
+        group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", *sensing, "--mode", "client",
                     "--connect", connect, module="clients.sim")
         mapper = group.start("--name", "explored", "--size", "6", "6", "--origin", "-3", "-3", "--save", str(out),
-                             "--connect", connect, module="clients.mapper")
-        say(f"exploring from {START[:2]} to {GOAL} through unknown space ...")
+                             "--connect", connect, module="clients.slam.node" if slam else "clients.mapper")
+        say(f"exploring from {START[:2]} to {GOAL} through unknown space"
+            f"{', driving on the SLAM pose' if slam else ''} ...")
         result = drive(connect, "--map", "explored", "--local-map", "turtlebot3_world", "--unknown-is-free",
                        "--goal", *map(str, GOAL), "--seed", "1", "--time-limit", "0.5",
+                       *(["--pose-topic", "slam_pose"] if slam else []),
                        "--plot", str(out / "drive.png"), timeout=110)
-        group.stop(mapper)  # it saves the map as it stops
+        group.stop(mapper)  # it saves the map (and the SLAM trajectory) as it stops
     built = load_map(out / "explored.yaml")
     truth = resolve_map("turtlebot3_world")
     score = map_agreement(built, truth)
     picture = out / "explore.png"
-    plot_explore(str(picture), built, truth, result)
     s = result.summary
     say("")
-    say(f"  {result.reason}")
+    say(f"  {result.reason}{' (by the SLAM estimate)' if slam else ''}")
     say(f"  drive time       {s['drive_time']:.1f} s")
     say(f"  replans          {s['replans']} (each time the new map blocked the path)")
-    say(f"  min clearance    {s['min_clearance']:.3f} m (on the true map)")
-    say(f"  built map        occupied: {score.occupied_precision:.1%} precision, {score.occupied_recall:.1%} recall "
-        f"of the surfaces seen; free: {score.free_agreement:.1%} of {score.free_cells} cells agree")
+    figures = {}
+    if slam:
+        figures = slam_figures(out, truth)
+        plot_slam_explore(str(picture), built, truth, figures)
+        say(f"  true end         {figures['true_goal_distance']:.3f} m from the goal")
+        say(f"  min clearance    {figures['min_clearance']:.3f} m (true path on the true map)")
+        say(f"  SLAM             ATE {figures['ate_slam']:.3f} m, ends {figures['end_slam']:.3f} m off; odometry alone "
+            f"ends {figures['end_odometry']:.3f} m off")
+    else:
+        plot_explore(str(picture), built, truth, result)
+        say(f"  min clearance    {s['min_clearance']:.3f} m (on the true map)")
+    say(f"  built map        {score.agreement:.1%} of the cells both maps decide agree; occupied: "
+        f"{score.occupied_precision:.1%} precision, {score.occupied_recall:.1%} recall of the surfaces seen; "
+        f"free: {score.free_agreement:.1%} of {score.free_cells} cells")
     say(f"  wrote {out / 'explored.yaml'}, {picture}")
-    print(json.dumps({**s, "map": score.as_dict()}), file=sys.stderr)
+    print(json.dumps({**s, "map": score.as_dict(), **figures}), file=sys.stderr)
     return 0 if result.reached else 1
+
+
+EXPLORE_ODOM_BIAS = 5.0  # x the default systematic odometry error: odometry alone ends ~0.3 m off here
+
+
+def slam_figures(out: Path, truth) -> dict:
+    """The true, odometry and SLAM paths of the run (from the simulator's log and planner-slam's
+    trajectory), and how far apart they are."""
+    from planner_service.planning.clearance import ClearanceField
+    from planner_service.protocol.requests import PlanRequest
+    from planner_service.tools.trajectory_error import at_times, ate_rmse, end_error
+
+    true_path, odometry = [], []
+    for line in (out / "sensors.jsonl").read_text().splitlines():
+        event = json.loads(line)
+        for key, rows in (("truth", true_path), ("odom", odometry)):
+            if key in event:
+                rows.append((event["t"], event[key]["x"], event[key]["y"]))
+    true_path, odometry = np.array(true_path), np.array(odometry)
+    slam = np.array([(p["t"], p["x"], p["y"]) for p in map(json.loads, (out / "trajectory.jsonl").read_text().splitlines())])
+    truth_at_scans = at_times(slam[:, 0], true_path)
+    clearance = ClearanceField.from_map(truth).at_many(true_path[:, 1], true_path[:, 2])
+    return {"paths": {"true": true_path[:, 1:], "odometry": odometry[:, 1:], "SLAM": slam[:, 1:]},
+            "ate_slam": ate_rmse(slam[:, 1:], truth_at_scans), "end_slam": end_error(slam[:, 1:], truth_at_scans),
+            "end_odometry": end_error(odometry[:, 1:], true_path[:, 1:]),
+            "true_goal_distance": float(np.hypot(*(true_path[-1, 1:] - GOAL))),
+            "min_clearance": float(clearance.min() - PlanRequest.model_fields["robot_radius"].default)}
+
+
+def plot_slam_explore(path_png: str, built, truth, figures: dict) -> None:
+    from planner_service.tools.plot import plot_slam_paths
+
+    paths = figures.pop("paths")
+    labels = {"true": "true path", "odometry": f"odometry (ends {figures['end_odometry']:.2f} m off)",
+              "SLAM": f"SLAM (ATE {figures['ate_slam']:.3f} m)"}
+    plot_slam_paths(path_png, built, truth, {labels[k]: v for k, v in paths.items()},
+                    "explore with SLAM: the robot drove on the SLAM pose", (-2.6, -2.6, 2.6, 2.6))
 
 
 def plot_explore(path_png: str, built, truth, result: Drive) -> None:

@@ -114,6 +114,6 @@ def plot_slam_paths(path_png: str, built: OccupancyMap, truth: OccupancyMap, pat
         ax.set_title(name)
         ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
     fig.savefig(path_png, dpi=100)
     plt.close(fig)

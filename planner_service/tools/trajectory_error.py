@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .se2 import between
 
 
 def align(estimate: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +44,19 @@ def rpe_per_metre(estimate: np.ndarray, truth: np.ndarray, segment: float = 1.0)
         j = int(np.searchsorted(along, along[i] + segment))
         if j >= len(g):
             break
-        error = between(e[i], e[j])[:2] - between(g[i], g[j])[:2]
+        error = _motion(e[i], e[j]) - _motion(g[i], g[j])
         ratios.append(np.hypot(*error) / (along[j] - along[i]))
     return float(np.mean(ratios)) if ratios else float("nan")
+
+
+def _motion(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Where b's position is in a's frame."""
+    c, s = np.cos(a[2]), np.sin(a[2])
+    d = b[:2] - a[:2]
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+def at_times(times: np.ndarray, stamped: np.ndarray) -> np.ndarray:
+    """The rows of ``stamped`` (t, ...) last at or before each time (the first row before it)."""
+    index = np.searchsorted(stamped[:, 0], times, side="right") - 1
+    return stamped[np.clip(index, 0, len(stamped) - 1), 1:]
