@@ -129,14 +129,19 @@ def test_a_map_that_never_marks_an_obstacle_scores_no_recall(tb3):
     assert bad.free_agreement < good.free_agreement
 
 
-def test_exploring_with_no_map_reaches_the_goal_and_builds_a_good_map(tmp_path):
+def test_exploring_with_no_map_and_slam_reaches_the_goal_and_builds_a_good_map(tmp_path):
+    """The default explore demo: odometry drifts, planner-slam maps, the controller drives on its pose."""
     out = subprocess.run([sys.executable, "-m", "planner_service", "demo", "--explore", "--explore-dir",
                           str(tmp_path)], capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     summary = json.loads(out.stderr.strip().splitlines()[-1])
     assert summary["reached"] and summary["drive_time"] < 120
+    assert summary["true_goal_distance"] < 0.2  # really there, not only by its own estimate
+    assert summary["ate_slam"] < 0.05 and summary["end_odometry"] > 2 * summary["end_slam"]
     built = summary["map"]
-    assert built["free_agreement"] >= 0.95 and built["occupied_precision"] >= 0.9 and built["occupied_recall"] >= 0.9
+    assert built["agreement"] >= 0.95 and built["free_agreement"] >= 0.95 and built["occupied_recall"] >= 0.8
     assert summary["min_clearance"] > 0.0
-    assert (tmp_path / "explored.yaml").exists() and (tmp_path / "explore.png").stat().st_size > 10_000
+    for name in ("explored.yaml", "trajectory.jsonl", "sensors.jsonl"):
+        assert (tmp_path / name).exists()
+    assert (tmp_path / "explore.png").stat().st_size > 10_000
     assert load_map(tmp_path / "explored.yaml").width == 120

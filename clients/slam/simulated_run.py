@@ -43,6 +43,9 @@ ROUTES = {
     "explore": Route("explore", "turtlebot3_world",
                      ((-1.5, -1.5), (-0.55, -1.5), (-0.55, -0.55), (0.55, -0.55), (0.55, 0.55), (0.55, 1.5),
                       (1.5, 1.5)), odom_bias=5.0),
+    # round the outer ring of pillars, a lap (11.6 m) and a side, 5x the systematic error
+    "ring": Route("ring", "turtlebot3_world", ((-1.45, -1.45), (1.45, -1.45), (1.45, 1.45), (-1.45, 1.45),
+                                               (-1.45, -1.45), (1.45, -1.45)), odom_bias=5.0),
     # a 43 m loop on the building floor: the corridor east, through the two north-east rooms,
     # the corridor west, through the two south-west rooms, back to the start; twice the default
     # systematic error, so that dead reckoning ends over a metre off
