@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo demo-explore demo-ros2 bench bench-suite maps clean
+.PHONY: install test demo demo-explore demo-ros2 bench bench-suite bench-slam maps clean
 
 install: $(STAMP)
 
@@ -31,6 +31,9 @@ bench: install
 
 bench-suite: install
 	$(BIN)/planner-service bench --suite --runs 40 --json suite-results.json --plot suite-plots
+
+bench-slam: install
+	$(BIN)/planner-service bench --slam --runs 20 --solvers --json slam-results.json --plot slam-plots
 
 maps: install
 	$(BIN)/python maps/make_maps.py
