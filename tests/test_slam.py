@@ -141,6 +141,26 @@ def test_turning_on_the_spot_makes_keyframes():
 # ---------------------------------------------------------------------------------- replay
 
 
+def front_270(scan: dict) -> dict:
+    """The scan as a 270-degree scanner facing forwards reports it: angle_min -3 pi / 4, fewer beams."""
+    n = len(scan["ranges"])
+    start = round(n * 5 / 8)  # beam at 5 pi / 4 = -3 pi / 4
+    ranges = [scan["ranges"][(start + k) % n] for k in range(round(n * 3 / 4))]
+    return {**scan, "angle_min": -3 * math.pi / 4, "ranges": ranges,
+            "angle_max": -3 * math.pi / 4 + (len(ranges) - 1) * scan["angle_increment"]}
+
+
+@pytest.mark.parametrize("scanner", ["270 degrees", "720 beams, 8 m"])
+def test_other_scanners_are_matched_too(tb3, scanner):
+    if scanner == "270 degrees":
+        events = [{**e, "scan": front_270(e["scan"])} if "scan" in e else e
+                  for e in simulate_run(ROUTES["explore"], tb3, seed=4)]
+    else:
+        events = simulate_run(ROUTES["explore"], tb3, seed=4, lidar=LidarSettings(beams=720, range_max=8.0, noise=0.01))
+    s = score(replay(events))
+    assert s["slam"]["ate_rmse_m"] < 0.05 and s["slam"]["end_error_m"] < s["odometry"]["end_error_m"] / 3
+
+
 def test_replay_of_a_recorded_log_is_deterministic(explore_log, tmp_path):
     write_log(explore_log, tmp_path / "run.jsonl")
     outputs = []

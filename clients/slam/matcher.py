@@ -13,7 +13,8 @@ penalty for straying from the prior, ``max(floor, 1 - 0.2 d^2 / variance)`` for 
 heading (slam_toolbox's defaults: variances 0.5 m^2 and 1.0 rad^2, floors 0.5 and 0.9), so a
 corridor that looks the same all along keeps the odometry's guess. The covariance comes from the
 response around the best pose (Olson, section IV-B): the spread of the poses whose response is
-within a tenth of the best, weighted by response.
+within a tenth of the best, weighted by response, over the fine steps and over coarse steps across
+the whole window (so that a corridor's matches are loose along it and tight across it).
 """
 
 from __future__ import annotations
@@ -131,7 +132,24 @@ def match_scan(points: np.ndarray, prior, field: LikelihoodField, window: Search
     best = int(np.argmax(penalised))
     pose = poses[best].copy()
     pose[2] = wrap(pose[2])
-    return Match(pose, float(raw[best]), _covariance(poses, penalised, best, res, window.fine_yaw))
+    covariance = _covariance(poses, penalised, best, res, window.fine_yaw)
+    covariance[:2, :2] += _spread(points, pose, prior, field, window, coarse_offsets, use_penalty)
+    return Match(pose, float(raw[best]), covariance)
+
+
+def _spread(points, pose, prior, field: LikelihoodField, window: SearchWindow, offsets: np.ndarray,
+            use_penalty: bool) -> np.ndarray:
+    """How far along the window the response stays near its peak, in coarse steps from the best
+    pose: next to nothing where the scan pins the pose down, the length of a corridor along it."""
+    cols, rows = field.cell_coordinates(transform(pose, points))
+    response = field.scores(field.values, cols, rows, offsets)
+    d = offsets * field.resolution
+    if use_penalty:
+        response = response * _penalty(d[:, 0] + pose[0] - prior[0], d[:, 1] + pose[1] - prior[1], pose[2] - prior[2])
+    peak = response[np.all(offsets == 0, axis=1)][0]
+    near = response >= 0.9 * peak
+    weights = response[near] / response[near].sum()
+    return (d[near] * weights[:, None]).T @ d[near]
 
 
 def _covariance(poses: np.ndarray, response: np.ndarray, best: int, res: float, yaw_step: float) -> np.ndarray:

@@ -52,6 +52,10 @@ ROUTES = {
     "building_loop": Route("building_loop", "building", (
         (1.0, 7.5), (12.45, 7.5), (12.45, 12.0), (10.05, 12.0), (10.05, 7.5), (4.95, 7.5), (4.95, 2.0),
         (2.55, 2.0), (2.55, 7.5), (1.0, 7.5)), odom_bias=2.0),
+    # a 43 m loop in the warehouse: up one aisle, along a cross aisle, down another aisle, back
+    # through the loading area; the aisles look alike all along, the hard case for scan matching
+    "warehouse_loop": Route("warehouse_loop", "warehouse", (
+        (6.4, 9.0), (6.4, 19.5), (13.6, 19.5), (13.6, 6.5), (6.4, 6.5), (6.4, 12.0)), odom_bias=2.0),
 }
 
 
