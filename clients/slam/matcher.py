@@ -8,7 +8,8 @@ points, 1 when every point lies on a reference surface.
 The search is exhaustive over a window around a prior pose, coarse to fine: every heading step
 and every ``coarse`` translation step on a max-pooled copy of the field (an upper bound of the
 fine response over the step's square, so the best coarse cells contain the best pose), then every
-fine step around the best few coarse candidates. As in Karto, the response is multiplied by a
+fine step around the best few coarse candidates, then a few Gauss-Newton steps on the
+interpolated field refine the position below the fine step. As in Karto, the response is multiplied by a
 penalty for straying from the prior, ``max(floor, 1 - 0.2 d^2 / variance)`` for distance and for
 heading (slam_toolbox's defaults: variances 0.5 m^2 and 1.0 rad^2, floors 0.5 and 0.9), so a
 corridor that looks the same all along keeps the odometry's guess. The covariance comes from the
@@ -74,6 +75,20 @@ class LikelihoodField:
             self._pooled[cells] = ndimage.maximum_filter(self.values, size=cells, mode="constant")
         return self._pooled[cells]
 
+    def interpolate(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The field and its x and y derivatives at world points, bilinear between cell centres."""
+        h, w = self.shape
+        u = np.clip((world[:, 0] - self.origin[0]) / self.resolution - 0.5, 0, w - 1.001)
+        v = np.clip((world[:, 1] - self.origin[1]) / self.resolution - 0.5, 0, h - 1.001)
+        c, r = u.astype(np.intp), v.astype(np.intp)
+        fu, fv = u - c, v - r
+        f00, f01 = self.values[r, c], self.values[r, c + 1]
+        f10, f11 = self.values[r + 1, c], self.values[r + 1, c + 1]
+        value = (f00 * (1 - fu) + f01 * fu) * (1 - fv) + (f10 * (1 - fu) + f11 * fu) * fv
+        dx = ((f01 - f00) * (1 - fv) + (f11 - f10) * fv) / self.resolution
+        dy = ((f10 - f00) * (1 - fu) + (f11 - f01) * fu) / self.resolution
+        return value, dx, dy
+
     def cell_coordinates(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = np.floor((world - self.origin) / self.resolution).astype(np.intp)
         return c[:, 0], c[:, 1]
@@ -134,7 +149,27 @@ def match_scan(points: np.ndarray, prior, field: LikelihoodField, window: Search
     pose[2] = wrap(pose[2])
     covariance = _covariance(poses, penalised, best, res, window.fine_yaw)
     covariance[:2, :2] += _spread(points, pose, prior, field, window, coarse_offsets, use_penalty)
-    return Match(pose, float(raw[best]), covariance)
+    return Match(refine(points, pose, field, max_step=res), float(raw[best]), covariance)
+
+
+def refine(points: np.ndarray, pose: np.ndarray, field: LikelihoodField, max_step: float,
+           iterations: int = 8) -> np.ndarray:
+    """Gauss-Newton on the bilinearly interpolated field from the search's best pose, for the part
+    of a translation step the search cannot see (as Hector SLAM and Cartographer refine theirs),
+    moving the position by at most ``max_step`` (a fine step) so it stays in the search's basin.
+    The heading is left as the search found it: refining it too made the maps worse on every
+    bench route (measured), the field's cell-quantised distances bias its gradient in yaw."""
+    start = pose[:2].copy()
+    position = pose[:2].copy()
+    rotated = transform((0.0, 0.0, pose[2]), points)
+    for _ in range(iterations):
+        value, dx, dy = field.interpolate(rotated + position)
+        jac = np.column_stack((dx, dy))
+        step = np.linalg.solve(jac.T @ jac + 1e-6 * np.eye(2), jac.T @ (1.0 - value))
+        position = start + np.clip(position + step - start, -max_step, max_step)
+        if np.abs(step).max() < 1e-5:
+            break
+    return np.array([position[0], position[1], pose[2]])
 
 
 def _spread(points, pose, prior, field: LikelihoodField, window: SearchWindow, offsets: np.ndarray,
