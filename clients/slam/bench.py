@@ -26,6 +26,7 @@ from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import map_from_occupancy_grid
 from planner_service.tools.map_agreement import map_agreement
 
+from .graph_slam import SlamSettings
 from .pose_graph import PoseGraph
 from .se2 import compose
 from .sensor_replay import replay, score
@@ -34,10 +35,10 @@ from .simulated_run import ROUTES, simulate_run
 SCAN_PERIOD_MS = 200.0  # 5 Hz
 
 
-def run_once(route, seed: int, solvers: bool) -> tuple[dict, object]:
+def run_once(route, seed: int, solvers: bool, settings: SlamSettings = SlamSettings()) -> tuple[dict, object]:
     truth_map = resolve_map(route.map)
     events = simulate_run(route, truth_map, seed=seed)
-    run = replay(events)
+    run = replay(events, settings)
     slam = run.slam
     built = slam.build_map(slam.map_spec())
     agreement = map_agreement(map_from_occupancy_grid(built.occupancy_grid(), "built"), truth_map)
