@@ -31,12 +31,13 @@ class MapperNode:
         self.uploads = 0
         self.stop_event = threading.Event()
         self.subs = self._start(session, GridSpec(width, height, args.resolution, tuple(args.origin)))
-        self.ros = None
-        wire = wire_from_args(args) if hasattr(args, "ros2") else None
-        if wire is not None:
-            from .ros2_mapper import MapperRosFace
+        wire = wire_from_args(args)
+        self.ros = self._ros_face(session, wire) if wire is not None else None
 
-            self.ros = MapperRosFace(session, wire, self.fold_scan)
+    def _ros_face(self, session, wire):
+        from .ros2_mapper import MapperRosFace
+
+        return MapperRosFace(session, wire, self.fold_scan)
 
     def _start(self, session, spec: GridSpec) -> list:
         """Make the grid and subscribe to what folds into it; the subscriptions."""
@@ -139,8 +140,7 @@ def run_node(node_class, args, prog: str) -> None:
     from planner_service.service.zenoh_config import make_config
 
     signals = StopSignals()
-    ros2 = bool(getattr(args, "ros2", None))
-    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or [], timestamping=ros2))
+    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or [], timestamping=bool(args.ros2)))
     node = node_class(session, args)
     thread = threading.Thread(target=node.run, name=prog, daemon=True)
     thread.start()

@@ -298,12 +298,16 @@ def test_rmw_zenoh_controller_drives_to_a_goal_pose_on_cmd_vel(rmw, short_tmp):
             endpoint.close()
 
 
-def test_rmw_zenoh_mapper_maps_from_scan_and_odom_and_publishes_map_and_tf(rmw):
+@pytest.mark.parametrize("node", ["clients.mapper", "clients.slam.node"])
+def test_rmw_zenoh_mapper_maps_from_scan_and_odom_and_publishes_map_and_tf(rmw, node):
+    """planner-mapper and planner-slam with --ros2: /scan and /odom alone (their JSON robot is nobody)."""
     sdk, port, connect, group = rmw
-    sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--mode", "client",
-                      "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "mapping", module="clients.sim")
-    mapper = group.start("--name", "ros_built", "--size", "5", "5", "--origin", "-2.5", "-2.5", "--period", "0.5",
-                         "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "nobody", module="clients.mapper")
+    sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--odom-noise",
+                      "--mode", "client", "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "mapping",
+                      module="clients.sim")
+    name = f"ros_built_{node.rsplit('.', 1)[-1]}"  # the service outlives each case: a map of its own
+    mapper = group.start("--name", name, "--size", "5", "5", "--origin", "-2.5", "-2.5", "--period", "0.5",
+                         "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "nobody", module=node)
     maps, tfs = [], []
     subscribers = [sdk.ROS2Subscriber("/map", "nav_msgs/msg/OccupancyGrid", maps.append, router_port=port),
                    sdk.ROS2Subscriber("/tf", "tf2_msgs/msg/TFMessage", tfs.append, router_port=port)]
@@ -314,7 +318,7 @@ def test_rmw_zenoh_mapper_maps_from_scan_and_odom_and_publishes_map_and_tf(rmw):
         assert grid.header.frame_id == "map"
         wait_until(lambda: any(t.header.frame_id == "map" and t.child_frame_id == "odom"
                                for m in list(tfs) for t in m.transforms), 10, "map -> odom on /tf")
-        wait_for_map(connect, "ros_built")  # the JSON upload goes on beside it
+        wait_for_map(connect, name)  # the JSON upload goes on beside it
     finally:
         for endpoint in subscribers:
             endpoint.close()

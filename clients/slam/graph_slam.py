@@ -101,9 +101,9 @@ class GraphSlam:
         """Take an odometry pose (x, y, yaw); False when it was skipped."""
         raw = _pose_or_none(pose)
         if raw is None or not math.isfinite(t):
-            return self._skip("odometry that is not three finite numbers and a finite time")
+            return self.skip("odometry that is not three finite numbers and a finite time")
         if t < self._odom_t:
-            return self._skip("odometry out of time order")
+            return self.skip("odometry out of time order")
         if self._raw_odom is not None:
             jump = math.hypot(*(raw[:2] - self._raw_odom[:2]))
             if jump > self.settings.kidnap_distance:
@@ -119,17 +119,17 @@ class GraphSlam:
         the pose estimate at the scan, or None when it was skipped."""
         start = time.perf_counter()
         if not math.isfinite(t) or t <= self._scan_t:
-            self._skip("a scan out of time order")
+            self.skip("a scan out of time order")
             return None
         if isinstance(scan, dict) and "pose" in scan and not self.add_odometry(t, scan["pose"]):
             return None
         if self._raw_odom is None:
-            self._skip("a scan before any odometry")
+            self.skip("a scan before any odometry")
             return None
         try:
             points = scan_points(scan)
         except BadScan as e:
-            self._skip(f"a bad scan ({e})")
+            self.skip(f"a bad scan ({e})")
             return None
         self._scan_t = t
         odom = compose(self._anchor, self._raw_odom)
@@ -153,6 +153,11 @@ class GraphSlam:
         if not self.keyframes or self._raw_odom is None:
             return None
         return self.pose_at(len(self.keyframes) - 1, compose(self._anchor, self._raw_odom))
+
+    def map_to_odom(self) -> np.ndarray | None:
+        """The correction T with estimate = T o raw odometry (ROS's map -> odom), or None yet."""
+        pose = self.current_pose()
+        return None if pose is None else compose(pose, inverse(self._raw_odom))
 
     def trajectory(self) -> list[tuple[float, float, float, float]]:
         """(t, x, y, yaw) at every scan taken, at the optimised keyframe poses."""
@@ -204,7 +209,7 @@ class GraphSlam:
         guess = compose(self.graph.poses[prev], motion)
         match = self._match_recent(points, guess) if len(points) >= s.min_points else None
         if len(points) < s.min_points:
-            self._skip("a keyframe scan with too few returns to match (odometry only)", quiet=True)
+            self.skip("a keyframe scan with too few returns to match (odometry only)", quiet=True)
         k = self.graph.add_pose(match.pose if match else guess)
         self.keyframes.append(Keyframe(t, odom, points, scan))
         self.graph.add_edge(prev, k, motion, odometry_covariance(motion), "odometry")
@@ -268,7 +273,7 @@ class GraphSlam:
         if self.map is not None:
             self.map = self.build_map(self.map.spec)
 
-    def _skip(self, reason: str, quiet: bool = False) -> bool:
+    def skip(self, reason: str, quiet: bool = False) -> bool:
         if not self.skipped[reason] and not quiet:
             self.log(f"skipped {reason} (logged once; the summary counts them)")
         self.skipped[reason] += 1

@@ -9,6 +9,9 @@ newest keyframe's pose composed with the odometry since) for a controller to dri
 rebuilt after each loop closure) is uploaded to the service under ``--name`` every ``--period``
 seconds, as the mapper does; ``--save DIR`` also writes ``DIR/trajectory.jsonl``.
 
+``--ros2 bridge|rmw_zenoh`` takes ``/odom`` and ``/scan`` instead and publishes ``/map`` and the
+map -> odom correction on ``/tf`` (:mod:`.ros2_face`).
+
 ``planner-slam replay LOG.jsonl --out DIR`` runs the same SLAM offline (:mod:`.sensor_replay`).
 """
 
@@ -22,6 +25,7 @@ import threading
 from pathlib import Path
 
 from clients.mapper import MapperNode, add_map_flags, run_node
+from planner_service.ros2.flags import add_ros2_flags
 
 from .graph_slam import GraphSlam, SlamSettings
 
@@ -43,24 +47,36 @@ class SlamNode(MapperNode):
     def _log(self, line: str) -> None:
         print(f"planner-slam: {line}", file=sys.stderr, flush=True)
 
+    def _ros_face(self, session, wire):
+        from .ros2_face import SlamRosFace
+
+        def map_to_odom():
+            with self.lock:
+                return self.slam.map_to_odom()
+
+        return SlamRosFace(session, wire, lambda kind, t, message: self.inbox.put((kind, t, message)), map_to_odom)
+
     def _on_odom(self, sample) -> None:
-        self.inbox.put(("odom", sample.payload.to_bytes()))
+        self._queue("odom", "t", sample)
 
     def _on_scan(self, sample) -> None:
-        self.inbox.put(("scan", sample.payload.to_bytes()))
+        self._queue("scan", "time", sample)
+
+    def _queue(self, kind: str, time_key: str, sample) -> None:
+        try:
+            message = json.loads(sample.payload.to_bytes())
+            t = float(message[time_key])
+        except (ValueError, TypeError, KeyError) as e:
+            message, t = f"a {kind} message that is not JSON with a numeric {time_key!r} ({type(e).__name__})", None
+        self.inbox.put((kind, t, message))
 
     def _work(self) -> None:
         while (item := self.inbox.get()) is not None:
-            kind, payload = item
-            try:
-                message = json.loads(payload)
-                if not isinstance(message, dict):
-                    raise ValueError("not a JSON object")
-                t = float(message.get("t" if kind == "odom" else "time", float("nan")))
-            except (ValueError, TypeError) as e:
-                self.slam._skip(f"a {kind} message that is not JSON with a time ({e})")
-                continue
+            kind, t, message = item
             with self.lock:
+                if t is None:
+                    self.slam.skip(message)
+                    continue
                 if kind == "scan":
                     self.slam.add_scan(t, message)
                     continue
@@ -90,6 +106,7 @@ class SlamNode(MapperNode):
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0])
     add_map_flags(p)
+    add_ros2_flags(p)
     return p
 
 
