@@ -281,9 +281,13 @@ class GraphSlam:
 
 
 def odometry_covariance(motion: np.ndarray) -> np.ndarray:
-    """Loose: a few percent of the distance and turn (the systematic errors are larger than the random ones)."""
+    """Position: 10% of the distance plus 5 mm (the motion model's random part is 7% at its
+    defaults, alpha3 = 0.005; the rest is room for the systematic part). Tight on the spot, so a
+    keyframe made by turning keeps its position: with 2 cm there, the warehouse aisles' worst ATE
+    was 0.10 m instead of 0.06 m (measured). Heading: 5% of the turn and 0.05 rad per metre, plus
+    0.02 rad."""
     distance, turn = math.hypot(motion[0], motion[1]), abs(motion[2])
-    sxy = 0.02 + 0.05 * distance
+    sxy = 0.005 + 0.1 * distance
     syaw = 0.02 + 0.05 * turn + 0.05 * distance
     return np.diag([sxy ** 2, sxy ** 2, syaw ** 2])
 

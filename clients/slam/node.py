@@ -104,7 +104,8 @@ class SlamNode(MapperNode):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0],
+                                epilog="offline: planner-slam replay LOG.jsonl --out DIR (see planner-slam replay --help)")
     add_map_flags(p)
     add_ros2_flags(p)
     return p
@@ -166,8 +167,9 @@ def print_summary(s: dict, out: str) -> None:
     print(f"  loop closures    {s['loop_closures']}")
     if s["kidnaps"]:
         print(f"  kidnappings      {s['kidnaps']}")
-    print(f"  time per scan    median {s['ms_per_scan_median']} ms, p99 {s['ms_per_scan_p99']} ms "
-          f"(keyframes {s['ms_per_keyframe_median']} ms, loop closures {s['ms_per_loop_closure_median']} ms)")
+    loops = s["ms_per_loop_closure_median"]
+    print(f"  time per scan    median {s['ms_per_scan_median']} ms, p99 {s['ms_per_scan_p99']} ms (keyframes "
+          f"{s['ms_per_keyframe_median']} ms{'' if loops is None else f', loop closures {loops} ms'}; medians)")
     if "score" in s:
         sl, od = s["score"]["slam"], s["score"]["odometry"]
         print(f"  ATE RMSE         {sl['ate_rmse_m']:.3f} m (odometry alone {od['ate_rmse_m']:.3f} m)")
