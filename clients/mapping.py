@@ -39,10 +39,10 @@ class OccupancyGridMapper:
 
     def _cells(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         res = self.spec.resolution
-        cols = np.floor((xs - self.spec.origin[0]) / res).astype(np.intp)
-        rows = np.floor((ys - self.spec.origin[1]) / res).astype(np.intp)
-        inside = (cols >= 0) & (cols < self.spec.width) & (rows >= 0) & (rows < self.spec.height)
-        return rows[inside] * self.spec.width + cols[inside], inside
+        cols = np.floor((xs - self.spec.origin[0]) / res)
+        rows = np.floor((ys - self.spec.origin[1]) / res)
+        inside = (cols >= 0) & (cols < self.spec.width) & (rows >= 0) & (rows < self.spec.height)  # before the cast
+        return rows[inside].astype(np.intp) * self.spec.width + cols[inside].astype(np.intp), inside
 
     def update(self, scan: dict, pose: tuple[float, float, float], weight: float = 1.0) -> None:
         """Fold one scan (sensor_msgs/LaserScan fields) taken at ``pose`` into the grid, its
@@ -53,6 +53,12 @@ class OccupancyGridMapper:
         valid = (ranges >= scan["range_min"]) & np.isfinite(ranges)
         returned = valid & (ranges < scan["range_max"])
         reach = np.where(returned, ranges, np.where(valid, scan["range_max"], 0.0))
+        # Nothing beyond the grid's far corner can be marked: a huge range_max (bad input, or a
+        # long-range scanner on a small grid) must not make the beams long.
+        s = self.spec
+        corners = np.array([[s.origin[0], s.origin[1]], [s.origin[0] + s.width * s.resolution,
+                                                          s.origin[1] + s.height * s.resolution]])
+        reach = np.minimum(reach, float(np.hypot(*np.abs(corners - (x, y)).max(axis=0))) + s.resolution)
         step = self.spec.resolution / 2
         # Free: points along each beam, up to half a cell before its end.
         t = np.arange(0.0, float(reach.max(initial=0.0)), step)

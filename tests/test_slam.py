@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from clients.lidar import Lidar, LidarSettings
+from clients.mapping import GridSpec, OccupancyGridMapper
 from clients.slam.graph_slam import GraphSlam, SlamSettings
 from clients.slam.matcher import LikelihoodField, SearchWindow, match_scan
 from clients.slam.node import build_replay_parser, run_replay
@@ -205,6 +206,11 @@ def test_bad_scans_and_odometry_are_skipped_and_a_jump_is_a_kidnapping(explore_l
     t = scans[1]["t"]
     for k, value in enumerate((float("nan"), float("inf"))):  # no returns: a pose from odometry, nothing matched
         assert slam.add_scan(t + k * 1e-3, {**scans[1]["scan"], "ranges": [value] * 360}) is not None
+    huge = {**scans[1]["scan"], "range_max": 1e300, "ranges": [1e200] * 180 + [1e300] * 180}
+    assert slam.add_scan(t + 0.005, huge) is not None  # no usable return: odometry only, and no huge grid
+    mapper = OccupancyGridMapper(GridSpec(40, 40, 0.05, (-1.0, -1.0)))
+    mapper.update(huge, (0.0, 0.0, 0.0))  # beams end at the grid's far corner, not at 1e300 m
+    assert (mapper.occupancy() >= 0).sum() > 1000
     assert slam.add_scan(t + 0.01, {**scans[1]["scan"], "ranges": []}) is None
     assert slam.add_scan(t + 0.02, {**scans[1]["scan"], "range_max": 0.05}) is None
     assert slam.add_scan(scans[1]["t"] - 1.0, scans[1]["scan"]) is None  # out of time order

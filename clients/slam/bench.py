@@ -60,7 +60,7 @@ def compare_solvers(graph: PoseGraph) -> dict:
     sequential = {e.j: e for e in graph.edges if e.j == e.i + 1}  # the last added (the match) wins
     for k in range(1, len(graph.poses)):
         start.append(compose(start[-1], sequential[k].z))
-    out = {}
+    out, solved = {}, {}
     for name, method in (("scipy", PoseGraph.optimize), ("gtsam", PoseGraph.optimize_gtsam)):
         g = PoseGraph()
         g.poses, g.edges = [p.copy() for p in start], graph.edges
@@ -71,11 +71,17 @@ def compare_solvers(graph: PoseGraph) -> dict:
         except ImportError:
             out[name] = "not installed"
             continue
-        reference = np.array(graph.poses)
+        solved[name] = np.array(g.poses)
         out[name] = {"ms": round(elapsed, 1), "iterations": iterations,
-                     "max_difference_m": round(float(np.hypot(*(np.array(g.poses) - reference)[:, :2].T).max()), 4)}
+                     "max_difference_m": _max_distance(solved[name], np.array(graph.poses))}
+    if len(solved) == 2:
+        out["scipy_vs_gtsam_m"] = _max_distance(solved["scipy"], solved["gtsam"])
     out["nodes"], out["edges"] = len(graph.poses), len(graph.edges)
     return out
+
+
+def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
+    return round(float(np.hypot(*(a - b)[:, :2].T).max()), 4)
 
 
 TARGETS = {  # route -> (measure, limit, above?)
@@ -86,6 +92,7 @@ TARGETS = {  # route -> (measure, limit, above?)
                       ("loop closures", lambda r: r["loop_closures"], 1, True),
                       ("path length", lambda r: r["path_length_m"], 40.0, True)],
 }
+TARGETS["warehouse_loop"] = TARGETS["building_loop"][:1] + TARGETS["building_loop"][2:]  # its odometry drifts less
 COMMON = [("map agreement", lambda r: r["map"]["agreement"], 0.95, True),
           ("ms per scan (median)", lambda r: r["ms_per_scan_median"], 40.0, False)]
 
@@ -130,7 +137,10 @@ def print_solvers(results: list[dict]) -> None:
     rows = [r["solvers"] for r in results if "solvers" in r]
     if not rows:
         return
-    print("\n| solver | nodes | edges | time median / worst [ms] | iterations | max difference from the run's graph |")
+    apart = [r["scipy_vs_gtsam_m"] for r in rows if "scipy_vs_gtsam_m" in r]
+    print("\nBoth solvers on each loop graph, from its odometry chain (the run itself optimised after each closure)"
+          + (f"; their results differ by at most {max(apart):.4f} m" if apart else "") + ":")
+    print("\n| solver | nodes | edges | time median / worst [ms] | iterations | max distance from the run's own poses |")
     print("|---|---|---|---|---|---|")
     for name in ("scipy", "gtsam"):
         done = [r for r in rows if isinstance(r[name], dict)]
@@ -164,7 +174,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--solvers", action="store_true", help="also compare scipy and GTSAM on the loop graphs")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plot", metavar="DIR", help="one picture per route (its first seed)")
+    p.add_argument("--report", metavar="FILE.json", help="print the tables of a saved run (--json) instead")
     args = p.parse_args(argv)
+    if args.report:
+        results = json.loads(Path(args.report).read_text())
+        ok = report(results)
+        print_solvers(results)
+        raise SystemExit(0 if ok else 1)
     results = []
     for name in args.routes:
         route = ROUTES[name]

@@ -2,7 +2,9 @@
 
 A beam counts when its range is finite and in ``[range_min, range_max)``: ``range_max`` itself is
 "nothing within reach" (how ``planner-sim`` and most drivers report it), and NaN, inf and zero are
-no return. The sensor is taken to sit at the robot's centre, facing forwards (``planner-sim``'s
+no return. Returns beyond ``MATCH_RANGE`` are left out of matching (they still go into the map):
+they would make the likelihood fields huge, and a far return's position depends most on the
+heading. The sensor is taken to sit at the robot's centre, facing forwards (``planner-sim``'s
 lidar; a real robot's base_scan offset would be composed in here).
 
 Points are thinned to one per ``thin`` x ``thin`` square, so a wall seen from close up (many beams
@@ -14,6 +16,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+
+MATCH_RANGE = 10.0  # [m]: farther returns are not matched (they still go into the map)
 
 
 class BadScan(ValueError):
@@ -47,7 +52,7 @@ def scan_points(scan: dict, thin: float = 0.05) -> np.ndarray:
     if ranges.size == 0:
         raise BadScan("the scan has no beams")
     with np.errstate(invalid="ignore"):
-        valid = np.isfinite(ranges) & (ranges >= max(range_min, 1e-3)) & (ranges < range_max)
+        valid = np.isfinite(ranges) & (ranges >= max(range_min, 1e-3)) & (ranges < range_max) & (ranges <= MATCH_RANGE)
     angles = angle_min + np.flatnonzero(valid) * increment
     r = ranges[valid]
     points = np.column_stack((r * np.cos(angles), r * np.sin(angles)))
