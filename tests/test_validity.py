@@ -33,6 +33,26 @@ def thin_wall(tmp_path):
     return load_map(write_map(tmp_path, "wall", img))
 
 
+def test_a_cusp_between_checked_points_that_dips_into_a_wall_is_invalid(tmp_path):
+    """Found by the property tests: a Reeds-Shepp motion whose cusp, between two checked points
+    closer than the check spacing, lies 0.8 mm inside the robot's radius of a wall. Splitting used
+    to stop at that spacing with both ends clear; now an interval must be certified clear."""
+    import base64
+    import zlib
+
+    img = np.frombuffer(zlib.decompress(base64.b64decode(
+        "eJzty7ENAAAIA6D+f7Rx8wC7wk7SmK+iuq7ruq7ruq7runcLC5BICX4=")), np.uint8).reshape(60, 60)
+    yaml_path = write_map(tmp_path, "world", img.copy())
+    radius = 0.046875
+    model, checker, validator, _ = make_validator(load_map(yaml_path), "reeds_shepp", radius, turning_radius=0.125)
+    a = model.state(0.21838027325027237, 0.464324717379197, -0.7774872244367337)
+    b = model.state(0.109375, 0.5, 0.39269908169872414)
+    assert checker(a) and checker(b)
+    curve = np.array([model.point_at(a, b, t) for t in np.linspace(0, 1, 2001)])
+    assert ExactObstacles(yaml_path).clearance(curve, radius + 0.01).min() < radius  # truly touches the wall
+    assert not validator.checkMotion(a, b)
+
+
 @pytest.mark.parametrize("motion", MOTIONS)
 @pytest.mark.parametrize("radius", [0.0, 0.0525])
 def test_a_thin_wall_is_never_jumped(thin_wall, motion, radius):

@@ -8,8 +8,11 @@ It walks the motion's actual curve (Dubins / Reeds-Shepp arcs and lines, or the 
 length and uses the clearance to skip ahead safely: a point at arc length s with clearance c
 certifies the whole stretch of curve within c - r of it, because a curve never moves faster than
 its arc length. An interval whose two ends certify each other is done; any other is split at its
-middle, down to a spacing of half the robot radius and half a cell, so a thin wall is never
-jumped. The first point found in collision ends the check.
+middle until it is, so no wall is jumped and no point between two checked ones can touch an
+obstacle. The first point found in collision ends the check; an interval still uncertified at
+``GRAZING`` length (a curve that grazes an obstacle within a fraction of a millimetre) refuses the
+motion. (Splitting used to stop at half the radius and half a cell: the property tests found a
+Reeds-Shepp cusp between two such points 0.8 mm into a wall.)
 """
 
 from __future__ import annotations
@@ -22,6 +25,9 @@ from ompl import base as ob
 from planner_service.planning.clearance import ClearanceField
 from planner_service.protocol.errors import invalid_request
 from planner_service.protocol.limits import MAX_VALIDATE_CHECKS
+
+
+GRAZING = 1e-4  # [m] of arc length
 
 
 def check_spacing(resolution: float, radius: float) -> float:
@@ -113,7 +119,6 @@ class ArcMotionValidator(ob.MotionValidator):
         model = checker.model
         clearance = checker.clearance
         r = checker.radius
-        spacing = checker.spacing
         x1, y1 = model.xy(s1)
         x2, y2 = model.xy(s2)
         c1, c2 = clearance(x1, y1), clearance(x2, y2)
@@ -122,7 +127,7 @@ class ArcMotionValidator(ob.MotionValidator):
             if c1 <= r or c2 <= r:
                 return False
             length = model.length(s1, s2)
-            if (c1 - r) + (c2 - r) > length or length <= spacing:
+            if (c1 - r) + (c2 - r) > length:
                 return True
             point_at = model.point_at
             pending = deque(((0.0, c1, length, c2),))
@@ -135,10 +140,13 @@ class ArcMotionValidator(ob.MotionValidator):
                 if cm <= r:
                     return False
                 half = sm - sa
-                if half > spacing:  # halves no longer than the spacing are done: both ends checked
-                    if (ca - r) + (cm - r) <= half:
+                left, right = (ca - r) + (cm - r) <= half, (cm - r) + (cb - r) <= half  # not yet certified
+                if left or right:
+                    if half <= GRAZING:
+                        return False  # clear at the checked points, yet not provably between: refuse
+                    if left:
                         pending.append((sa, ca, sm, cm))
-                    if (cm - r) + (cb - r) <= half:
+                    if right:
                         pending.append((sm, cm, sb, cb))
             return True
         finally:
