@@ -221,6 +221,8 @@ def test_bad_scans_and_odometry_are_skipped_and_a_jump_is_a_kidnapping(explore_l
     after = slam.current_pose()
     assert slam.kidnaps == 1 and any("kidnapping" in line for line in said)
     assert math.hypot(*(after[:2] - first[:2])) < 0.1
+    gap = slam.add_odometry(scans[1]["t"] + 10.5, (x + 1.5, y, yaw))  # 1.5 m in 10 s: messages lost, not a kidnapping
+    assert gap and slam.kidnaps == 1
     reasons = " | ".join(slam.skipped)
     for expected in ("no beams", "range_max", "out of time order", "finite"):
         assert expected in reasons

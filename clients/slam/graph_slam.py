@@ -19,8 +19,8 @@ when the response reaches ``loop_min_response``. Then the whole graph is optimis
 
 Bad input never stops it: a scan it cannot use is skipped and counted (the first of each kind is
 logged), data out of time order is skipped, and odometry that jumps more than ``kidnap_distance``
-in one step is taken as a kidnapping: logged, and the odometry re-anchored so the estimate
-continues from where it was, for the scan matcher to correct.
+in one step, faster than ``max_speed``, is taken as a kidnapping: logged, and the odometry
+re-anchored so the estimate continues from where it was, for the scan matcher to correct.
 """
 
 from __future__ import annotations
@@ -54,7 +54,8 @@ class SlamSettings:
     loop_window: SearchWindow = SearchWindow(xy=1.5, yaw=0.5, candidates=5)
     loop_min_response: float = 0.6
     loop_cooldown: int = 5  # keyframes after a closure before the next try
-    kidnap_distance: float = 1.0  # [m] of odometry in one step
+    kidnap_distance: float = 1.0  # [m] of odometry in one step ...
+    max_speed: float = 2.0  # [m/s] ... faster than this (a gap in the messages is not a kidnapping)
     resolution: float = 0.05  # of the map
     keyframe_weight: float = 2.0  # a keyframe's scan counts as this many: one look decides a cell
 
@@ -106,7 +107,7 @@ class GraphSlam:
             return self.skip("odometry out of time order")
         if self._raw_odom is not None:
             jump = math.hypot(*(raw[:2] - self._raw_odom[:2]))
-            if jump > self.settings.kidnap_distance:
+            if jump > self.settings.kidnap_distance and jump > self.settings.max_speed * (t - self._odom_t):
                 self.kidnaps += 1
                 self.log(f"odometry jumped {jump:.2f} m in one step at t={t:.2f} s: taken as a kidnapping, "
                          "odometry re-anchored at the current estimate")
@@ -118,7 +119,10 @@ class GraphSlam:
         """Take a scan (LaserScan fields; its ``pose``, when present, is the odometry at the scan);
         the pose estimate at the scan, or None when it was skipped."""
         start = time.perf_counter()
-        if not math.isfinite(t) or t <= self._scan_t:
+        if not math.isfinite(t):
+            self.skip("a scan without a finite time")
+            return None
+        if t <= self._scan_t:
             self.skip("a scan out of time order")
             return None
         if isinstance(scan, dict) and "pose" in scan and not self.add_odometry(t, scan["pose"]):
