@@ -12,11 +12,13 @@ from planner_service.ros2.wire import Wire
 
 
 class MapperRosFace:
+    node_name = "planner_mapper"
+
     def __init__(self, session, wire: Wire, fold_scan):
         """``fold_scan(scan_fields, pose)`` adds one scan to the map."""
         self.fold_scan = fold_scan
         self.pose: tuple[float, float, float] | None = None
-        self.node = Node(session, wire, "planner_mapper")
+        self.node = Node(session, wire, self.node_name)
         self.map = self.node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True)
         self.tf = self.node.publisher("/tf", "tf2_msgs/msg/TFMessage")
         self.node.subscribe("/odom", "nav_msgs/msg/Odometry", self._on_odom)
@@ -32,9 +34,15 @@ class MapperRosFace:
             return  # no odometry yet: the scan cannot be placed
         self.fold_scan(scan_fields(message), self.pose)
 
+    def map_to_odom(self) -> tuple[float, float, float] | None:
+        """The correction published as map -> odom (None: nothing to publish yet)."""
+        return 0.0, 0.0, 0.0
+
     def publish(self, grid: dict) -> None:
         self.map.publish(occupancy_grid_message(grid))
-        self.tf.publish(tf_message(transform(0.0, 0.0, 0.0, "map", "odom")))
+        correction = self.map_to_odom()
+        if correction is not None:
+            self.tf.publish(tf_message(transform(*map(float, correction), "map", "odom")))
 
     def close(self) -> None:
         self.node.close()
