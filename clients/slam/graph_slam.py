@@ -86,7 +86,6 @@ class GraphSlam:
         self.keyframes: list[Keyframe] = []
         self.map = OccupancyGridMapper(map_spec) if map_spec else None
         self.skipped: Counter[str] = Counter()
-        self.loops: list[tuple[int, int, float]] = []  # (old keyframe, new keyframe, response)
         self.kidnaps = 0
         self.times = ScanTimes()
         self._anchor = np.zeros(3)  # re-anchored odometry = anchor o raw odometry
@@ -100,7 +99,7 @@ class GraphSlam:
 
     def add_odometry(self, t: float, pose) -> bool:
         """Take an odometry pose (x, y, yaw); False when it was skipped."""
-        raw = _pose_or_none(pose)
+        raw = pose_or_none(pose)
         if raw is None or not math.isfinite(t):
             return self.skip("odometry that is not three finite numbers and a finite time")
         if t < self._odom_t:
@@ -173,10 +172,10 @@ class GraphSlam:
             mapper.update(keyframe.scan, tuple(pose), self.settings.keyframe_weight)
         return mapper
 
-    def map_spec(self, margin: float | None = None) -> GridSpec:
+    def map_spec(self) -> GridSpec:
         """A grid covering every keyframe's reach."""
         res = self.settings.resolution
-        reach = margin if margin is not None else max(float(k.scan["range_max"]) for k in self.keyframes)
+        reach = max(float(k.scan["range_max"]) for k in self.keyframes)
         xy = np.array([p[:2] for p in self.graph.poses])
         low = np.floor((xy.min(axis=0) - reach) / res) * res
         high = np.ceil((xy.max(axis=0) + reach) / res) * res
@@ -186,7 +185,7 @@ class GraphSlam:
     def summary(self) -> dict:
         t = self.times
         median = lambda v: round(float(np.median(v)), 2) if v else None  # noqa: E731
-        return {"scans": len(self._scans), "keyframes": len(self.keyframes), "loop_closures": len(self.loops),
+        return {"scans": len(self._scans), "keyframes": len(self.keyframes), "loop_closures": self.graph.loop_count,
                 "kidnaps": self.kidnaps, "skipped": dict(self.skipped),
                 "ms_per_scan_median": median(t.per_scan),
                 "ms_per_scan_p99": round(float(np.percentile(t.per_scan, 99)), 2) if t.per_scan else None,
@@ -260,7 +259,6 @@ class GraphSlam:
         self.graph.add_edge(j, k, rel, relative_covariance(self.graph.poses[j], match.covariance), "loop")
         moved = math.hypot(*(match.pose[:2] - self.graph.poses[k][:2]))
         self.graph.optimize()
-        self.loops.append((j, k, match.response))
         self.log(f"loop closed: keyframe {k} matched keyframe {j} (response {match.response:.2f}, "
                  f"correction {moved:.2f} m)")
         self._rebuild_map()
@@ -303,7 +301,8 @@ def relative_covariance(frame: np.ndarray, covariance: np.ndarray) -> np.ndarray
     return rotation @ covariance @ rotation.T
 
 
-def _pose_or_none(pose) -> np.ndarray | None:
+def pose_or_none(pose) -> np.ndarray | None:
+    """(x, y, yaw) from {"x", "y", "yaw"} or a sequence of three, or None unless three finite numbers."""
     try:
         if isinstance(pose, dict):
             pose = (pose["x"], pose["y"], pose["yaw"])

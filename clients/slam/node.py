@@ -28,6 +28,7 @@ from clients.mapper import MapperNode, add_map_flags, run_node
 from planner_service.ros2.flags import add_ros2_flags
 
 from .graph_slam import GraphSlam, SlamSettings
+from .sensor_replay import read_log, replay, score, write_outputs, write_trajectory
 
 
 class SlamNode(MapperNode):
@@ -90,10 +91,7 @@ class SlamNode(MapperNode):
         super().save()
         if self.args.save:
             with self.lock:
-                trajectory = self.slam.trajectory()
-            with open(Path(self.args.save) / "trajectory.jsonl", "w") as f:
-                for t, x, y, yaw in trajectory:
-                    f.write(json.dumps({"t": t, "x": x, "y": y, "yaw": yaw}) + "\n")
+                write_trajectory(self.slam, Path(self.args.save) / "trajectory.jsonl")
 
     def close(self) -> None:
         self.inbox.put(None)
@@ -129,8 +127,6 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def run_replay(args) -> int:
-    from .sensor_replay import read_log, replay, score, write_outputs
-
     if not Path(args.log).is_file():
         print(f"planner-slam replay: no log file {args.log}", file=sys.stderr)
         return 2

@@ -106,7 +106,7 @@ class PoseGraph:
         for iteration in range(1, max_iterations + 1):
             r = self._residuals(x, i, j, z, s)
             weights = _huber_weights(r[:-3].reshape(-1, 3))
-            cost = _robust_cost(r, weights) if cost is None else cost
+            cost = _robust_cost(r) if cost is None else cost
             jac = self._jacobian(x, i, j, z, s)
             w = sparse.diags(np.concatenate((np.repeat(weights, 3), np.ones(3))))
             h = (jac.T @ w @ jac).tocsc()
@@ -114,8 +114,7 @@ class PoseGraph:
             while True:
                 step = spsolve(h + damping * sparse.diags(h.diagonal()), -g)
                 trial = x + step
-                r_trial = self._residuals(trial, i, j, z, s)
-                trial_cost = _robust_cost(r_trial, _huber_weights(r_trial[:-3].reshape(-1, 3)))
+                trial_cost = _robust_cost(self._residuals(trial, i, j, z, s))
                 if trial_cost <= cost or damping > 1e6:
                     break
                 damping *= 10
@@ -155,14 +154,14 @@ class PoseGraph:
             self.poses[k] = np.array([x[k, 0], x[k, 1], math.remainder(x[k, 2], 2 * math.pi)])
 
 
-
 def _huber_weights(whitened: np.ndarray) -> np.ndarray:
     """Iteratively reweighted least squares weights of a Huber kernel on each edge's Mahalanobis norm."""
     norm = np.sqrt((whitened ** 2).sum(axis=1))
     return np.where(norm <= HUBER, 1.0, HUBER / np.maximum(norm, 1e-12))
 
 
-def _robust_cost(residuals: np.ndarray, weights: np.ndarray) -> float:
+def _robust_cost(residuals: np.ndarray) -> float:
+    """The Huber cost of the edges' whitened residuals, plus the anchor's squared one."""
     e = residuals[:-3].reshape(-1, 3)
     norm = np.sqrt((e ** 2).sum(axis=1))
     huber = np.where(norm <= HUBER, 0.5 * norm ** 2, HUBER * (norm - 0.5 * HUBER))

@@ -25,7 +25,7 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
-from .graph_slam import GraphSlam, SlamSettings
+from .graph_slam import GraphSlam, SlamSettings, pose_or_none
 from planner_service.tools.trajectory_error import ate_rmse, end_error, rpe_per_metre
 
 MAX_WARNINGS = 10
@@ -71,8 +71,8 @@ def parse_event(text: str) -> dict:
 @dataclass
 class Replay:
     slam: GraphSlam
-    truth: list[tuple[float, float, float]] = field(default_factory=list)  # at each scan used
-    odometry: list[tuple[float, float, float]] = field(default_factory=list)  # at each scan used
+    truth: list[np.ndarray | None] = field(default_factory=list)  # (x, y, yaw) at each scan used
+    odometry: list[np.ndarray | None] = field(default_factory=list)  # (x, y, yaw) at each scan used
 
 
 def replay(events: Iterable[dict], settings: SlamSettings = SlamSettings(), log=lambda line: None,
@@ -83,13 +83,13 @@ def replay(events: Iterable[dict], settings: SlamSettings = SlamSettings(), log=
     for event in events:
         t = float(event["t"])
         if "truth" in event:
-            truth = _pose(event["truth"])
+            truth = pose_or_none(event["truth"])
         elif "odom" in event:
             if result.slam.add_odometry(t, event["odom"]):
-                odom = _pose(event["odom"])
+                odom = pose_or_none(event["odom"])
         elif result.slam.add_scan(t, event["scan"]) is not None:
             result.truth.append(truth)
-            result.odometry.append(_pose(event["scan"]["pose"]) if "pose" in event["scan"] else odom)
+            result.odometry.append(pose_or_none(event["scan"]["pose"]) if "pose" in event["scan"] else odom)
             if progress is not None:
                 progress(len(result.odometry))
     return result
@@ -114,19 +114,14 @@ def _errors(estimate: np.ndarray, truth: np.ndarray) -> dict:
 def write_outputs(run: Replay, out: str | Path) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "trajectory.jsonl", "w") as f:
-        for t, x, y, yaw in run.slam.trajectory():
-            f.write(json.dumps({"t": t, "x": round(x, 5), "y": round(y, 5), "yaw": round(yaw, 6)}) + "\n")
+    write_trajectory(run.slam, out / "trajectory.jsonl")
     if run.slam.keyframes:
         run.slam.build_map(run.slam.map_spec()).save(out, "map")
     return run.slam.summary()
 
 
-def _pose(p) -> tuple[float, float, float] | None:
-    try:
-        return float(p["x"]), float(p["y"]), float(p["yaw"])
-    except (KeyError, TypeError, ValueError):
-        try:
-            return float(p[0]), float(p[1]), float(p[2])
-        except (IndexError, KeyError, TypeError, ValueError):
-            return None
+def write_trajectory(slam: GraphSlam, path: str | Path) -> None:
+    """One ``{"t", "x", "y", "yaw"}`` line per scan, at the optimised keyframe poses."""
+    with open(path, "w") as f:
+        for t, x, y, yaw in slam.trajectory():
+            f.write(json.dumps({"t": t, "x": round(x, 5), "y": round(y, 5), "yaw": round(yaw, 6)}) + "\n")
