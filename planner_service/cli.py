@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure SLAM instead: simulated runs scored against the truth (--runs seeds per route; "
                         "--plot DIR, --json FILE, --solvers)")
     b.add_argument("--solvers", action="store_true", help="with --slam: also compare scipy and GTSAM on the loop graphs")
+    b.add_argument("--scanners", nargs="+", metavar="NAME",
+                   help="with --slam: simulated scanners (lds, the TurtleBot3's, by default; hokuyo, rplidar, "
+                        "front180, sparse90)")
     b.add_argument("--soak", type=int, metavar="N",
                    help="with --service: N mixed requests from --clients clients, with an instance killed and "
                         "the router restarted mid-run (memory, answers, errors)")
@@ -300,7 +303,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         import subprocess  # robot-side code too
 
         flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else []) \
-            + (["--plot", args.plot] if args.plot else []) + (["--solvers"] if args.solvers else [])
+            + (["--plot", args.plot] if args.plot else []) + (["--solvers"] if args.solvers else []) \
+            + (["--scanners", *args.scanners] if args.scanners else [])
         return subprocess.call([sys.executable, "-m", "clients.slam.bench", *flags])
     if args.ros2:
         from planner_service.tools.ros2_bench import run_ros2_bench

@@ -12,16 +12,22 @@ from hypothesis import given, settings, strategies as st
 
 from clients.lidar import Lidar, LidarSettings
 from clients.mapping import GridSpec, OccupancyGridMapper
-from clients.slam.graph_slam import GraphSlam, SlamSettings
+from clients.slam.graph_slam import GraphSlam, SlamSettings, disagreement, fuse, release_loose_direction
 from clients.slam.matcher import LikelihoodField, SearchWindow, match_scan
 from clients.slam.node import build_replay_parser, run_replay
 from clients.slam.pose_graph import PoseGraph
 from clients.slam.scan import BadScan, scan_points
 from clients.slam.se2 import between, compose, transform
 from clients.slam.sensor_replay import read_log, replay, score
-from clients.slam.simulated_run import ROUTES, simulate_run, write_log
+from clients.slam.simulated_run import ROUTES, SCANNERS, field_of_view, simulate_run, write_log
+from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import load_map
 from planner_service.tools.trajectory_error import align, ate_rmse, rpe_per_metre
+
+
+@pytest.fixture(scope="module")
+def building():
+    return resolve_map("building")
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +115,39 @@ def test_a_loop_edge_pulls_a_drifted_square_back():
     assert np.allclose(g.poses[0], truth[0], atol=1e-3)  # the first pose holds the frame
 
 
+def test_a_match_loose_along_a_corridor_keeps_the_odometry_along_it_and_gives_the_rest():
+    odometry, odometry_cov = np.array([0.30, 0.0, 0.0]), np.diag([0.03 ** 2, 0.03 ** 2, 0.03 ** 2])
+    matched, matched_cov = np.array([0.60, 0.02, 0.01]), np.diag([1.0 ** 2, 0.005 ** 2, 0.005 ** 2])
+    fused = fuse(odometry, odometry_cov, matched, matched_cov)
+    assert abs(fused[0] - 0.30) < 0.01  # along: the odometry
+    assert abs(fused[1] - 0.02) < 0.002 and abs(fused[2] - 0.01) < 0.001  # across and heading: the match
+    assert disagreement(odometry, odometry_cov, matched, matched_cov) < 16.3  # loose along: not ruled out
+    turned = matched + (0, 0, 0.3)  # a 17 degree heading jump the odometry did not see
+    assert disagreement(odometry, odometry_cov, turned, matched_cov) > 16.3
+
+
+def test_a_loop_match_is_trusted_only_across_the_direction_it_cannot_tell():
+    across = np.diag([0.02 ** 2, 0.02 ** 2, 0.01 ** 2])
+    assert release_loose_direction(across, 0.2) is across
+    c, s = math.cos(0.5), math.sin(0.5)
+    rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    corridor = rotation @ np.diag([0.5 ** 2, 0.02 ** 2, 0.01 ** 2]) @ rotation.T  # an aisle at 0.5 rad
+    released = release_loose_direction(corridor, 0.2)
+    values, vectors = np.linalg.eigh(released[:2, :2])
+    assert values[1] > 100 and abs(abs(vectors[:, 1] @ (c, s)) - 1) < 1e-9  # free along the aisle
+    assert math.isclose(values[0], 0.02 ** 2) and released[2, 2] == corridor[2, 2]  # kept across, and the heading
+    assert release_loose_direction(np.diag([0.5 ** 2, 0.4 ** 2, 0.01 ** 2]), 0.2) is None  # loose both ways
+
+
+def test_a_half_scanner_in_look_alike_corridors_closes_the_building_loop(building):
+    """The 180-degree scanner sees the corridor ahead only: a corner match once turned the estimate
+    15 degrees, and closures slid a metre along the corridor, until odometry gated the one and
+    the others were trusted only across the corridor."""
+    s = score(replay(simulate_run(ROUTES["building_loop"], building, seed=0, scanner=SCANNERS["front180"])))
+    assert s["odometry"]["end_error_m"] > 1.0
+    assert s["slam"]["ate_rmse_m"] < 0.1 and s["slam"]["end_error_m"] < 0.2
+
+
 def test_a_drifted_loop_is_closed_by_slam_and_the_end_error_drops(tb3):
     """Scan matching off (odometry only between keyframes), so only the loop closure can remove the drift."""
     events = simulate_run(ROUTES["ring"], tb3, seed=3)
@@ -142,24 +181,18 @@ def test_turning_on_the_spot_makes_keyframes():
 # ---------------------------------------------------------------------------------- replay
 
 
-def front_270(scan: dict) -> dict:
-    """The scan as a 270-degree scanner facing forwards reports it: angle_min -3 pi / 4, fewer beams."""
-    n = len(scan["ranges"])
-    start = round(n * 5 / 8)  # beam at 5 pi / 4 = -3 pi / 4
-    ranges = [scan["ranges"][(start + k) % n] for k in range(round(n * 3 / 4))]
-    return {**scan, "angle_min": -3 * math.pi / 4, "ranges": ranges,
-            "angle_max": -3 * math.pi / 4 + (len(ranges) - 1) * scan["angle_increment"]}
-
-
-@pytest.mark.parametrize("scanner", ["270 degrees", "720 beams, 8 m"])
+@pytest.mark.parametrize("scanner", ["hokuyo", "front180", "sparse90"])
 def test_other_scanners_are_matched_too(tb3, scanner):
-    if scanner == "270 degrees":
-        events = [{**e, "scan": front_270(e["scan"])} if "scan" in e else e
-                  for e in simulate_run(ROUTES["explore"], tb3, seed=4)]
-    else:
-        events = simulate_run(ROUTES["explore"], tb3, seed=4, lidar=LidarSettings(beams=720, range_max=8.0, noise=0.01))
-    s = score(replay(events))
+    s = score(replay(simulate_run(ROUTES["explore"], tb3, seed=4, scanner=SCANNERS[scanner])))
     assert s["slam"]["ate_rmse_m"] < 0.05 and s["slam"]["end_error_m"] < s["odometry"]["end_error_m"] / 3
+
+
+def test_a_scanner_facing_forwards_reports_the_front_beams_in_angle_order():
+    scan = {"angle_min": 0.0, "angle_increment": math.pi / 2, "ranges": [1.0, 2.0, 3.0, 4.0]}  # front, left, back, right
+    front = field_of_view(scan, 180)
+    assert front["ranges"] == [4.0, 1.0] and front["angle_min"] == -math.pi / 2 and front["angle_max"] == 0.0
+    assert np.allclose(scan_points({**front, "range_min": 0.1, "range_max": 5.0}, thin=0), [[0.0, -4.0], [1.0, 0.0]])
+    assert field_of_view(scan, 360) is scan
 
 
 def test_replay_of_a_recorded_log_is_deterministic(explore_log, tmp_path):

@@ -2,12 +2,14 @@
 ``python -m clients.slam.bench``: the code it measures is the robot side's).
 
 For each route of :data:`~.simulated_run.ROUTES` (the explore demo's drive on turtlebot3_world,
-a 43 m loop on the building floor) and each seed, a drive is simulated with odometry noise and a
-noisy lidar, then replayed through :class:`~.graph_slam.GraphSlam` in this process, one thread:
+a ring round its pillars, 43 m loops on the building floor and in the warehouse) and each seed, a
+drive is simulated with odometry noise and a noisy lidar (the TurtleBot3's, or each of
+``--scanners``), then replayed through :class:`~.graph_slam.GraphSlam` in this process, one thread:
 ATE RMSE (after SE(2) alignment), RPE per metre, the end error, each for SLAM and for odometry
 alone; the map's agreement with the true map; the time per scan, per keyframe and per loop
 closure (search, optimisation and map rebuild), and the real-time factor at the lidar's 5 Hz.
-Medians over the seeds and the worst seed, then each of issue 11's targets met or MISSED.
+Medians over the seeds and the worst seed, then each of issue 11's targets met or MISSED (for the
+TurtleBot3's scanner; the others are reported beside it).
 ``--solvers`` also optimises each loop run's graph from its odometry-chained start with scipy
 (the default) and with GTSAM (when installed), and reports both times and results.
 """
@@ -30,20 +32,22 @@ from .graph_slam import SlamSettings
 from .pose_graph import PoseGraph
 from .se2 import compose
 from .sensor_replay import replay, score
-from .simulated_run import ROUTES, simulate_run
+from .simulated_run import ROUTES, SCANNERS, simulate_run
 
 SCAN_PERIOD_MS = 200.0  # 5 Hz
+DEFAULT_SCANNER = "lds"  # the TurtleBot3's: issue 11's targets are for it
 
 
-def run_once(route, seed: int, solvers: bool, settings: SlamSettings = SlamSettings()) -> tuple[dict, object]:
+def run_once(route, seed: int, solvers: bool, settings: SlamSettings = SlamSettings(),
+             scanner: str = DEFAULT_SCANNER) -> tuple[dict, object]:
     truth_map = resolve_map(route.map)
-    events = simulate_run(route, truth_map, seed=seed)
+    events = simulate_run(route, truth_map, seed=seed, scanner=SCANNERS[scanner])
     run = replay(events, settings)
     slam = run.slam
     built = slam.build_map(slam.map_spec())
     agreement = map_agreement(map_from_occupancy_grid(built.occupancy_grid(), "built"), truth_map)
     summary = slam.summary()
-    result = {"route": route.name, "seed": seed, **score(run), "map": agreement.as_dict(),
+    result = {"route": route.name, "scanner": scanner, "seed": seed, **score(run), "map": agreement.as_dict(),
               "loop_closures": summary["loop_closures"], "keyframes": summary["keyframes"],
               "ms_per_scan_median": summary["ms_per_scan_median"], "ms_per_scan_p99": summary["ms_per_scan_p99"],
               "ms_per_keyframe_median": summary["ms_per_keyframe_median"],
@@ -102,8 +106,8 @@ def report(results: list[dict]) -> bool:
           "| loops | map agreement | ms/scan | ms/keyframe | ms/loop closure | real time x |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     ok = True
-    for name in dict.fromkeys(r["route"] for r in results):
-        rs = [r for r in results if r["route"] == name]
+    for name in dict.fromkeys(map(_group, results)):
+        rs = [r for r in results if _group(r) == name]
         mw = lambda f, d=3: f"{np.median([f(r) for r in rs]):.{d}f} / {max(f(r) for r in rs):.{d}f}"  # noqa: E731
         print(f"| {name} | {len(rs)} | {mw(lambda r: r['slam']['ate_rmse_m'])} | "
               f"{mw(lambda r: r['odometry']['ate_rmse_m'])} | "
@@ -117,8 +121,10 @@ def report(results: list[dict]) -> bool:
               f"{_loop_ms(rs)} | {np.median([r['real_time_factor'] for r in rs]):.0f} |")
     print("\n(median / worst over the seeds; ms per scan: the median scan of each run, then the median and the "
           "worst run)\n")
-    for name in dict.fromkeys(r["route"] for r in results):
-        rs = [r for r in results if r["route"] == name]
+    for name in dict.fromkeys(map(_group, results)):
+        rs = [r for r in results if _group(r) == name]
+        if rs[0].get("scanner", DEFAULT_SCANNER) != DEFAULT_SCANNER:
+            continue
         for label, f, limit, above in TARGETS.get(name, []) + COMMON:
             value = float(np.median([f(r) for r in rs]))
             met = value >= limit if above else value <= limit
@@ -126,6 +132,12 @@ def report(results: list[dict]) -> bool:
             print(f"  {name:<14} {label:<26} median {value:8.3f}  target {'>=' if above else '<='} {limit:<6} "
                   f"{'met' if met else 'MISSED'}")
     return ok
+
+
+def _group(result: dict) -> str:
+    """The route, and the scanner when it is not the TurtleBot3's."""
+    scanner = result.get("scanner", DEFAULT_SCANNER)
+    return result["route"] if scanner == DEFAULT_SCANNER else f"{result['route']} ({scanner})"
 
 
 def _loop_ms(rs: list[dict]) -> str:
@@ -171,6 +183,8 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="planner-service bench --slam", description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=10, help="seeds per route")
     p.add_argument("--routes", nargs="+", choices=sorted(ROUTES), default=list(ROUTES))
+    p.add_argument("--scanners", nargs="+", choices=sorted(SCANNERS), default=[DEFAULT_SCANNER],
+                   help="simulated scanners (targets are checked for lds, the TurtleBot3's)")
     p.add_argument("--solvers", action="store_true", help="also compare scipy and GTSAM on the loop graphs")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plot", metavar="DIR", help="one picture per route (its first seed)")
@@ -182,18 +196,19 @@ def main(argv: list[str] | None = None) -> None:
         print_solvers(results)
         raise SystemExit(0 if ok else 1)
     results = []
-    for name in args.routes:
+    for name, scanner in [(n, s) for s in args.scanners for n in args.routes]:
         route = ROUTES[name]
         for seed in range(args.runs):
             t0 = time.perf_counter()
-            result, run = run_once(route, seed, args.solvers)
+            result, run = run_once(route, seed, args.solvers, scanner=scanner)
             results.append(result)
-            print(f"  {name:<14} seed {seed:>2}: ATE {result['slam']['ate_rmse_m']:.3f} m (odometry ends "
+            print(f"  {_group(result):<24} seed {seed:>2}: ATE {result['slam']['ate_rmse_m']:.3f} m (odometry ends "
                   f"{result['odometry']['end_error_m']:.2f} m off), {result['loop_closures']} loops, "
                   f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
             if args.plot and seed == 0:
                 Path(args.plot).mkdir(parents=True, exist_ok=True)
-                plot_run(Path(args.plot) / f"slam_{name}.png", run, route)
+                suffix = "" if scanner == DEFAULT_SCANNER else f"_{scanner}"
+                plot_run(Path(args.plot) / f"slam_{name}{suffix}.png", run, route)
     ok = report(results)
     print_solvers(results)
     if args.json:

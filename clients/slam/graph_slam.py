@@ -7,15 +7,20 @@ or turned ``keyframe_angle`` since the last one (heading counts: a robot spinnin
 still updates the map). Its points are matched against a likelihood field of the last
 ``recent_keyframes`` keyframes, starting from the odometry's guess (:mod:`.matcher`). The new
 keyframe gets an odometry edge from the last one, and a scan-match edge with the match's
-covariance when the match is good (enough points, response >= ``min_match_response``); otherwise
-it stands on odometry alone. Every other scan's pose is its keyframe's pose composed with the
-odometry since it.
+covariance when the match is good (enough points, response >= ``min_match_response``, and not
+ruled out by the odometry: within ``match_gate``, a chi-square bound on their Mahalanobis
+distance); otherwise it stands on odometry alone. Its pose is the two edges' information-weighted
+mean (the graph's own optimum on a chain), so along a corridor, where the match is loose, the
+odometry holds it. Every other scan's pose is its keyframe's pose composed with the odometry since it.
 
 Back end. After each keyframe, older keyframes (at least ``loop_min_chain`` back in the graph)
 within ``loop_radius`` of it are loop candidates; the nearest one's neighbourhood is matched
 against the new scan with a wide window and no odometry prior, and the closure is accepted only
-when the response reaches ``loop_min_response``. Then the whole graph is optimised
-(:mod:`.pose_graph`, Huber kernel) and the map rebuilt from every keyframe at its new pose.
+when the response reaches ``loop_min_response`` and the match pins the position down to
+``loop_max_sd`` in at least one direction; along a direction looser than that (a corridor or an
+aisle, whose look-alike places can fool a wide search by a metre) the loop edge constrains nothing.
+Then the whole graph is optimised (:mod:`.pose_graph`, Huber kernel) and the map rebuilt from
+every keyframe at its new pose.
 
 Bad input never stops it: a scan it cannot use is skipped and counted (the first of each kind is
 logged), data out of time order is skipped, and odometry that jumps more than ``kidnap_distance``
@@ -37,7 +42,10 @@ from clients.mapping import GridSpec, OccupancyGridMapper
 from .matcher import LikelihoodField, Match, SearchWindow, match_scan
 from .pose_graph import PoseGraph
 from .scan import BadScan, scan_points, thin_points
-from .se2 import between, compose, inverse, transform
+from .se2 import between, compose, inverse, transform, wrap
+
+
+FREE_VARIANCE = 1e4  # [m^2]: a measurement this loose constrains nothing
 
 
 @dataclass(frozen=True)
@@ -48,11 +56,13 @@ class SlamSettings:
     recent_keyframes: int = 10  # the matcher's reference
     match_window: SearchWindow = SearchWindow(xy=0.3, yaw=0.3)
     min_match_response: float = 0.3
+    match_gate: float = 16.3  # squared Mahalanobis distance from the odometry: chi-square, 3 dof, 99.9%
     loop_radius: float = 3.0  # [m], between the estimates
     loop_min_chain: int = 20  # keyframes back in the graph
     loop_neighbours: int = 3  # keyframes each side of the candidate in its reference
     loop_window: SearchWindow = SearchWindow(xy=1.5, yaw=0.5, candidates=5)
     loop_min_response: float = 0.6
+    loop_max_sd: float = 0.2  # [m]: a closure's position looser than this along a direction is not trusted along it
     loop_cooldown: int = 5  # keyframes after a closure before the next try
     kidnap_distance: float = 1.0  # [m] of odometry in one step ...
     max_speed: float = 2.0  # [m/s] ... faster than this (a gap in the messages is not a kidnapping)
@@ -213,12 +223,21 @@ class GraphSlam:
         match = self._match_recent(points, guess) if len(points) >= s.min_points else None
         if len(points) < s.min_points:
             self.skip("a keyframe scan with too few returns to match (odometry only)", quiet=True)
-        k = self.graph.add_pose(match.pose if match else guess)
-        self.keyframes.append(Keyframe(t, odom, points, scan))
-        self.graph.add_edge(prev, k, motion, odometry_covariance(motion), "odometry")
+        motion_covariance = odometry_covariance(motion)
+        rel = motion
         if match is not None:
-            rel = between(self.graph.poses[prev], match.pose)
-            self.graph.add_edge(prev, k, rel, relative_covariance(self.graph.poses[prev], match.covariance), "match")
+            matched = between(self.graph.poses[prev], match.pose)
+            matched_covariance = relative_covariance(self.graph.poses[prev], match.covariance)
+            if disagreement(motion, motion_covariance, matched, matched_covariance) > s.match_gate:
+                self.skip("a keyframe match that odometry rules out (odometry only)", quiet=True)
+                match = None
+            else:
+                rel = fuse(motion, motion_covariance, matched, matched_covariance)
+        k = self.graph.add_pose(compose(self.graph.poses[prev], rel))
+        self.keyframes.append(Keyframe(t, odom, points, scan))
+        self.graph.add_edge(prev, k, motion, motion_covariance, "odometry")
+        if match is not None:
+            self.graph.add_edge(prev, k, matched, matched_covariance, "match")
         if not self._close_loop(k):
             self._fold(k)
 
@@ -252,11 +271,12 @@ class GraphSlam:
         neighbourhood = range(max(0, j - s.loop_neighbours), min(last_old, j + s.loop_neighbours) + 1)
         field_ = LikelihoodField(self._reference(neighbourhood), margin=s.loop_window.xy)
         match = match_scan(self.keyframes[k].points, self.graph.poses[k], field_, s.loop_window, use_penalty=False)
-        if match.response < s.loop_min_response:
+        covariance = release_loose_direction(match.covariance, s.loop_max_sd)
+        if match.response < s.loop_min_response or covariance is None:
             self.times.loop.append((time.perf_counter() - start) * 1e3)
             return False
         rel = between(self.graph.poses[j], match.pose)
-        self.graph.add_edge(j, k, rel, relative_covariance(self.graph.poses[j], match.covariance), "loop")
+        self.graph.add_edge(j, k, rel, relative_covariance(self.graph.poses[j], covariance), "loop")
         moved = math.hypot(*(match.pose[:2] - self.graph.poses[k][:2]))
         self.graph.optimize()
         self.log(f"loop closed: keyframe {k} matched keyframe {j} (response {match.response:.2f}, "
@@ -292,6 +312,43 @@ def odometry_covariance(motion: np.ndarray) -> np.ndarray:
     sxy = 0.005 + 0.1 * distance
     syaw = 0.02 + 0.05 * turn + 0.05 * distance
     return np.diag([sxy ** 2, sxy ** 2, syaw ** 2])
+
+
+def fuse(a: np.ndarray, covariance_a: np.ndarray, b: np.ndarray, covariance_b: np.ndarray) -> np.ndarray:
+    """The information-weighted mean of two measurements of one relative pose: what the graph's
+    optimum is on a chain, so a keyframe keeps the odometry where its match is loose (along a corridor)."""
+    gain = covariance_a @ np.linalg.inv(covariance_a + covariance_b)
+    fused = a + gain @ _difference(a, b)
+    fused[2] = wrap(fused[2])
+    return fused
+
+
+def disagreement(a: np.ndarray, covariance_a: np.ndarray, b: np.ndarray, covariance_b: np.ndarray) -> float:
+    """The squared Mahalanobis distance between two measurements of one relative pose."""
+    d = _difference(a, b)
+    return float(d @ np.linalg.solve(covariance_a + covariance_b, d))
+
+
+def _difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(b, float) - a
+    d[2] = wrap(d[2])
+    return d
+
+
+def release_loose_direction(covariance: np.ndarray, max_sd: float) -> np.ndarray | None:
+    """A loop match's covariance with its position left free along a direction looser than
+    ``max_sd`` (a corridor or an aisle that looks alike along it: the best of its look-alike
+    places may be the wrong one, but the match still fixes the position across it and the
+    heading), or None when the position is that loose both ways (no information to trust)."""
+    values, vectors = np.linalg.eigh(covariance[:2, :2])
+    if values[0] > max_sd ** 2:
+        return None
+    if values[1] <= max_sd ** 2:
+        return covariance
+    released = covariance.copy()
+    along = vectors[:, 1]
+    released[:2, :2] += FREE_VARIANCE * np.outer(along, along)
+    return released
 
 
 def relative_covariance(frame: np.ndarray, covariance: np.ndarray) -> np.ndarray:

@@ -1,9 +1,9 @@
 """Drive a route offline and record what the robot sensed: the SLAM bench's and tests' input.
 
 The same parts as ``planner-sim --odom-noise --lidar --record-log`` (the unicycle integrated at
-100 Hz, wheel odometry at 50 Hz, 360-beam scans at 5 Hz), driven by the path tracker along a
-route of waypoints on the true pose, faster than real time and deterministic for a seed. The
-events are the sensor log's lines (:mod:`clients.sensor_log`), so a run can be written out and
+100 Hz, wheel odometry at 50 Hz, scans at 5 Hz from one of :data:`SCANNERS`, the TurtleBot3's
+by default), driven by the path tracker along a route of waypoints on the true pose, faster than
+real time and deterministic for a seed. The events are the sensor log's lines (:mod:`clients.sensor_log`), so a run can be written out and
 replayed like a recorded one.
 """
 
@@ -59,6 +59,43 @@ ROUTES = {
 }
 
 
+@dataclass(frozen=True)
+class Scanner:
+    """A laser scanner to simulate: the lidar's beams over the full circle, of which the scanner
+    reports the ``field_of_view`` degrees centred on the front."""
+
+    lidar: LidarSettings
+    field_of_view: float = 360.0  # [deg]
+
+
+SCANNERS = {
+    # the TurtleBot3's LDS-01 (360 beams, 0.12-3.5 m; range noise about 1 cm at our ranges)
+    "lds": Scanner(LidarSettings(noise=0.01)),
+    # a Hokuyo UTM-30LX: 270 degrees at 0.25 degree steps, to 30 m, +-3 cm
+    "hokuyo": Scanner(LidarSettings(beams=1440, range_min=0.1, range_max=30.0, noise=0.015), 270.0),
+    # an RPLIDAR A1 as its ROS driver publishes it: 720 beams, to 12 m, noisier
+    "rplidar": Scanner(LidarSettings(beams=720, range_min=0.15, range_max=12.0, noise=0.02)),
+    # a scanner that sees only the front half (the rear blocked by the robot's own mast or a basket)
+    "front180": Scanner(LidarSettings(noise=0.01), 180.0),
+    # a cheap or heavily thinned scan: 90 beams, one every 4 degrees
+    "sparse90": Scanner(LidarSettings(beams=90, noise=0.01)),
+}
+
+
+def field_of_view(scan: dict, degrees: float) -> dict:
+    """A full-circle scan (beam 0 straight ahead) as a scanner of ``degrees`` facing forwards
+    reports it: the beams from -degrees/2 to +degrees/2, angle_min negative."""
+    n = len(scan["ranges"])
+    keep = min(n, round(n * degrees / 360.0))
+    if keep == n:
+        return scan
+    behind = keep // 2  # beams right of the front
+    ranges = [scan["ranges"][(k - behind) % n] for k in range(keep)]
+    angle_min = scan["angle_min"] - behind * scan["angle_increment"]
+    return {**scan, "ranges": ranges, "angle_min": angle_min,
+            "angle_max": angle_min + (keep - 1) * scan["angle_increment"]}
+
+
 def densify(waypoints, spacing: float = 0.02, corner: float = 0.3) -> np.ndarray:
     """Poses along the route every ``spacing`` metres, each corner rounded by a quadratic Bezier
     curve from ``corner`` metres before it to ``corner`` metres after it (the tracker cannot turn
@@ -86,14 +123,15 @@ def _line(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
 
 
 def simulate_run(route: Route, occupancy_map, seed: int = 0, odom_bias: float | None = None,
-                 lidar: LidarSettings = LidarSettings(noise=0.01), timeout: float = 600.0) -> list[dict]:
+                 scanner: Scanner = SCANNERS["lds"], timeout: float = 600.0) -> list[dict]:
     """The sensor log of one drive along the route (raises if the robot collides or gets stuck)."""
+    lidar = scanner.lidar
     path = densify(route.waypoints)
     start = (path[0, 0], path[0, 1], float(path[0, 2]))
     robot = SimRobot(ObstacleGeometry(occupancy_map), *start)
     odometry = WheelOdometry(*start, OdometryNoise(bias=route.odom_bias if odom_bias is None else odom_bias),
                              np.random.default_rng(seed + 1))
-    scanner = Lidar(occupancy_map.obstacles(), occupancy_map.resolution, occupancy_map.origin[:2], lidar, seed=seed)
+    laser = Lidar(occupancy_map.obstacles(), occupancy_map.resolution, occupancy_map.origin[:2], lidar, seed=seed)
     tracker = PathTracker(path, TrackerSettings())
     dt = 1.0 / PHYSICS_RATE
     scan_every = round(PHYSICS_RATE / lidar.rate)
@@ -111,7 +149,7 @@ def simulate_run(route: Route, occupancy_map, seed: int = 0, odom_bias: float | 
             events.append({"t": t, "odom": dict(zip(("x", "y", "yaw"), odom))})
             events.append({"t": t, "truth": {"x": robot.x, "y": robot.y, "yaw": robot.yaw}})
         if tick % scan_every == 0:
-            scan = scanner.scan(robot.x, robot.y, robot.yaw, t)
+            scan = field_of_view(laser.scan(robot.x, robot.y, robot.yaw, t), scanner.field_of_view)
             scan["pose"] = odom
             events.append({"t": t, "scan": scan})
         robot.step(dt, t)
