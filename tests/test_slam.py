@@ -19,7 +19,7 @@ from clients.slam.pose_graph import PoseGraph
 from clients.slam.scan import BadScan, scan_points
 from clients.slam.se2 import between, compose, transform
 from clients.slam.sensor_replay import read_log, replay, score
-from clients.slam.simulated_run import ROUTES, SCANNERS, field_of_view, simulate_run, write_log
+from clients.slam.simulated_run import ROUTES, SCANNERS, Scanner, field_of_view, simulate_run, write_log
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import load_map
 from planner_service.tools.trajectory_error import align, ate_rmse, rpe_per_metre
@@ -210,6 +210,19 @@ def test_replay_of_a_recorded_log_is_deterministic(explore_log, tmp_path):
     assert summary["score"]["slam"]["ate_rmse_m"] < 0.05
     built = load_map(tmp_path / "a" / "map.yaml")
     assert built.resolution == 0.05 and (built.cells == 0).sum() > 1000  # a map_server map, mostly free
+
+
+def test_a_scanner_mounted_off_centre_is_replayed_from_where_it_sits(tb3, tmp_path):
+    mount = (-0.1, 0.0, 0.0)  # 10 cm behind the centre: a turn on the spot moves it
+    events = simulate_run(ROUTES["ring"], tb3, seed=0, scanner=Scanner(LidarSettings(noise=0.01), mount=mount))
+    write_log(events, tmp_path / "run.jsonl")
+    ate = {}
+    for name, flags in (("mounted", ["--scanner-mount", "-0.1", "0", "0"]), ("centred", [])):
+        args = build_replay_parser().parse_args([str(tmp_path / "run.jsonl"), "--out", str(tmp_path / name), "--truth",
+                                                 *flags])
+        assert run_replay(args) == 0
+        ate[name] = json.loads((tmp_path / name / "summary.json").read_text())["score"]["slam"]["ate_rmse_m"]
+    assert ate["mounted"] < 0.015 and ate["centred"] > 2 * ate["mounted"]
 
 
 def test_a_bad_log_line_is_named_and_the_replay_goes_on(explore_log, tmp_path):

@@ -67,6 +67,7 @@ class SlamSettings:
     kidnap_distance: float = 1.0  # [m] of odometry in one step ...
     max_speed: float = 2.0  # [m/s] ... faster than this (a gap in the messages is not a kidnapping)
     resolution: float = 0.05  # of the map
+    scanner_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the scanner on the robot (base -> scan frame)
     keyframe_weight: float = 2.0  # a keyframe's scan counts as this many: one look decides a cell
 
 
@@ -74,7 +75,7 @@ class SlamSettings:
 class Keyframe:
     t: float
     odom: np.ndarray  # re-anchored odometry pose when it was taken
-    points: np.ndarray  # robot frame, thinned
+    points: np.ndarray  # robot frame (the scanner's mount applied), thinned
     scan: dict  # as received, for the map
 
 
@@ -140,7 +141,7 @@ class GraphSlam:
             self.skip("a scan before any odometry")
             return None
         try:
-            points = scan_points(scan)
+            points = transform(self.settings.scanner_mount, scan_points(scan))
         except BadScan as e:
             self.skip(f"a bad scan ({e})")
             return None
@@ -179,7 +180,7 @@ class GraphSlam:
     def build_map(self, spec: GridSpec) -> OccupancyGridMapper:
         mapper = OccupancyGridMapper(spec)
         for keyframe, pose in zip(self.keyframes, self.graph.poses):
-            mapper.update(keyframe.scan, tuple(pose), self.settings.keyframe_weight)
+            mapper.update(keyframe.scan, self._scanner_pose(pose), self.settings.keyframe_weight)
         return mapper
 
     def map_spec(self) -> GridSpec:
@@ -289,7 +290,10 @@ class GraphSlam:
 
     def _fold(self, k: int) -> None:
         if self.map is not None:
-            self.map.update(self.keyframes[k].scan, tuple(self.graph.poses[k]), self.settings.keyframe_weight)
+            self.map.update(self.keyframes[k].scan, self._scanner_pose(self.graph.poses[k]), self.settings.keyframe_weight)
+
+    def _scanner_pose(self, robot_pose: np.ndarray) -> tuple[float, float, float]:
+        return tuple(compose(robot_pose, self.settings.scanner_mount))
 
     def _rebuild_map(self) -> None:
         if self.map is not None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import queue
 import sys
 import threading
@@ -33,7 +34,7 @@ from .sensor_replay import read_log, replay, score, write_outputs, write_traject
 
 class SlamNode(MapperNode):
     def _start(self, session, spec) -> list:
-        self.slam = GraphSlam(SlamSettings(resolution=spec.resolution), map_spec=spec, log=self._log)
+        self.slam = GraphSlam(settings_from_args(self.args, spec.resolution), map_spec=spec, log=self._log)
         self.inbox: queue.Queue = queue.Queue()
         self.pose_out = session.declare_publisher(f"robot/{self.args.robot}/slam_pose")
         self.worker = threading.Thread(target=self._work, name="slam", daemon=True)
@@ -105,8 +106,27 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0],
                                 epilog="offline: planner-slam replay LOG.jsonl --out DIR (see planner-slam replay --help)")
     add_map_flags(p)
+    add_scanner_flags(p)
     add_ros2_flags(p)
     return p
+
+
+def add_scanner_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scanner-mount", nargs=3, type=_finite, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "YAW"),
+                   help="the scanner's pose on the robot, base_footprint -> the scan's frame [m, m, rad] "
+                        "(a TurtleBot3 Burger's: -0.032 0 0, a Waffle's: -0.064 0 0; default: at the centre, "
+                        "as planner-sim's)")
+
+
+def settings_from_args(args, resolution: float) -> SlamSettings:
+    return SlamSettings(resolution=resolution, scanner_mount=tuple(args.scanner_mount))
+
+
+def _finite(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text} is not a finite number")
+    return value
 
 
 def build_replay_parser() -> argparse.ArgumentParser:
@@ -116,6 +136,7 @@ def build_replay_parser() -> argparse.ArgumentParser:
     p.add_argument("--truth", action="store_true", help="score the trajectory against the log's truth lines")
     p.add_argument("--truth-map", metavar="MAP", help="score the map against this map (name or YAML path)")
     p.add_argument("--resolution", type=float, default=0.05, help="of the map [m]")
+    add_scanner_flags(p)
     return p
 
 
@@ -132,7 +153,7 @@ def run_replay(args) -> int:
         return 2
     say = lambda line: print(f"planner-slam: {line}", file=sys.stderr, flush=True)  # noqa: E731
     progress = lambda n: n % 500 == 0 and say(f"{n} scans ...")  # noqa: E731
-    run = replay(read_log(args.log), SlamSettings(resolution=args.resolution), log=say, progress=progress)
+    run = replay(read_log(args.log), settings_from_args(args, args.resolution), log=say, progress=progress)
     if not run.slam.keyframes:
         print("planner-slam replay: the log has no usable scan with odometry", file=sys.stderr)
         return 1

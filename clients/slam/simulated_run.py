@@ -22,6 +22,8 @@ from clients.lidar import Lidar, LidarSettings
 from clients.odometry import OdometryNoise, WheelOdometry
 from clients.sim import SimRobot
 
+from .se2 import compose
+
 PHYSICS_RATE, POSE_RATE, CONTROL_RATE = 100, 50, 10
 
 
@@ -66,6 +68,7 @@ class Scanner:
 
     lidar: LidarSettings
     field_of_view: float = 360.0  # [deg]
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # its pose on the robot (x forwards, y left, yaw)
 
 
 SCANNERS = {
@@ -149,7 +152,8 @@ def simulate_run(route: Route, occupancy_map, seed: int = 0, odom_bias: float | 
             events.append({"t": t, "odom": dict(zip(("x", "y", "yaw"), odom))})
             events.append({"t": t, "truth": {"x": robot.x, "y": robot.y, "yaw": robot.yaw}})
         if tick % scan_every == 0:
-            scan = field_of_view(laser.scan(robot.x, robot.y, robot.yaw, t), scanner.field_of_view)
+            at = compose((robot.x, robot.y, robot.yaw), scanner.mount)
+            scan = field_of_view(laser.scan(*at, t), scanner.field_of_view)
             scan["pose"] = odom
             events.append({"t": t, "scan": scan})
         robot.step(dt, t)
