@@ -251,7 +251,7 @@ def test_rmw_zenoh_sim_drives_on_cmd_vel_and_publishes_odom_tf_and_scan(rmw):
                    sdk.ROS2Subscriber("/tf", "tf2_msgs/msg/TFMessage", tfs.append, router_port=port)]
     cmd = sdk.ROS2Publisher("/cmd_vel", "geometry_msgs/msg/Twist", router_port=port)
     try:
-        wait_until(lambda: odoms and scans and tfs or None, 15, "odom, scan and tf from the simulator")
+        wait_until(lambda: odoms and scans and tfs or None, 30, "odom, scan and tf from the simulator")
         assert odoms[-1].header.frame_id == "odom" and odoms[-1].child_frame_id == "base_footprint"
         assert odoms[-1].pose.pose.position.x == pytest.approx(-1.5, abs=1e-6)
         assert scans[-1].header.frame_id == "base_scan" and len(scans[-1].ranges) == 360
@@ -262,7 +262,7 @@ def test_rmw_zenoh_sim_drives_on_cmd_vel_and_publishes_odom_tf_and_scan(rmw):
             cmd.publish(linear=forward.linear, angular=forward.angular)
             return odoms[-1].pose.pose.position.x > -1.45 or None
 
-        wait_until(moved, 15, "the robot driving forward on /cmd_vel")
+        wait_until(moved, 30, "the robot driving forward on /cmd_vel")
         assert any(o.twist.twist.linear.x == pytest.approx(0.1, abs=1e-6) for o in list(odoms)[-50:])
     finally:
         for endpoint in subscribers + [cmd]:

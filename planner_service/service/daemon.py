@@ -57,8 +57,8 @@ def ros_request_fields(text: str | None) -> dict:
     return fields
 
 
-def start_ros2_face(args, service):
-    """The ROS 2 face beside the JSON keys, with --ros2 (else None)."""
+def start_ros2_face(args, service, fields: dict):
+    """The ROS 2 face beside the JSON keys, with --ros2 (else None); ``fields``: --ros-request's."""
     from planner_service.ros2.flags import wire_from_args
 
     wire = wire_from_args(args)
@@ -66,7 +66,6 @@ def start_ros2_face(args, service):
         return None
     from planner_service.service.ros2_face import RosFace
 
-    fields = ros_request_fields(args.ros_request)
     face = RosFace(service, wire, args.ros_map_name, request_fields=fields)
     face.start()
     return face
@@ -80,6 +79,7 @@ def serve(args) -> int:
     from planner_service.service.workers import WorkerPool
 
     signals = StopSignals()
+    fields = ros_request_fields(args.ros_request)  # a bad one exits here, before any process or session
     sweep_dead_owners()
     own_temp_folder()
     maps_dir = args.maps or str(default_maps_dir())
@@ -92,28 +92,34 @@ def serve(args) -> int:
             store.put(m)
         workers = args.workers or os.cpu_count() or 1
         pool = WorkerPool(workers, args.queue if args.queue is not None else 4 * workers)
-        listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
-        session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
-                                         config_file=args.config, multicast_scouting=args.scouting,
-                                         max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK, settings=args.cfg))
         try:
-            service = PlannerService(session, store, pool, args.prefix,
-                                     protected=set(store.names()) if args.protect_maps else set())
-            service.start()
-            face = start_ros2_face(args, service)
-            if args.id_file:
-                with open(args.id_file, "w") as f:
-                    f.write(service.instance)
-            print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, {args.mode} "
-                  f"mode, listening on {', '.join(listen) or 'nothing'}"
-                  + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
-                  + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
-            log.info("%s received: stopping", signals.wait())
-            if face is not None:
-                face.stop()
-            service.stop()
+            listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
+            session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
+                                             config_file=args.config, multicast_scouting=args.scouting,
+                                             max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK,
+                                             settings=args.cfg))
+            try:
+                service = PlannerService(session, store, pool, args.prefix,
+                                         protected=set(store.names()) if args.protect_maps else set())
+                service.start()
+                try:
+                    face = start_ros2_face(args, service, fields)
+                    if args.id_file:
+                        with open(args.id_file, "w") as f:
+                            f.write(service.instance)
+                    print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, "
+                          f"{args.mode} mode, listening on {', '.join(listen) or 'nothing'}"
+                          + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
+                          + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
+                    log.info("%s received: stopping", signals.wait())
+                    if face is not None:
+                        face.stop()
+                finally:
+                    service.stop()
+            finally:
+                session.close()
         finally:
-            session.close()
+            pool.close()  # already closed by service.stop() unless start-up failed before it
     finally:
         store.close()
     print("planner-service stopped", flush=True)

@@ -164,8 +164,11 @@ class WorkerPool:
                     "queued": len(self._pending), "worker_pids": [w.pid for w in self._workers]}
 
     def close(self, grace: float = 1.0) -> None:
-        """Finish what runs within ``grace`` seconds, fail the rest, stop the workers."""
+        """Finish what runs within ``grace`` seconds, fail the rest, stop the workers (once: a
+        second call does nothing)."""
         with self._lock:
+            if self._closing:
+                return
             self._closing = True
             pending, self._pending = list(self._pending), deque()
         for job in pending:
