@@ -188,7 +188,8 @@ def test_other_scanners_are_matched_too(tb3, scanner):
 
 
 def test_a_scanner_facing_forwards_reports_the_front_beams_in_angle_order():
-    scan = {"angle_min": 0.0, "angle_increment": math.pi / 2, "ranges": [1.0, 2.0, 3.0, 4.0]}  # front, left, back, right
+    scan = {"angle_min": 0.0, "angle_increment": math.pi / 2,
+            "ranges": [1.0, 2.0, 3.0, 4.0]}  # front, left, back, right
     front = field_of_view(scan, 180)
     assert front["ranges"] == [4.0, 1.0] and front["angle_min"] == -math.pi / 2 and front["angle_max"] == 0.0
     assert np.allclose(scan_points({**front, "range_min": 0.1, "range_max": 5.0}, thin=0), [[0.0, -4.0], [1.0, 0.0]])

@@ -290,7 +290,8 @@ class GraphSlam:
 
     def _fold(self, k: int) -> None:
         if self.map is not None:
-            self.map.update(self.keyframes[k].scan, self._scanner_pose(self.graph.poses[k]), self.settings.keyframe_weight)
+            pose = self._scanner_pose(self.graph.poses[k])
+            self.map.update(self.keyframes[k].scan, pose, self.settings.keyframe_weight)
 
     def _scanner_pose(self, robot_pose: np.ndarray) -> tuple[float, float, float]:
         return tuple(compose(robot_pose, self.settings.scanner_mount))

@@ -3,8 +3,8 @@
 The same parts as ``planner-sim --odom-noise --lidar --record-log`` (the unicycle integrated at
 100 Hz, wheel odometry at 50 Hz, scans at 5 Hz from one of :data:`SCANNERS`, the TurtleBot3's
 by default), driven by the path tracker along a route of waypoints on the true pose, faster than
-real time and deterministic for a seed. The events are the sensor log's lines (:mod:`clients.sensor_log`), so a run can be written out and
-replayed like a recorded one.
+real time and deterministic for a seed. The events are the sensor log's lines
+(:mod:`clients.sensor_log`), so a run can be written out and replayed like a recorded one.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ import logging
 import os
 import signal
 import threading
+from contextlib import ExitStack
 
 import zenoh
 
@@ -83,8 +84,9 @@ def serve(args) -> int:
     sweep_dead_owners()
     own_temp_folder()
     maps_dir = args.maps or str(default_maps_dir())
-    store = MapStore()
-    try:
+    with ExitStack() as cleanup:  # undone in reverse: ROS face, service, session, workers, maps
+        store = MapStore()
+        cleanup.callback(store.close)
         maps, problems = load_maps_dir(maps_dir)
         for problem in problems:
             log.warning("map not loaded: %s", problem)
@@ -92,36 +94,27 @@ def serve(args) -> int:
             store.put(m)
         workers = args.workers or os.cpu_count() or 1
         pool = WorkerPool(workers, args.queue if args.queue is not None else 4 * workers)
-        try:
-            listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
-            session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
-                                             config_file=args.config, multicast_scouting=args.scouting,
-                                             max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK,
-                                             settings=args.cfg))
-            try:
-                service = PlannerService(session, store, pool, args.prefix,
-                                         protected=set(store.names()) if args.protect_maps else set())
-                service.start()
-                try:
-                    face = start_ros2_face(args, service, fields)
-                    if args.id_file:
-                        with open(args.id_file, "w") as f:
-                            f.write(service.instance)
-                    print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, "
-                          f"{args.mode} mode, listening on {', '.join(listen) or 'nothing'}"
-                          + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
-                          + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
-                    log.info("%s received: stopping", signals.wait())
-                    if face is not None:
-                        face.stop()
-                finally:
-                    service.stop()
-            finally:
-                session.close()
-        finally:
-            pool.close()  # already closed by service.stop() unless start-up failed before it
-    finally:
-        store.close()
+        cleanup.callback(pool.close)  # a no-op after service.stop() has closed it
+        listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
+        session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
+                                         config_file=args.config, multicast_scouting=args.scouting,
+                                         max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK, settings=args.cfg))
+        cleanup.callback(session.close)
+        service = PlannerService(session, store, pool, args.prefix,
+                                 protected=set(store.names()) if args.protect_maps else set())
+        service.start()
+        cleanup.callback(service.stop)
+        face = start_ros2_face(args, service, fields)
+        if face is not None:
+            cleanup.callback(face.stop)
+        if args.id_file:
+            with open(args.id_file, "w") as f:
+                f.write(service.instance)
+        print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, {args.mode} "
+              f"mode, listening on {', '.join(listen) or 'nothing'}"
+              + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
+              + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
+        log.info("%s received: stopping", signals.wait())
     print("planner-service stopped", flush=True)
     return 0
 
