@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+from planner_service.service.client import PlannerClient, PlannerError
 
 from .control import FieldController, FieldSettings, PathTracker, TrackerSettings
 from .geometry import ObstacleGeometry
 from .latest_pose import LatestPose
-from planner_service.service.client import PlannerClient, PlannerError
 from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
 
 CONTROL_RATE = 10.0
@@ -379,7 +379,7 @@ def run(args) -> DriveResult:
         session.close()
 
 
-def drive_ros_goals(controller: "Controller", args) -> DriveResult:
+def drive_ros_goals(controller: Controller, args) -> DriveResult:
     """Drive to each goal from /goal_pose (a new one replaces the running one), until --goals are done."""
     result = DriveResult(False, "no goal arrived on /goal_pose")
     driven = 0

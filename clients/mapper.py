@@ -16,9 +16,9 @@ import threading
 import time
 
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+from planner_service.service.client import PlannerClient, PlannerError
 
 from .mapping import GridSpec, OccupancyGridMapper
-from planner_service.service.client import PlannerClient, PlannerError
 
 
 class MapperNode:

@@ -209,12 +209,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
+    import zenoh
+
     from planner_service.planning.catalog import resolve_map
     from planner_service.protocol.errors import PlanningError
     from planner_service.service.daemon import StopSignals
     from planner_service.service.zenoh_config import make_config
-
-    import zenoh
 
     args = build_parser().parse_args(argv)
     signals = StopSignals()

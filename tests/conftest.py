@@ -23,6 +23,8 @@ CLASSIC = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 
 
 
 OURS = ("planner-service-", "pymp-", "tmp", "ps-", "worlds-")  # what this suite's processes name things
+SHM, TMP = Path("/dev/shm"), Path(tempfile.gettempdir())
+LEFT_BEFORE = pytest.StashKey[tuple]()
 
 
 def leavable(folder: Path, prefixes: tuple[str, ...] = ()) -> set[str]:
@@ -33,16 +35,25 @@ def leavable(folder: Path, prefixes: tuple[str, ...] = ()) -> set[str]:
     return {p.name for p in folder.iterdir() if not prefixes or p.name.startswith(prefixes)}
 
 
-@pytest.fixture(scope="session", autouse=True)
-def nothing_left_behind():
-    """The suite leaves /dev/shm and the temp folder as it found them."""
-    shm, tmp = Path("/dev/shm"), Path(tempfile.gettempdir())
-    before = leavable(shm), leavable(tmp, OURS)
+def pytest_configure(config):
+    if not hasattr(config, "workerinput"):  # the run itself, not one of pytest-xdist's workers
+        config.stash[LEFT_BEFORE] = (leavable(SHM), leavable(TMP, OURS))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_sessionfinish(session, exitstatus):
+    """The suite leaves /dev/shm and the temp folder as it found them: checked once every test
+    and every xdist worker has finished (a worker's files are the suite's files)."""
     yield
+    if LEFT_BEFORE not in session.config.stash:
+        return
+    before = session.config.stash[LEFT_BEFORE]
     own = Path(multiprocessing.util.get_temp_dir()).name  # this process's, removed as pytest exits
-    left = {"/dev/shm": leavable(shm) - before[0],
-            str(tmp): {n for n in leavable(tmp, OURS) - before[1] if n != own}}
-    assert left == {"/dev/shm": set(), str(tmp): set()}, f"left behind by the tests: {left}"
+    left = {"/dev/shm": leavable(SHM) - before[0],
+            str(TMP): {n for n in leavable(TMP, OURS) - before[1] if n != own}}
+    if any(left.values()):
+        session.config.get_terminal_writer().line(f"FAILED: left behind by the tests: {left}", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture

@@ -25,7 +25,7 @@ PASSWORDS = {"service": "service-secret", "planner": "planner-secret", "mapper":
 
 
 def certificate(subject: str, key, issuer=None, issuer_key=None, ca: bool = False) -> x509.Certificate:
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     builder = (x509.CertificateBuilder()
                .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, subject)]))
                .issuer_name(issuer.subject if issuer else x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, subject)]))

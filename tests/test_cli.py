@@ -10,7 +10,6 @@ import sys
 import pytest
 
 from planner_service.tools.processes import Process, endpoint, free_port
-
 from tests.conftest import MAPS, TB3_YAML, box_map, write_map
 from tests.exact_geometry import check_path
 

@@ -7,8 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from clients.control import (FieldController, FieldSettings, PathTracker, TrackerSettings, clip_command,
-                             feedback_linearization)
+from clients.control import (
+    FieldController,
+    FieldSettings,
+    PathTracker,
+    TrackerSettings,
+    clip_command,
+    feedback_linearization,
+)
 from clients.geometry import ObstacleGeometry
 from clients.sim import SimRobot
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import write_map, box_map
+from tests.conftest import box_map, write_map
 from tests.exact_geometry import check_path, curve_points
 
 

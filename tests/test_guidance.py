@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor
 from planner_service.planning.maps import load_map

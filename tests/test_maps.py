@@ -8,9 +8,17 @@ import cv2
 import numpy as np
 import pytest
 
+from planner_service.planning.maps import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    load_map,
+    load_maps_dir,
+    map_from_occupancy_grid,
+    map_from_upload,
+    occupancy_grid,
+)
 from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.planning.maps import (FREE, OCCUPIED, UNKNOWN, load_map, load_maps_dir, map_from_occupancy_grid,
-                                  map_from_upload, occupancy_grid)
 from tests.conftest import MAPS, box_map, write_map
 
 

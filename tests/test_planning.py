@@ -103,7 +103,6 @@ def test_target_length_stops_an_optimising_planner_early(tb3):
 
 
 def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
-    door = bundled_maps["door"]
     request, result = run(bundled_maps, map="door", start=[1.0, 1.5, 0.0], goal=[5.0, 1.5], motion="dubins",
                           planner="rrtstar", time_limit=0.5)
     check_path(result.reply, request, MAPS / "door.yaml")

@@ -227,7 +227,7 @@ def world_folder():
 @given(world=worlds())
 def test_on_random_worlds_every_path_is_valid_and_every_refusal_a_contract_code(world_folder, world):
     img, request = world
-    (world_folder / "world.pgm").write_bytes(f"P5\n60 60\n255\n".encode() + img.tobytes())
+    (world_folder / "world.pgm").write_bytes(b"P5\n60 60\n255\n" + img.tobytes())
     yaml_path = world_folder / "world.yaml"
     yaml_path.write_text("image: world.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
     try:

@@ -21,8 +21,16 @@ import pytest
 import zenoh
 
 from planner_service.planning.maps import load_map
-from planner_service.ros2.messages import (GET_PLAN, T, decode, encode, map_to_occupancy_grid, pose_stamped,
-                                           twist, type_hash)
+from planner_service.ros2.messages import (
+    GET_PLAN,
+    T,
+    decode,
+    encode,
+    map_to_occupancy_grid,
+    pose_stamped,
+    twist,
+    type_hash,
+)
 from planner_service.ros2.wire import Gid, Wire, qos_chunk
 from planner_service.service.client import PlannerClient
 from planner_service.service.zenoh_config import make_config

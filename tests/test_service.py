@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import cv2
-
 import numpy as np
 import pytest
 import zenoh
@@ -20,8 +19,15 @@ import zenoh
 from planner_service.planning.maps import load_map, occupancy_grid
 from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.service.zenoh_config import make_config
-from planner_service.tools.processes import (Process, Processes, endpoint, free_port, router_and_instances, service,
-                                             wait_until)
+from planner_service.tools.processes import (
+    Process,
+    Processes,
+    endpoint,
+    free_port,
+    router_and_instances,
+    service,
+    wait_until,
+)
 from tests.conftest import CLASSIC, MAPS, TB3_YAML, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 

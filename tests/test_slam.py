@@ -8,7 +8,8 @@ import threading
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from clients.lidar import Lidar, LidarSettings
 from clients.mapping import GridSpec, OccupancyGridMapper

@@ -38,11 +38,11 @@ SCAN_PERIOD_MS = 200.0  # 5 Hz
 DEFAULT_SCANNER = "lds"  # the TurtleBot3's: issue 11's targets are for it
 
 
-def run_once(route, seed: int, solvers: bool, settings: SlamSettings = SlamSettings(),
+def run_once(route, seed: int, solvers: bool, settings: SlamSettings | None = None,
              scanner: str = DEFAULT_SCANNER) -> tuple[dict, object]:
     truth_map = resolve_map(route.map)
     events = simulate_run(route, truth_map, seed=seed, scanner=SCANNERS[scanner])
-    run = replay(events, settings)
+    run = replay(events, settings or SlamSettings())
     slam = run.slam
     built = slam.build_map(slam.map_spec())
     agreement = map_agreement(map_from_occupancy_grid(built.occupancy_grid(), "built"), truth_map)
@@ -108,7 +108,7 @@ def report(results: list[dict]) -> bool:
     ok = True
     for name in dict.fromkeys(map(_group, results)):
         rs = [r for r in results if _group(r) == name]
-        mw = lambda f, d=3: f"{np.median([f(r) for r in rs]):.{d}f} / {max(f(r) for r in rs):.{d}f}"  # noqa: E731
+        mw = lambda f, d=3, rs=rs: f"{np.median([f(r) for r in rs]):.{d}f} / {max(f(r) for r in rs):.{d}f}"  # noqa: E731
         print(f"| {name} | {len(rs)} | {mw(lambda r: r['slam']['ate_rmse_m'])} | "
               f"{mw(lambda r: r['odometry']['ate_rmse_m'])} | "
               f"{np.median([r['slam']['end_error_m'] for r in rs]):.3f} / "

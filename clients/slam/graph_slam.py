@@ -44,7 +44,6 @@ from .pose_graph import PoseGraph
 from .scan import BadScan, scan_points, thin_points
 from .se2 import between, compose, inverse, transform, wrap
 
-
 FREE_VARIANCE = 1e4  # [m^2]: a measurement this loose constrains nothing
 
 

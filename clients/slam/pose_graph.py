@@ -75,8 +75,6 @@ class PoseGraph:
         x = flat.reshape(-1, 3)
         xi, xj = x[i], x[j]
         n = len(i)
-        ci, si = np.cos(xi[:, 2]), np.sin(xi[:, 2])
-        cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
         dx, dy = xj[:, 0] - xi[:, 0], xj[:, 1] - xi[:, 1]
         # rotation part Rz^T Ri^T = R(-(yaw_i + yaw_z)); its derivative in yaw_i applied to (tj - ti)
         c, s_ = np.cos(xi[:, 2] + z[:, 2]), np.sin(xi[:, 2] + z[:, 2])
@@ -103,7 +101,7 @@ class PoseGraph:
         x = np.concatenate(self.poses)
         damping = 1e-6
         cost = None
-        for iteration in range(1, max_iterations + 1):
+        for iteration in range(1, max_iterations + 1):  # noqa: B007 - the count is returned
             r = self._residuals(x, i, j, z, s)
             weights = _huber_weights(r[:-3].reshape(-1, 3))
             cost = _robust_cost(r) if cost is None else cost

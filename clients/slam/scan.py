@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 
-
 MATCH_RANGE = 10.0  # [m]: farther returns are not matched (they still go into the map)
 
 

@@ -19,14 +19,15 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import numpy as np
 
-from .graph_slam import GraphSlam, SlamSettings, pose_or_none
 from planner_service.tools.trajectory_error import ate_rmse, end_error, rpe_per_metre
+
+from .graph_slam import GraphSlam, SlamSettings, pose_or_none
 
 MAX_WARNINGS = 10
 
@@ -75,10 +76,10 @@ class Replay:
     odometry: list[np.ndarray | None] = field(default_factory=list)  # (x, y, yaw) at each scan used
 
 
-def replay(events: Iterable[dict], settings: SlamSettings = SlamSettings(), log=lambda line: None,
+def replay(events: Iterable[dict], settings: SlamSettings | None = None, log=lambda line: None,
            progress=None) -> Replay:
     """Feed the events to a fresh GraphSlam in order; the truth and odometry at each scan it used."""
-    result = Replay(GraphSlam(settings, log=log))
+    result = Replay(GraphSlam(settings or SlamSettings(), log=log))
     truth = odom = None
     for event in events:
         t = float(event["t"])

@@ -43,7 +43,7 @@ class ClearanceField:
 
     @classmethod
     def from_map(cls, occupancy_map, unknown_is_free: bool = False,
-                 target_subcell: float = TARGET_SUBCELL) -> "ClearanceField":
+                 target_subcell: float = TARGET_SUBCELL) -> ClearanceField:
         obstacles = occupancy_map.obstacles(unknown_is_free)
         factor = choose_factor(occupancy_map.resolution, obstacles.shape, target_subcell)
         sub = occupancy_map.resolution / factor

@@ -8,7 +8,8 @@ identity (a map's field is built once and kept by the map).
 from __future__ import annotations
 
 import threading
-from typing import Callable, Generic, TypeVar
+from collections.abc import Callable
+from typing import Generic, TypeVar
 
 from planner_service.planning.clearance import ClearanceField
 

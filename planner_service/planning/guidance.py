@@ -55,7 +55,7 @@ class CoarseGrid:
     graph: scipy.sparse.csr_matrix
 
     @classmethod
-    def build(cls, field: ClearanceField, radius: float) -> "CoarseGrid":
+    def build(cls, field: ClearanceField, radius: float) -> CoarseGrid:
         k = guide_block(field)
         rows, cols = (n // k for n in field.values.shape)
         blocks = field.values[:rows * k, :cols * k].reshape(rows, k, cols, k)
@@ -170,8 +170,10 @@ def with_headings(points: np.ndarray, smoothing: float) -> np.ndarray:
     s = np.concatenate([[0.0], np.cumsum(steps)])
     ahead = np.interp(np.minimum(s + smoothing, s[-1]), s, np.arange(len(s)))
     behind = np.interp(np.maximum(s - smoothing, 0.0), s, np.arange(len(s)))
-    at = lambda f: points[np.floor(f).astype(int)] + (f - np.floor(f))[:, None] * (
-        points[np.minimum(np.floor(f).astype(int) + 1, len(points) - 1)] - points[np.floor(f).astype(int)])
+    def at(f):  # the polyline at fractional point index f
+        i = np.floor(f).astype(int)
+        return points[i] + (f - i)[:, None] * (points[np.minimum(i + 1, len(points) - 1)] - points[i])
+
     d = at(ahead) - at(behind)
     return np.column_stack([points, np.arctan2(d[:, 1], d[:, 0])])
 

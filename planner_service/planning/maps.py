@@ -22,8 +22,14 @@ import yaml
 from planner_service.planning.clearance import ClearanceField
 from planner_service.planning.image_header import read_image_header
 from planner_service.protocol.errors import invalid_map, short_value
-from planner_service.protocol.limits import (MAX_FIELD_CELLS, MAX_MAP_CELLS, MAX_MAP_EXTENT, MAX_RESOLUTION, MAX_YAML_BYTES,
-                                             MIN_RESOLUTION)
+from planner_service.protocol.limits import (
+    MAX_FIELD_CELLS,
+    MAX_MAP_CELLS,
+    MAX_MAP_EXTENT,
+    MAX_RESOLUTION,
+    MAX_YAML_BYTES,
+    MIN_RESOLUTION,
+)
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
 MODES = ("trinary", "scale", "raw")

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
-from ompl import base as ob, geometric as og
+from ompl import base as ob
+from ompl import geometric as og
 
 from planner_service.planning import seeding
 from planner_service.planning.goals import PoseGoal

@@ -26,7 +26,6 @@ from planner_service.planning.clearance import ClearanceField
 from planner_service.protocol.errors import invalid_request
 from planner_service.protocol.limits import MAX_VALIDATE_CHECKS
 
-
 GRAZING = 1e-4  # [m] of arc length
 
 

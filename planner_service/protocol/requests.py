@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from planner_service.protocol.errors import invalid_request, short_value
 from planner_service.protocol.limits import MAX_JSON_DEPTH, MAX_REQUEST_BYTES, MIN_TURNING_RADIUS
+
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
 Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
 
@@ -32,9 +33,9 @@ class PlanRequest(BaseModel):
     turning_radius: Annotated[float, Field(ge=MIN_TURNING_RADIUS, le=1e3)] = 0.2
     robot_radius: Annotated[float, Field(ge=0, le=1e3)] = 0.0525
     time_limit: Annotated[float, Field(gt=0, le=60)] = 1.0
-    target_length: Optional[Annotated[float, Field(gt=0, le=1e9)]] = None
-    seed: Optional[Annotated[int, Field(ge=0, le=2**31 - 1)]] = None
-    max_iterations: Optional[Annotated[int, Field(gt=0, le=10**9)]] = None
+    target_length: Annotated[float, Field(gt=0, le=1000000000.0)] | None = None
+    seed: Annotated[int, Field(ge=0, le=2 ** 31 - 1)] | None = None
+    max_iterations: Annotated[int, Field(gt=0, le=10 ** 9)] | None = None
     simplify: bool = True
     waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = 0.05
     unknown_is_free: bool = False

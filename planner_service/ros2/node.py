@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import logging
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 import zenoh
 import zenoh.ext
@@ -56,7 +56,7 @@ class Node:
             self._warned.add((topic, reason))
         log.warning("%s: %s; ignored (logged once)", topic, reason)
 
-    def publisher(self, ros_name: str, typename: str, transient_local: bool = False) -> "Publisher":
+    def publisher(self, ros_name: str, typename: str, transient_local: bool = False) -> Publisher:
         key = self.wire.key(ros_name, typename)
         if transient_local:  # late subscribers get the last sample (a map)
             raw = zenoh.ext.declare_advanced_publisher(

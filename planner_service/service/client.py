@@ -13,15 +13,15 @@ to the generic ``<prefix>/plan`` key.
 from __future__ import annotations
 
 import base64
-import json
 import math
 import random
 import secrets
 import threading
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import orjson
@@ -70,7 +70,7 @@ class PlanReply:
     instance: str | None = None
 
     @classmethod
-    def from_dict(cls, d: dict, instance: str | None = None) -> "PlanReply":
+    def from_dict(cls, d: dict, instance: str | None = None) -> PlanReply:
         return cls(d["status"], np.asarray(d["path"], float).reshape(-1, 3), d["length"], d["planning_time"],
                    d["planner"], d["motion"], d["map"], d.get("stats", {}), d, instance)
 
@@ -118,7 +118,7 @@ class PlannerClient:
         if self._own_session:
             self.session.close()
 
-    def __enter__(self) -> "PlannerClient":
+    def __enter__(self) -> PlannerClient:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -74,8 +74,8 @@ def start_ros2_face(args, service, fields: dict):
 
 def serve(args) -> int:
     from planner_service.planning.catalog import default_maps_dir
-    from planner_service.service.mapstore import MapStore
     from planner_service.planning.maps import load_maps_dir
+    from planner_service.service.mapstore import MapStore
     from planner_service.service.server import PlannerService
     from planner_service.service.workers import WorkerPool
 

@@ -22,8 +22,8 @@ import selectors
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import orjson
 
@@ -54,8 +54,8 @@ def worker_main(conn) -> None:
     """The loop of one worker process: a job in, JSON bytes or an error out."""
     from ompl import util as ou
 
-    from planner_service.service.mapstore import open_map
     from planner_service.planning.pipeline import plan
+    from planner_service.service.mapstore import open_map
 
     ou.setLogLevel(ou.LogLevel.LOG_ERROR)
     maps: dict[str, tuple[int, object]] = {}

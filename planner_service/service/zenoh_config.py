@@ -9,7 +9,7 @@ left there for good by a process that is killed; our payloads are small enough f
 from __future__ import annotations
 
 import json
-from typing import Iterable
+from collections.abc import Iterable
 
 import zenoh
 

@@ -39,7 +39,7 @@ class Process:
                 self._ready.set()
         self._ready.set()
 
-    def wait_ready(self, timeout: float = 30.0) -> "Process":
+    def wait_ready(self, timeout: float = 30.0) -> Process:
         """Wait for the ready line; a process that does not get there is stopped, then reported."""
         if not self._ready.wait(timeout) or self.proc.poll() is not None:
             try:
@@ -80,7 +80,7 @@ class Processes:
         self.running.remove(process)
         return process.stop()
 
-    def __enter__(self) -> "Processes":
+    def __enter__(self) -> Processes:
         return self
 
     def __exit__(self, *exc) -> None:

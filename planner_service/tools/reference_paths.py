@@ -118,7 +118,7 @@ def sixteen_connected(free: np.ndarray) -> scipy.sparse.csr_matrix:
     for (dr, dc), crossed in STEPS:
         c_lo, c_hi = max(0, -dc), cols - max(0, dc)  # head columns whose step stays on the grid
 
-        def shifted(grid, r, c):  # grid at (row + r, col + c) for every head cell
+        def shifted(grid, r, c, dr=dr, c_lo=c_lo, c_hi=c_hi):  # grid at (row + r, col + c) for every head cell
             return grid[r:rows - dr + r, c_lo + c:c_hi + c]
 
         ok = shifted(free, 0, 0) & shifted(free, dr, dc)

@@ -22,8 +22,15 @@ import zenoh
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.requests import parse_plan_request
-from planner_service.ros2.messages import (GET_PLAN, T, decode, encode, map_to_occupancy_grid,
-                                           occupancy_grid_to_map, pose_stamped)
+from planner_service.ros2.messages import (
+    GET_PLAN,
+    T,
+    decode,
+    encode,
+    map_to_occupancy_grid,
+    occupancy_grid_to_map,
+    pose_stamped,
+)
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Gid, Wire
 from planner_service.service.client import PlannerClient

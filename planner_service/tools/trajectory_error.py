@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 
-
 def align(estimate: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rotation R (2 x 2) and translation t minimising sum |R e + t - g|^2 over the positions."""
     mu_e, mu_g = estimate.mean(axis=0), truth.mean(axis=0)
