@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test demo demo-explore demo-ros2 bench bench-suite bench-slam maps clean
+.PHONY: install test lint demo demo-explore demo-ros2 bench bench-suite bench-slam maps clean
 
 install: $(STAMP)
 
@@ -13,8 +13,15 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-test: install
-	$(BIN)/python -m pytest -q
+# The suite waits on processes far more than it computes: four workers on two cores, each test
+# module on one worker (its processes and fixtures are shared by its tests).
+TEST_WORKERS ?= 4
+
+test: install lint
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope
+
+lint: install
+	$(BIN)/ruff check .
 
 demo: install
 	$(BIN)/planner-service demo

@@ -1,10 +1,11 @@
 """``planner-controller``: drive a robot to a goal over zenoh, with a plan from the service.
 
-It reads ``robot/<id>/pose`` (or ``slam_pose``, see ``--pose-topic``), asks ``planner/plan`` for a path from where the robot is (``path``
-mode) and sends ``robot/<id>/cmd_vel`` at 10 Hz until the robot is within the goal tolerance.
-``field`` mode needs no plan: a potential field on the map's obstacles. It replans when the robot
-strays from the path or the map is replaced (a new upload). Exit 0 at the goal, 1 on failure
-(collision, timeout, no plan, no service or no robot) with a one-line reason.
+It reads ``robot/<id>/pose`` (or ``slam_pose``, see ``--pose-topic``), asks ``planner/plan`` for a
+path from where the robot is (``--control path``, the default) and sends ``robot/<id>/cmd_vel`` at
+10 Hz until the robot is within the goal tolerance. ``--control field`` needs no plan: a potential
+field on the map's obstacles. It replans when the robot strays from the path or the map is
+replaced (a new upload). Exit 0 at the goal, 1 when the drive fails (collision, timeout, no plan,
+no service or no robot) with a one-line reason, 2 for a bad setting.
 """
 
 from __future__ import annotations
@@ -19,8 +20,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner_service.planning.catalog import resolve_map
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.requests import (
+    DEFAULT_GOAL_TOLERANCE,
+    DEFAULT_MOTION,
+    DEFAULT_PLANNER,
+    DEFAULT_TIME_LIMIT,
+    DEFAULT_TURNING_RADIUS,
+    MOTIONS,
+)
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+from planner_service.ros2.wire import Wire
 from planner_service.service.client import PlannerClient, PlannerError
+from planner_service.service.zenoh_config import SessionSettings
+from planner_service.service.zenoh_flags import add_session_flags, renamed_flags, session_settings
+from planner_service.tools.program import EXIT_FAILED, EXIT_OK, run_program
+from planner_service.tools.request_flags import add_planner_flag
 
 from .control import FieldController, FieldSettings, PathTracker, TrackerSettings
 from .geometry import ObstacleGeometry
@@ -29,6 +45,8 @@ from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
 
 CONTROL_RATE = 10.0
 POSE_STALE = 1.0
+CONTROLS = ("path", "field")
+POSE_TOPICS = ("pose", "slam_pose")
 
 
 class PoseFeed(LatestPose):
@@ -77,34 +95,89 @@ class DriveResult:
                        "trajectory": [list(p) for p in self.trajectory]}, f)
 
 
+@dataclass(frozen=True)
+class ControllerSettings:
+    """What ``planner-controller`` drives with, built from its flags in ``main``."""
+
+    map: str  # the map's name on the service
+    goal: tuple[float, ...] | None = None  # (x, y) or (x, y, yaw); None: goals come from /goal_pose
+    robot: str = "robot1"
+    prefix: str = "planner"
+    control: str = "path"  # "path": follow a plan from the service; "field": a potential field, no plan
+    local_map: str | None = None  # the robot's own copy of the map (a name or a YAML path); None: --map's
+    maps_dir: str | None = None
+    # what each plan request asks for
+    planner: str = DEFAULT_PLANNER
+    motion: str = DEFAULT_MOTION
+    turning_radius: float = DEFAULT_TURNING_RADIUS
+    time_limit: float = DEFAULT_TIME_LIMIT
+    seed: int | None = None  # a replan adds its count
+    unknown_is_free: bool = False
+    map_timeout: float = 30.0  # how long to wait for the map to appear on the service
+    # the robot and how it is driven
+    radius: float = BURGER_RADIUS
+    safety_margin: float = 0.03  # added to the radius when planning
+    goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
+    replan_distance: float = 0.15  # replan when this far off the path
+    tracker: TrackerSettings = field(default_factory=TrackerSettings)
+    timeout: float = 120.0
+    pose_timeout: float = 10.0
+    pose_topic: str = "pose"  # robot/<id>/pose, or slam_pose (planner-slam's estimate)
+    # outputs
+    plot: str | None = None
+    log: str | None = None
+    record: str | None = None
+    foxglove: int | None = None
+    # ROS 2
+    wire: Wire | None = None
+    stamped_cmd_vel: bool = False
+    goals: int | None = None  # with ROS 2: stop after this many goals
+
+    def __post_init__(self):
+        if self.control not in CONTROLS:
+            raise ValueError(f"control must be one of {', '.join(CONTROLS)} (got {self.control!r})")
+        if self.goal is None and self.wire is None:
+            raise ValueError("a goal is needed (or ROS 2, to take goals from /goal_pose)")
+        if self.goal is not None and len(self.goal) not in (2, 3):
+            raise ValueError("the goal takes X Y or X Y YAW")
+        if self.pose_topic not in POSE_TOPICS:
+            raise ValueError(f"pose_topic must be one of {', '.join(POSE_TOPICS)}")
+
+    def plan_request(self) -> dict:
+        """The fields of each plan request (PROTOCOL.md) but map, start and goal."""
+        return {"planner": self.planner, "motion": self.motion, "turning_radius": self.turning_radius,
+                "robot_radius": self.radius + self.safety_margin, "time_limit": self.time_limit,
+                "goal_tolerance": self.goal_tolerance * 0.5, "waypoint_spacing": 0.02,
+                "unknown_is_free": self.unknown_is_free}
+
+
 class Controller:
-    def __init__(self, session, args, occupancy_map, client: PlannerClient | None):
-        self.args = args
+    def __init__(self, session, settings: ControllerSettings, occupancy_map, client: PlannerClient | None):
+        self.settings = settings
         # The robot's own copy of the world, if it has one (not when exploring a map being built).
         self.geometry = ObstacleGeometry(occupancy_map) if occupancy_map is not None else None
         self.client = client
         self.recorder = None
-        if args.record or args.foxglove is not None:
+        if settings.record or settings.foxglove is not None:
             from .recording import Recorder
 
-            self.recorder = Recorder(args.record, args.foxglove)
+            self.recorder = Recorder(settings.record, settings.foxglove)
             if occupancy_map is not None:
                 self.recorder.log_map(occupancy_map)
         on_pose = self._record_pose if self.recorder else None
         self.ros = None
-        wire = wire_from_args(args)
-        if wire is not None:
+        if settings.wire is not None:
             from .ros2_controller import RosRobot
 
-            self.ros = self.poses = RosRobot(session, wire, args.stamped_cmd_vel, on_pose)
+            self.ros = self.poses = RosRobot(session, settings.wire, settings.stamped_cmd_vel, on_pose)
         else:
-            self.poses = PoseFeed(session, args.robot, on_pose=on_pose, topic=args.pose_topic)
-        self.cmd = session.declare_publisher(f"robot/{args.robot}/cmd_vel")
+            self.poses = PoseFeed(session, settings.robot, on_pose=on_pose, topic=settings.pose_topic)
+        self.cmd = session.declare_publisher(f"robot/{settings.robot}/cmd_vel")
         self.map_changed = threading.Event()
-        self.events = session.declare_subscriber(f"{args.prefix}/events/maps/{args.map}",
+        self.events = session.declare_subscriber(f"{settings.prefix}/events/maps/{settings.map}",
                                                  lambda _sample: self.map_changed.set())
-        self.log = open(args.log, "w") if args.log else None
-        self.goal = tuple(args.goal) if args.goal else None
+        self.log = open(settings.log, "w") if settings.log else None  # noqa: SIM115 - closed in close()
+        self.goal = tuple(settings.goal) if settings.goal else None
 
     def _record_pose(self, pose: dict) -> None:
         self.recorder.log_pose(pose["x"], pose["y"], pose["yaw"])
@@ -130,22 +203,19 @@ class Controller:
     # ---------------------------------------------------------------- planning
 
     def plan_from(self, pose: dict, result: DriveResult) -> PathTracker:
-        a = self.args
-        request = {"planner": a.planner, "motion": a.motion, "turning_radius": a.turning_radius,
-                   "robot_radius": a.radius + a.safety_margin, "time_limit": a.time_limit,
-                   "goal_tolerance": a.goal_tolerance * 0.5, "waypoint_spacing": 0.02,
-                   "unknown_is_free": a.unknown_is_free}
-        if a.seed is not None:
-            request["seed"] = a.seed + result.replans
+        st = self.settings
+        request = st.plan_request()
+        if st.seed is not None:
+            request["seed"] = st.seed + result.replans
         start = (pose["x"], pose["y"], pose["yaw"])
-        end = time.monotonic() + a.map_timeout
+        end = time.monotonic() + st.map_timeout
         while True:
             try:
-                reply = self.client.plan(a.map, start, self.goal, **request)
+                reply = self.client.plan(st.map, start, self.goal, **request)
                 break
             except PlannerError as e:
                 # A map being built (by a mapper) may not be on the service yet: wait for its upload.
-                if e.code != "unknown_map" or not self.map_changed.wait(max(0.0, end - time.monotonic())):
+                if e.code != ErrorCode.UNKNOWN_MAP or not self.map_changed.wait(max(0.0, end - time.monotonic())):
                     raise
                 self.map_changed.clear()
         result.plans.append(reply.path)
@@ -156,28 +226,27 @@ class Controller:
             self.recorder.log_plan(reply.path)
         if self.ros is not None:
             self.ros.publish_plan(reply.path)
-        return PathTracker(reply.path, TrackerSettings(epsilon=a.epsilon, max_speed=a.max_speed,
-                                                       max_turn_rate=a.max_turn_rate))
+        return PathTracker(reply.path, st.tracker)
 
     # ---------------------------------------------------------------- driving
 
     def drive(self) -> DriveResult:
-        a = self.args
+        st = self.settings
         result = DriveResult(False, "")
-        pose = self.poses.wait_first(a.pose_timeout)
+        pose = self.poses.wait_first(st.pose_timeout)
         if pose is None:
-            result.reason = f"no pose from robot {a.robot!r} within {a.pose_timeout:g} s"
+            result.reason = f"no pose from robot {st.robot!r} within {st.pose_timeout:g} s"
             return result
         tracker = None
         obstacles = self.ros if self.ros is not None else self.geometry  # with ROS 2, what /scan shows
         field = FieldController(obstacles, self.goal[:2], FieldSettings(
-            epsilon=a.epsilon, max_speed=a.max_speed, max_turn_rate=a.max_turn_rate), a.radius) \
-            if obstacles is not None else None
-        if a.mode == "path":
+            epsilon=st.tracker.epsilon, max_speed=st.tracker.max_speed, max_turn_rate=st.tracker.max_turn_rate),
+            st.radius) if obstacles is not None else None
+        if st.control == "path":
             try:
                 tracker = self.plan_from(pose, result)
             except PlannerError as e:
-                result.reason = f"no plan: {e.code}: {e.message}"
+                result.reason = f"no plan: {e.code.value}: {e.message}"
                 return result
         t0 = time.monotonic()
         next_tick, last_progress = t0, t0
@@ -187,7 +256,7 @@ class Controller:
             elapsed = now - t0
             x, y, theta = pose["x"], pose["y"], pose["yaw"]
             if self.geometry is not None:
-                clearance = self.geometry.clearance(x, y, up_to=a.radius + 1.0) - a.radius
+                clearance = self.geometry.clearance(x, y, up_to=st.radius + 1.0) - st.radius
                 result.min_clearance = min(result.min_clearance, clearance)
             result.trajectory.append((elapsed, x, y, abs(pose.get("v", 0.0))))
             if pose.get("collided"):
@@ -195,13 +264,14 @@ class Controller:
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
                 break
             if age > POSE_STALE:
-                result.reason = f"no pose from robot {a.robot!r} for {age:.1f} s"
+                result.reason = f"no pose from robot {st.robot!r} for {age:.1f} s"
                 break
             if self.ros is not None and self.ros.new_goal.is_set():
                 result.reason = "a new goal on /goal_pose replaced this one"
                 break
-            if elapsed > a.timeout:
-                result.reason = f"timed out after {a.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m from the goal"
+            if elapsed > st.timeout:
+                result.reason = (f"timed out after {st.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m "
+                                 "from the goal")
                 break
             if tracker is not None and self.map_changed.is_set():
                 self.map_changed.clear()
@@ -209,14 +279,14 @@ class Controller:
                     tracker = self._replan(pose, result, "the new map blocks the path") or tracker
             command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
-            if tracker is not None and command["cross_track"] > a.replan_distance:
+            if tracker is not None and command["cross_track"] > st.replan_distance:
                 tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path") or tracker
                 command = tracker.command(x, y, theta)
             if command["done"]:
                 self.send(0.0, 0.0)
                 result.drive_time = elapsed
                 error = math.dist((x, y), self.goal[:2])
-                result.reached = error <= a.goal_tolerance
+                result.reached = error <= st.goal_tolerance
                 result.reason = (f"reached the goal ({error:.3f} m from it) in {elapsed:.1f} s" if result.reached
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
                 break
@@ -233,9 +303,10 @@ class Controller:
 
     def _still_valid(self, tracker: PathTracker) -> bool:
         """Is the rest of the path clear on the service's newest map? (asked after each upload)"""
+        st = self.settings
         rest = tracker.xy[tracker.index:-1]
         try:
-            return self.client.validate(self.args.map, rest, self.args.radius, self.args.unknown_is_free)["valid"]
+            return self.client.validate(st.map, rest, st.radius, st.unknown_is_free).valid
         except PlannerError:
             return False
 
@@ -245,14 +316,14 @@ class Controller:
         try:
             return self.plan_from(pose, result)
         except PlannerError as e:
-            print(f"  replanning failed ({e.code}); keeping the current path", file=sys.stderr, flush=True)
+            print(f"  replanning failed ({e.code.value}); keeping the current path", file=sys.stderr, flush=True)
             return None
 
     def _log_step(self, t, x, y, theta, command) -> None:
         if self.log:
             self.log.write(json.dumps({"t": round(t, 3), "x": x, "y": y, "yaw": theta, "v": command["v"],
                                        "w": command["w"], "cross_track": command["cross_track"],
-                                       "left": command["left"], "mode": self.args.mode}) + "\n")
+                                       "left": command["left"], "mode": self.settings.control}) + "\n")
 
 
 def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, radius: float, title: str) -> None:
@@ -299,29 +370,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="robot1")
     p.add_argument("--map", required=True, help="the map's name on the service")
     p.add_argument("--local-map", help="the robot's own copy of the map, a name in --maps or a YAML path "
-                                       "(default: --map; field mode and clearance figures need it)")
+                                       "(default: --map; field control and clearance figures need it)")
     p.add_argument("--maps", help="folder of map YAML files to read the map from (default: bundled)")
     p.add_argument("--unknown-is-free", action="store_true", help="plan through unknown cells (exploring)")
     p.add_argument("--map-timeout", type=float, default=30.0,
                    help="how long to wait for the map to appear on the service (when a mapper builds it)")
     p.add_argument("--goal", nargs="+", type=float, metavar="X Y [YAW]",
                    help="the goal (required without --ros2; with it, goals also come from /goal_pose)")
-    p.add_argument("--planner", default="informed_rrtstar")
-    p.add_argument("--motion", default="dubins")
-    p.add_argument("--turning-radius", type=float, default=0.2)
-    p.add_argument("--time-limit", type=float, default=1.0, help="planning time [s]")
+    add_planner_flag(p)
+    p.add_argument("--motion", default=DEFAULT_MOTION, choices=MOTIONS)
+    p.add_argument("--turning-radius", type=float, default=DEFAULT_TURNING_RADIUS)
+    p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, help="planning time [s]")
     p.add_argument("--seed", type=int)
-    p.add_argument("--mode", default="path", choices=["path", "field"])
+    p.add_argument("--control", default="path", choices=CONTROLS,
+                   help="path: follow a plan from the service (the default); field: a potential field on the "
+                        "map's obstacles (or what /scan shows, with --ros2), no plan")
     p.add_argument("--epsilon", type=float, default=0.05, help="distance of the controlled point [m]")
     p.add_argument("--max-speed", type=float, default=BURGER_SPEED)
     p.add_argument("--max-turn-rate", type=float, default=BURGER_TURN_RATE)
     p.add_argument("--radius", type=float, default=BURGER_RADIUS, help="robot radius [m]")
     p.add_argument("--safety-margin", type=float, default=0.03, help="added to the radius when planning [m]")
-    p.add_argument("--goal-tolerance", type=float, default=0.1)
+    p.add_argument("--goal-tolerance", type=float, default=DEFAULT_GOAL_TOLERANCE)
     p.add_argument("--replan-distance", type=float, default=0.15, help="replan when this far off the path [m]")
     p.add_argument("--timeout", type=float, default=120.0)
     p.add_argument("--pose-timeout", type=float, default=10.0)
-    p.add_argument("--pose-topic", default="pose", choices=["pose", "slam_pose"],
+    p.add_argument("--pose-topic", default="pose", choices=POSE_TOPICS,
                    help="drive on robot/<id>/pose (the simulator's truth, or a robot's localisation) or on "
                         "robot/<id>/slam_pose (planner-slam's estimate)")
     p.add_argument("--plot", metavar="FILE.png")
@@ -336,41 +409,47 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goals", type=int, help="with --ros2: stop after driving this many goals (default: serve "
                                             "goals until stopped)")
     p.add_argument("--prefix", default="planner")
-    p.add_argument("--connect", action="append", metavar="ENDPOINT")
-    p.add_argument("--zenoh-mode", default="client", choices=["peer", "client"])
+    add_session_flags(p, "client", modes=("peer", "client"), listen=False)
     return p
 
 
-def run(args) -> DriveResult:
-    import zenoh
+def settings_from_args(args: argparse.Namespace) -> ControllerSettings:
+    tracker = TrackerSettings(epsilon=args.epsilon, max_speed=args.max_speed, max_turn_rate=args.max_turn_rate)
+    return ControllerSettings(
+        map=args.map, goal=tuple(args.goal) if args.goal else None, robot=args.robot, prefix=args.prefix,
+        control=args.control, local_map=args.local_map, maps_dir=args.maps, planner=args.planner, motion=args.motion,
+        turning_radius=args.turning_radius, time_limit=args.time_limit, seed=args.seed,
+        unknown_is_free=args.unknown_is_free, map_timeout=args.map_timeout, radius=args.radius,
+        safety_margin=args.safety_margin, goal_tolerance=args.goal_tolerance, replan_distance=args.replan_distance,
+        tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, pose_topic=args.pose_topic,
+        plot=args.plot, log=args.log, record=args.record, foxglove=args.foxglove, wire=wire_from_args(args),
+        stamped_cmd_vel=args.stamped_cmd_vel, goals=args.goals)
 
-    from planner_service.planning.catalog import resolve_map
-    from planner_service.protocol.errors import PlanningError
-    from planner_service.service.zenoh_config import make_config
 
+def run(settings: ControllerSettings, session_settings: SessionSettings) -> DriveResult:
     try:
-        occupancy_map = resolve_map(args.local_map or args.map, args.maps)
+        occupancy_map = resolve_map(settings.local_map or settings.map, settings.maps_dir)
     except PlanningError:
-        if args.mode == "field" or args.local_map:
+        if settings.control == "field" or settings.local_map:
             raise
         occupancy_map = None  # the map exists only on the service (being built by a mapper)
-    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or []))
-    client = PlannerClient(session=session, prefix=args.prefix, timeout=args.time_limit + 15.0) \
-        if args.mode == "path" else None
-    controller = Controller(session, args, occupancy_map, client)
+    session = session_settings.open()
+    client = PlannerClient(session=session, prefix=settings.prefix, timeout=settings.time_limit + 15.0) \
+        if settings.control == "path" else None
+    controller = Controller(session, settings, occupancy_map, client)
     try:
         if client is not None:
             try:
-                client.wait_for_service(timeout=args.pose_timeout)
+                client.wait_for_service(timeout=settings.pose_timeout)
             except PlannerError as e:
                 return DriveResult(False, f"no planning service: {e.message}")
-        start = controller.poses.wait_first(args.pose_timeout)
+        start = controller.poses.wait_first(settings.pose_timeout)
         if controller.ros is not None and controller.goal is None:
-            return drive_ros_goals(controller, args)
+            return drive_ros_goals(controller)
         result = controller.drive()
-        if args.plot and start is not None and occupancy_map is not None:
-            plot_drive(args.plot, occupancy_map, result, (start["x"], start["y"], start["yaw"]), args.goal,
-                       args.radius, f"{args.mode} mode, {args.robot} on {occupancy_map.name}")
+        if settings.plot and start is not None and occupancy_map is not None:
+            plot_drive(settings.plot, occupancy_map, result, (start["x"], start["y"], start["yaw"]), settings.goal,
+                       settings.radius, f"{settings.control} control, {settings.robot} on {occupancy_map.name}")
         return result
     finally:
         controller.close()
@@ -379,12 +458,13 @@ def run(args) -> DriveResult:
         session.close()
 
 
-def drive_ros_goals(controller: Controller, args) -> DriveResult:
+def drive_ros_goals(controller: Controller) -> DriveResult:
     """Drive to each goal from /goal_pose (a new one replaces the running one), until --goals are done."""
+    wanted = controller.settings.goals
     result = DriveResult(False, "no goal arrived on /goal_pose")
     driven = 0
     print("planner-controller: waiting for a goal on /goal_pose", file=sys.stderr, flush=True)
-    while args.goals is None or driven < args.goals:
+    while wanted is None or driven < wanted:
         goal = controller.ros.wait_goal(timeout=1.0)
         if goal is None:
             continue
@@ -399,28 +479,34 @@ def drive_ros_goals(controller: Controller, args) -> DriveResult:
     return result
 
 
+def old_spellings(argv: list[str]) -> list[str]:
+    """This release still takes ``--mode path|field`` (now ``--control``) and ``--zenoh-mode``
+    (now ``--mode``), with a warning."""
+    out = []
+    for i, arg in enumerate(argv):
+        if arg in CONTROLS and i > 0 and argv[i - 1] == "--mode":
+            out[-1] = "--control"
+            print("planner-controller: --mode path|field is deprecated and will go in the next release: use "
+                  "--control path|field (--mode is now the zenoh mode, as in every program)", file=sys.stderr)
+        elif arg in (f"--mode={c}" for c in CONTROLS):
+            arg = arg.replace("--mode", "--control")
+        out.append(arg)
+    return renamed_flags(out, "planner-controller")
+
+
 def main(argv: list[str] | None = None) -> None:
-    import os
+    args = build_parser().parse_args(old_spellings(sys.argv[1:] if argv is None else argv))
+    run_program("planner-controller", lambda: drive_from_flags(args))
 
-    args = build_parser().parse_args(argv)
-    if args.goal is None and not args.ros2:
-        raise SystemExit("planner-controller: --goal is required (or --ros2, to take goals from /goal_pose)")
-    if args.goal is not None and len(args.goal) not in (2, 3):
-        raise SystemExit("planner-controller: --goal takes X Y or X Y YAW")
-    from planner_service.protocol.errors import PlanningError
 
-    try:
-        result = run(args)
-    except PlanningError as e:
-        print(f"planner-controller: {e.code.value}: {e.message}", file=sys.stderr)
-        os._exit(1)
+def drive_from_flags(args: argparse.Namespace) -> int:
+    settings = settings_from_args(args)
+    result = run(settings, session_settings(args))
     if args.result:
         result.write_json(args.result)
     print(("planner-controller: " if not result.reached else "") + result.reason)
     print(json.dumps(result.summary()))
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0 if result.reached else 1)
+    return EXIT_OK if result.reached else EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -14,25 +14,53 @@ import json
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+from planner_service.ros2.wire import Wire
 from planner_service.service.client import PlannerClient, PlannerError
+from planner_service.service.daemon import StopSignals
+from planner_service.service.zenoh_config import SessionSettings
+from planner_service.service.zenoh_flags import add_session_flags, renamed_flags, session_settings
+from planner_service.tools.program import run_program
 
 from .mapping import GridSpec, OccupancyGridMapper
 
 
+@dataclass(frozen=True)
+class MapperSettings:
+    """What ``planner-mapper`` (and ``planner-slam``) map with, built from the flags in ``main``."""
+
+    name: str  # the map's name on the service
+    size: tuple[float, float]  # metres
+    origin: tuple[float, float]  # world position of the grid's bottom-left corner
+    robot: str = "robot1"
+    resolution: float = 0.05
+    period: float = 1.0  # seconds between uploads
+    save: str | None = None  # a folder: the map (YAML + PGM) saved there, periodically and on exit
+    save_every: float = 10.0
+    prefix: str = "planner"
+    wire: Wire | None = None  # the ROS 2 face, if any
+
+    def __post_init__(self):
+        if not (self.resolution > 0 and all(v > 0 for v in self.size) and self.period > 0):
+            raise ValueError("the resolution, the size and the upload period must be positive")
+
+    def grid(self) -> GridSpec:
+        width, height = (round(v / self.resolution) for v in self.size)
+        return GridSpec(width, height, self.resolution, tuple(self.origin))
+
+
 class MapperNode:
-    def __init__(self, session, args):
-        self.args = args
-        width, height = (round(v / args.resolution) for v in args.size)
+    def __init__(self, session, settings: MapperSettings):
+        self.settings = settings
         self.lock = threading.Lock()
         self.pose = None
-        self.client = PlannerClient(session=session, prefix=args.prefix, timeout=30.0)
+        self.client = PlannerClient(session=session, prefix=settings.prefix, timeout=30.0)
         self.uploads = 0
         self.stop_event = threading.Event()
-        self.subs = self._start(session, GridSpec(width, height, args.resolution, tuple(args.origin)))
-        wire = wire_from_args(args)
-        self.ros = self._ros_face(session, wire) if wire is not None else None
+        self.subs = self._start(session, settings.grid())
+        self.ros = self._ros_face(session, settings.wire) if settings.wire is not None else None
 
     def _ros_face(self, session, wire):
         from .ros2_mapper import MapperRosFace
@@ -42,8 +70,8 @@ class MapperNode:
     def _start(self, session, spec: GridSpec) -> list:
         """Make the grid and subscribe to what folds into it; the subscriptions."""
         self.mapper = OccupancyGridMapper(spec)
-        return [session.declare_subscriber(f"robot/{self.args.robot}/pose", self._on_pose),
-                session.declare_subscriber(f"robot/{self.args.robot}/scan", self._on_scan)]
+        return [session.declare_subscriber(f"robot/{self.settings.robot}/pose", self._on_pose),
+                session.declare_subscriber(f"robot/{self.settings.robot}/scan", self._on_scan)]
 
     def _on_pose(self, sample) -> None:
         try:
@@ -74,24 +102,24 @@ class MapperNode:
         if self.ros is not None:
             self.ros.publish(grid)
         try:
-            self.client.upload_map(self.args.name, occupancy_grid=grid)
+            self.client.upload_map(self.settings.name, occupancy_grid=grid)
         except PlannerError as e:
-            print(f"planner-mapper: upload failed: {e.code}: {e.message}", file=sys.stderr, flush=True)
+            print(f"planner-mapper: upload failed: {e.code.value}: {e.message}", file=sys.stderr, flush=True)
             return False
         self.uploads += 1
         return True
 
     def save(self) -> None:
-        if self.args.save:
+        if self.settings.save:
             with self.lock:
-                path = self.mapper.save(self.args.save, self.args.name)
+                path = self.mapper.save(self.settings.save, self.settings.name)
             print(f"planner-mapper: saved {path}", flush=True)
 
     def run(self) -> None:
         last_save = time.monotonic()
-        while not self.stop_event.wait(self.args.period):
+        while not self.stop_event.wait(self.settings.period):
             self.upload()
-            if self.args.save and time.monotonic() - last_save >= self.args.save_every:
+            if self.settings.save and time.monotonic() - last_save >= self.settings.save_every:
                 self.save()
                 last_save = time.monotonic()
 
@@ -108,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-mapper", description=__doc__.split("\n")[0])
     add_map_flags(p)
     add_ros2_flags(p)
+    add_session_flags(p, "client", modes=("peer", "client"), listen=False)
     return p
 
 
@@ -123,28 +152,29 @@ def add_map_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save", metavar="DIR", help="save the map (YAML + PGM) here, periodically and on exit")
     p.add_argument("--save-every", type=float, default=10.0)
     p.add_argument("--prefix", default="planner")
-    p.add_argument("--connect", action="append", metavar="ENDPOINT")
-    p.add_argument("--zenoh-mode", default="client", choices=["peer", "client"])
+
+
+def map_settings(args: argparse.Namespace) -> dict:
+    """The MapperSettings fields the flags of ``add_map_flags`` (and ``--ros2``) give."""
+    return {"name": args.name, "size": tuple(args.size), "origin": tuple(args.origin), "robot": args.robot,
+            "resolution": args.resolution, "period": args.period, "save": args.save, "save_every": args.save_every,
+            "prefix": args.prefix, "wire": wire_from_args(args)}
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    run_node(MapperNode, args, "planner-mapper")
+    args = build_parser().parse_args(renamed_flags(sys.argv[1:] if argv is None else argv, "planner-mapper"))
+    run_program("planner-mapper", lambda: run_node(MapperNode, MapperSettings(**map_settings(args)),
+                                                   session_settings(args), "planner-mapper"))
 
 
-def run_node(node_class, args, prog: str) -> None:
+def run_node(node_class, settings: MapperSettings, session: SessionSettings, prog: str) -> int:
     """Open the session, run the node's upload loop until SIGINT / SIGTERM, save, close."""
-    import zenoh
-
-    from planner_service.service.daemon import StopSignals
-    from planner_service.service.zenoh_config import make_config
-
     signals = StopSignals()
-    session = zenoh.open(make_config(mode=args.zenoh_mode, connect=args.connect or [], timestamping=bool(args.ros2)))
-    node = node_class(session, args)
+    session = session.open(timestamping=settings.wire is not None)
+    node = node_class(session, settings)
     thread = threading.Thread(target=node.run, name=prog, daemon=True)
     thread.start()
-    print(f"{prog} ready: robot {args.robot!r} -> map {args.name!r} "
+    print(f"{prog} ready: robot {settings.robot!r} -> map {settings.name!r} "
           f"({node.mapper.spec.width} x {node.mapper.spec.height} cells)", flush=True)
     try:
         signals.wait()
@@ -154,6 +184,7 @@ def run_node(node_class, args, prog: str) -> None:
         node.save()
         session.close()
     print(f"{prog} stopped after {node.mapper.scans} scans and {node.uploads} uploads", flush=True)
+    return 0
 
 
 if __name__ == "__main__":

@@ -58,7 +58,8 @@ def scan_costs(runs: int) -> dict:
     built = map_agreement(map_from_occupancy_grid(mapper.occupancy_grid(), "built"), truth)
     return {"scans": runs, "map": built.as_dict(), "cast_median_ms": round(float(np.median(cast)), 3),
             "update_median_ms": round(float(np.median(update)), 3),
-            "total_median_ms": round(float(np.median(total)), 3), "total_p99_ms": round(float(np.percentile(total, 99)), 3)}
+            "total_median_ms": round(float(np.median(total)), 3),
+            "total_p99_ms": round(float(np.percentile(total, 99)), 3)}
 
 
 def upload_costs(runs: int) -> dict:

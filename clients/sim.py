@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -22,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
+from planner_service.service.zenoh_flags import add_session_flags, session_settings
+from planner_service.tools.program import run_program
 
 from .geometry import ObstacleGeometry
 
@@ -200,34 +201,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lidar-range", nargs=2, type=float, default=(0.12, 3.5), metavar=("MIN", "MAX"))
     p.add_argument("--lidar-rate", type=float, default=5.0, help="scans per second")
     p.add_argument("--lidar-noise", type=float, default=0.0, help="std-dev of range noise [m]")
-    p.add_argument("--listen", action="append", metavar="ENDPOINT")
-    p.add_argument("--connect", action="append", metavar="ENDPOINT")
-    p.add_argument("--mode", default="peer", choices=["peer", "client"])
     add_ros2_flags(p)
     p.add_argument("--stamped-cmd-vel", action="store_true", help="with --ros2: /cmd_vel is TwistStamped")
+    add_session_flags(p, "client", modes=("peer", "client"))
     return p
 
 
 def main(argv: list[str] | None = None) -> None:
-    import zenoh
-
-    from planner_service.planning.catalog import resolve_map
-    from planner_service.protocol.errors import PlanningError
-    from planner_service.service.daemon import StopSignals
-    from planner_service.service.zenoh_config import make_config
-
     args = build_parser().parse_args(argv)
+    run_program("planner-sim", lambda: run(args))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start the robot, publish until SIGINT / SIGTERM, stop."""
+    from planner_service.planning.catalog import resolve_map
+    from planner_service.service.daemon import StopSignals
+
     signals = StopSignals()
     if args.rate < 100 or args.pose_rate < 20:
-        raise SystemExit("planner-sim: --rate must be >= 100 Hz and --pose-rate >= 20 Hz")
-    try:
-        occupancy_map = resolve_map(args.map, args.maps)
-    except PlanningError as e:
-        raise SystemExit(f"planner-sim: {e.code.value}: {e.message}") from None
+        raise ValueError("--rate must be >= 100 Hz and --pose-rate >= 20 Hz")
+    occupancy_map = resolve_map(args.map, args.maps)
     robot = SimRobot(ObstacleGeometry(occupancy_map), *args.pose, radius=args.radius,
                      limits=Limits(args.max_speed, args.max_turn_rate), noise=args.noise, seed=args.seed)
     if robot.collided:
-        raise SystemExit(f"planner-sim: the start pose {tuple(args.pose)} touches an obstacle of {occupancy_map.name}")
+        raise ValueError(f"the start pose {tuple(args.pose)} touches an obstacle of {occupancy_map.name}")
     lidar = None
     if args.lidar:
         from .lidar import Lidar, LidarSettings
@@ -235,7 +232,8 @@ def main(argv: list[str] | None = None) -> None:
         lidar = Lidar(occupancy_map.obstacles(), occupancy_map.resolution, occupancy_map.origin[:2],
                       LidarSettings(args.lidar_beams, args.lidar_range[0], args.lidar_range[1], args.lidar_rate,
                                     args.lidar_noise), seed=args.seed)
-    session = zenoh.open(make_config(mode=args.mode, listen=args.listen or [], connect=args.connect or []))
+    wire = wire_from_args(args)
+    session = session_settings(args).open()
     odometry = None
     if args.odom_noise:
         from .odometry import OdometryNoise, WheelOdometry
@@ -247,7 +245,6 @@ def main(argv: list[str] | None = None) -> None:
         from .sensor_log import SensorLog
 
         node.faces.append(SensorLog(args.record_log, robot))
-    wire = wire_from_args(args)
     if wire is not None:
         from .ros2_sim import SimRosFace
 
@@ -263,7 +260,7 @@ def main(argv: list[str] | None = None) -> None:
         for face in node.faces:
             face.close()
         session.close()
-    sys.stdout.flush()
+    return 0
 
 
 if __name__ == "__main__":

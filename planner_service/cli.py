@@ -6,11 +6,14 @@ import argparse
 import json
 import os
 import sys
+from contextlib import nullcontext
 
 from planner_service.ros2.flags import add_ros2_flags
+from planner_service.service.zenoh_flags import add_session_flags, session_settings
+from planner_service.tools.program import EXIT_ERROR, EXIT_OK, ProgramError, exit_code, leave
 from planner_service.tools.request_flags import add_request_flags, request_from_args
 
-EXIT_OK, EXIT_NO_SOLUTION, EXIT_ERROR = 0, 1, 2
+EXIT_NO_SOLUTION = 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--slam", action="store_true",
                    help="measure SLAM instead: simulated runs scored against the truth (--runs seeds per route; "
                         "--plot DIR, --json FILE, --solvers)")
-    b.add_argument("--solvers", action="store_true", help="with --slam: also compare scipy and GTSAM on the loop graphs")
+    b.add_argument("--solvers", action="store_true",
+                   help="with --slam: also compare scipy and GTSAM on the loop graphs")
     b.add_argument("--scanners", nargs="+", metavar="NAME",
                    help="with --slam: simulated scanners (lds, the TurtleBot3's, by default; hokuyo, rplidar, "
                         "front180, sparse90)")
@@ -75,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="run the planning service on zenoh until SIGINT / SIGTERM")
     s.add_argument("--maps", help="folder of map YAML files to load (default: the bundled maps)")
     s.add_argument("--prefix", default="planner", help="key prefix (default: planner)")
-    add_zenoh_flags(s, default_mode="peer")
+    add_session_flags(s, "peer", serves=True)
     s.add_argument("--workers", type=int, help="planning processes (default: CPU cores)")
     s.add_argument("--queue", type=int, help="requests that may wait for a worker (default: 4 x workers)")
     s.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
@@ -89,13 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(run=cmd_serve)
 
     r = sub.add_parser("router", help="run a zenoh router (no separate zenohd needed)")
-    add_zenoh_flags(r, default_mode="router", modes=False)
+    add_session_flags(r, "router", modes=(), serves=True)
     r.set_defaults(run=cmd_router)
 
     q = sub.add_parser("query", help="ask a running service (prints the reply JSON)")
     q.add_argument("--prefix", default="planner")
     q.add_argument("--timeout", type=float, help="seconds to wait (default: time limit + 10)")
-    add_zenoh_flags(q, default_mode="client", listen=False)
+    add_session_flags(q, "client", modes=("peer", "client"), listen=False)
     qsub = q.add_subparsers(dest="query", required=True)
     qp = qsub.add_parser("plan", help="plan a path")
     add_request_flags(qp)
@@ -130,23 +134,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def add_zenoh_flags(p: argparse.ArgumentParser, default_mode: str, modes: bool = True,
-                    listen: bool = True) -> None:
-    if modes:
-        p.add_argument("--mode", default=default_mode, choices=["peer", "client", "router"])
-    else:
-        p.set_defaults(mode=default_mode)
-    if listen:
-        p.add_argument("--listen", action="append", metavar="ENDPOINT",
-                       help="zenoh endpoint to listen on, repeatable (default: tcp/127.0.0.1:7447)")
-    p.add_argument("--connect", action="append", metavar="ENDPOINT", help="zenoh endpoint to connect to, repeatable")
-    p.add_argument("--config", metavar="FILE.json5", help="a zenoh configuration file (flags override it)")
-    p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
-                   help='a zenoh setting, VALUE in JSON5, repeatable (applied last), e.g. '
-                        'transport/auth/usrpwd/user:"planner"')
-    p.add_argument("--scouting", action="store_true", help="turn on multicast scouting (off by default)")
-
-
 ROBOT_COMMANDS = {"sim": "clients.sim", "controller": "clients.controller", "mapper": "clients.mapper"}
 
 
@@ -167,33 +154,20 @@ def main(argv: list[str] | None = None) -> None:
 
 def run_command(args: argparse.Namespace) -> int:
     """The command's exit code: 0 done, 1 no_solution, 2 any other error (one line, no traceback)."""
-    from planner_service.protocol.errors import ErrorCode, PlanningError
+    return exit_code("planner-service", lambda: _run_reporting_bugs(args))
+
+
+def _run_reporting_bugs(args: argparse.Namespace) -> int:
+    """A bug or an environment problem is said in one line too, not as a traceback."""
+    from planner_service.protocol.errors import PlanningError
 
     try:
         return args.run(args)
-    except PlanningError as e:
-        print(f"planner-service: {e.code.value}: {e.message}", file=sys.stderr)
-        return EXIT_NO_SOLUTION if e.code is ErrorCode.NO_SOLUTION else EXIT_ERROR
-    except KeyboardInterrupt:
-        return 130
-    except SystemExit as e:  # argparse-style usage errors raised by a command
-        if isinstance(e.code, str):
-            print(e.code, file=sys.stderr)
-        return e.code if isinstance(e.code, int) else EXIT_ERROR
-    except Exception as e:  # noqa: BLE001 - a bug or an environment problem: say it in one line
+    except (PlanningError, ProgramError, ValueError, OSError, KeyboardInterrupt):
+        raise  # exit_code says these
+    except Exception as e:  # noqa: BLE001
         print(f"planner-service: error: {type(e).__name__}: {' '.join(str(e).split())[:300]}", file=sys.stderr)
         return EXIT_ERROR
-
-
-def leave(code: int) -> None:
-    """Exit after the exit handlers (multiprocessing removes its /tmp/pymp-* folders in one),
-    without interpreter teardown: there OMPL's bindings would print a "leaked ..." report."""
-    import atexit
-
-    atexit._run_exitfuncs()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
 
 
 def quiet_ompl() -> None:
@@ -230,11 +204,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         plot_plan(args.plot, occupancy_map, request, reply, result.tree_edges)
     if args.json:
-        print(json.dumps(reply))
+        print(reply.to_json().decode())
     else:
-        print(f"{reply['status']} path on {reply['map']}: {reply['length']:.3f} m, {len(reply['path'])} "
-              f"waypoints, planned in {reply['planning_time']:.3f} s by {reply['planner']} "
-              f"({reply['motion']}); {reply['stats']['validity_checks']} validity checks"
+        print(f"{reply.status} path on {reply.map}: {reply.length:.3f} m, {len(reply.path)} "
+              f"waypoints, planned in {reply.planning_time:.3f} s by {reply.planner} "
+              f"({reply.motion}); {reply.stats.validity_checks} validity checks"
               + (f"; picture: {args.plot}" if args.plot else ""))
     return EXIT_OK
 
@@ -245,44 +219,63 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from planner_service.service.daemon import serve
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    return serve(args)
+    return serve(serve_settings(args))
+
+
+def serve_settings(args: argparse.Namespace):
+    from planner_service.ros2.flags import wire_from_args
+    from planner_service.service.daemon import ServeSettings
+
+    ros = None
+    wire = wire_from_args(args)
+    if wire is not None:
+        from planner_service.service.ros2_face import RosFaceSettings, ros_request_fields
+
+        ros = RosFaceSettings(wire, args.ros_map_name, ros_request_fields(args.ros_request))
+    elif args.ros_request:
+        raise ValueError("--ros-request needs --ros2")
+    return ServeSettings(session=session_settings(args), maps_dir=args.maps, prefix=args.prefix,
+                         workers=args.workers, queue=args.queue, id_file=args.id_file,
+                         protect_maps=args.protect_maps, ros=ros)
 
 
 def cmd_router(args: argparse.Namespace) -> int:
     from planner_service.service.daemon import router
 
-    return router(args)
+    return router(session_settings(args))
 
 
 def cmd_query(args: argparse.Namespace) -> int:
-    from planner_service.protocol.errors import PlanningError
-    from planner_service.service.client import PlannerClient, PlannerError
+    from planner_service.protocol.errors import ErrorCode, PlanningError
+    from planner_service.service.client import PlannerClient
 
-    client = PlannerClient(connect=args.connect or ["tcp/127.0.0.1:7447"], prefix=args.prefix,
-                           timeout=args.timeout, mode=args.mode, config_file=args.config, settings=args.cfg)
-    try:
-        if args.query == "plan":
-            client.wait_for_service(timeout=min(args.timeout or 5.0, 5.0))
-            body = client.plan_request(request_from_args(args, args.map)).raw
-        elif args.query == "maps":
-            body = {"maps": client.maps()}
-        elif args.query == "map":
-            body = client.map_info(args.name)
-        elif args.query == "health":
-            body = client.health(args.instance)
-        else:
-            grid = json.loads(open(args.grid).read()) if args.grid else None
-            body = client.upload_map(args.name, args.yaml, occupancy_grid=grid)
-    except PlannerError as e:
-        print(json.dumps({"error": {"code": e.code, "message": e.message}}))
-        return EXIT_NO_SOLUTION if e.code == "no_solution" else EXIT_ERROR
-    except PlanningError as e:  # found here before anything was sent (a map file that cannot be read)
-        print(json.dumps(e.to_dict()))
-        return EXIT_ERROR
-    finally:
-        client.close()
+    with session_settings(args).open() as session:
+        client = PlannerClient(session=session, prefix=args.prefix, timeout=args.timeout)
+        try:
+            body = _query(client, args)
+        except PlanningError as e:  # the service's error, the client's own, or a map file that cannot be read
+            print(json.dumps(e.to_dict()))
+            return EXIT_NO_SOLUTION if e.code is ErrorCode.NO_SOLUTION else EXIT_ERROR
+        finally:
+            client.close()
     print(json.dumps(body))
     return EXIT_OK
+
+
+def _query(client, args: argparse.Namespace) -> dict:
+    """The reply to the query the flags ask for, as PROTOCOL.md writes it."""
+    if args.query == "plan":
+        client.wait_for_service(timeout=min(args.timeout or 5.0, 5.0))
+        return client.plan_request(request_from_args(args, args.map)).wire()
+    if args.query == "maps":
+        return {"maps": [m.wire() for m in client.maps()]}
+    if args.query == "map":
+        return client.map_info(args.name).wire()
+    if args.query == "health":
+        return client.health(args.instance).wire()
+    with open(args.grid) if args.grid else nullcontext() as f:
+        grid = json.load(f) if f else None
+    return client.upload_map(args.name, args.yaml, occupancy_grid=grid).wire()
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -315,8 +308,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         return run_suite(args)
     if not (args.map and args.start and args.goal):
-        raise SystemExit("planner-service bench: --map, --start and --goal are required "
-                         "(or --suite, --service, --mapping, --slam or --ros2)")
+        raise ValueError("bench: --map, --start and --goal are required (or --suite, --service, --mapping, "
+                         "--slam or --ros2)")
     from planner_service.tools.bench import run_bench
 
     return run_bench(args)

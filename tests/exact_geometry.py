@@ -121,8 +121,8 @@ def shortest_forward_path(p1, h1, p2, h2, r):
             continue
         a1, a2 = turn(k1 * (hs - h1)) * r, turn(k2 * (h2 - hs)) * r
         t1 = on(c1, hs, k1 / r)
-        words.append((a1 + straight + a2, [(*p1, h1, k1 / r, a1), (*t1, hs, 0.0, straight),
-                                           (*(t1 + straight * np.array([math.cos(hs), math.sin(hs)])), hs, k2 / r, a2)]))
+        t2 = t1 + straight * np.array([math.cos(hs), math.sin(hs)])
+        words.append((a1 + straight + a2, [(*p1, h1, k1 / r, a1), (*t1, hs, 0.0, straight), (*t2, hs, k2 / r, a2)]))
     for k in (1, -1):  # C C C: a third circle touching both
         c1, c2 = ((left if k > 0 else right)(p, h) for p, h in ((p1, h1), (p2, h2)))
         gap = c2 - c1

@@ -27,14 +27,15 @@ DEFINITIONS = {
     "geometry_msgs/msg/Transform.msg": "Vector3 translation\nQuaternion rotation\n",
     "geometry_msgs/msg/TransformStamped.msg": "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
     "tf2_msgs/msg/TFMessage.msg": "geometry_msgs/TransformStamped[] transforms\n",
-    "nav_msgs/msg/Odometry.msg": "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n"
-                                 "geometry_msgs/TwistWithCovariance twist\n",
+    "nav_msgs/msg/Odometry.msg": "std_msgs/Header header\nstring child_frame_id\n"
+                                 "geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
     "sensor_msgs/msg/LaserScan.msg": "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\n"
                                      "float32 angle_increment\nfloat32 time_increment\nfloat32 scan_time\n"
                                      "float32 range_min\nfloat32 range_max\nfloat32[] ranges\nfloat32[] intensities\n",
     "service_msgs/msg/ServiceEventInfo.msg": "uint8 REQUEST_SENT = 0\nuint8 REQUEST_RECEIVED = 1\n"
                                              "uint8 RESPONSE_SENT = 2\nuint8 RESPONSE_RECEIVED = 3\nuint8 event_type\n"
-                                             "builtin_interfaces/Time stamp\nchar[16] client_gid\nint64 sequence_number\n",
+                                             "builtin_interfaces/Time stamp\nchar[16] client_gid\n"
+                                             "int64 sequence_number\n",
 }
 
 

@@ -105,7 +105,7 @@ def door_grid() -> dict:
 def test_a_planner_identity_plans_over_tls(secured, secrets):
     with client(secrets, secured, "planner") as planner:
         assert planner.plan(**{**CLASSIC, "planner": "rrt"}).status == "exact"
-        assert "turtlebot3_world" in {m["name"] for m in planner.maps()}
+        assert "turtlebot3_world" in {m.name for m in planner.maps()}
 
 
 @pytest.mark.parametrize("user, password", [(None, None), ("planner", "wrong"), ("intruder", "planner-secret")])
@@ -119,12 +119,12 @@ def test_a_planner_identity_cannot_upload_and_the_map_is_unchanged(secured, secr
         with pytest.raises(PlannerError) as info:  # the router drops the query: nobody answers
             planner.upload_map("from_a_planner", occupancy_grid=door_grid(), timeout=3)
         assert info.value.code == "unavailable"
-        assert "from_a_planner" not in {m["name"] for m in planner.maps()}
+        assert "from_a_planner" not in {m.name for m in planner.maps()}
 
 
 def test_the_mapper_uploads_and_planners_then_plan_on_it(secured, secrets):
     with client(secrets, secured, "mapper") as mapper, client(secrets, secured, "planner") as planner:
-        assert mapper.upload_map("from_the_mapper", occupancy_grid=door_grid())["width"] == 120
+        assert mapper.upload_map("from_the_mapper", occupancy_grid=door_grid()).width == 120
         reply = planner.plan("from_the_mapper", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt")
         assert reply.status == "exact"
 

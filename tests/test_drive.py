@@ -56,7 +56,8 @@ def test_drive_the_classic_query_on_turtlebot3_world(network, tmp_path):
     try:
         png, mcap, log, result = (tmp_path / name for name in ("drive.png", "drive.mcap", "drive.jsonl", "drive.json"))
         with zenoh.open(make_config(mode="client", connect=[network])) as session:
-            session.declare_subscriber("robot/robot1/pose", lambda s: published.append(json.loads(s.payload.to_bytes())))
+            session.declare_subscriber("robot/robot1/pose",
+                                       lambda s: published.append(json.loads(s.payload.to_bytes())))
             code, first, summary, err = finish(controller(
                 network, "--map", "turtlebot3_world", "--goal", "1.5", "1.5", "--seed", "3", "--plot", str(png),
                 "--record", str(mcap), "--log", str(log), "--result", str(result)))
@@ -123,7 +124,7 @@ def test_field_mode_over_zenoh_slides_round_the_cylinder(network):
     robot = sim(network, "cylinder_arena", (1.0, 2.0, 0.0), "--max-speed", "0.4")
     try:
         code, first, summary, err = finish(controller(
-            network, "--map", "cylinder_arena", "--goal", "5", "2", "--mode", "field", "--max-speed", "0.4"))
+            network, "--map", "cylinder_arena", "--goal", "5", "2", "--control", "field", "--max-speed", "0.4"))
     finally:
         robot.stop()
     assert code == 0, err

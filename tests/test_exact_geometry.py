@@ -47,7 +47,8 @@ def test_a_path_that_clips_a_corner_is_caught(tmp_path):
     yaml_path = write_map(tmp_path, "block", img)
     request = {"start": [0.5, 1.5, 0.0], "goal": [2.5, 1.5], "motion": "holonomic", "robot_radius": 0.05}
     around = {"status": "exact", "length": 3.6, "path": [[0.5, 1.5, 0.0], [0.5, 2.1, 0], [2.5, 2.1, 0], [2.5, 1.5, 0]]}
-    clipped = {"status": "exact", "length": 3.2, "path": [[0.5, 1.5, 0.0], [0.5, 2.03, 0], [2.5, 2.03, 0], [2.5, 1.5, 0]]}  # 3 cm over it
+    clipped = {"status": "exact", "length": 3.2,  # 3 cm over it
+               "path": [[0.5, 1.5, 0.0], [0.5, 2.03, 0], [2.5, 2.03, 0], [2.5, 1.5, 0]]}
     for reply in (around, clipped):
         path = np.array(reply["path"])
         steps = max(1, math.ceil(np.max(np.hypot(*np.diff(path[:, :2], axis=0).T)) / 0.05))

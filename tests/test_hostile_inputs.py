@@ -165,7 +165,7 @@ def test_a_vanishing_turning_radius_is_refused_up_front():
 def test_a_tiny_turning_radius_at_the_limit_still_plans(tb3):
     request = parse_plan_request({**CLASSIC, "motion": "reeds_shepp", "turning_radius": 0.001, "planner": "rrt",
                                   "seed": 3})
-    assert plan(request, {tb3.name: tb3}).reply["status"] == "exact"
+    assert plan(request, {tb3.name: tb3}).reply.status == "exact"
 
 
 def far_map(tmp_path):
@@ -235,7 +235,7 @@ def upload_error(port: int, name: str, body: bytes) -> dict:
 def test_hostile_uploads_are_invalid_maps_and_the_service_serves_on(svc, body):
     client, port = svc
     assert upload_error(port, "hostile", body)["code"] == "invalid_map"
-    assert "hostile" not in {m["name"] for m in client.maps()}
+    assert "hostile" not in {m.name for m in client.maps()}
     assert client.plan(**{**CLASSIC, "planner": "rrt"}).status == "exact"
 
 
@@ -277,7 +277,7 @@ def test_a_plan_nested_200000_deep_is_an_invalid_request_over_zenoh(svc):
     payload = b'{"map": "turtlebot3_world", "start": ' + b"[" * 200_000 + b"]" * 200_000 + b"}"
     oks, errs = raw_get(port, "planner/plan", payload)
     assert oks == [] and errs[0]["error"]["code"] == "invalid_request"
-    assert client.health()["status"] == "ok"
+    assert client.health().status == "ok"
 
 
 def test_advertised_planner_refusals_reach_a_zenoh_client(svc):
@@ -289,7 +289,8 @@ def test_advertised_planner_refusals_reach_a_zenoh_client(svc):
 
 def test_the_client_library_refuses_an_upload_larger_than_a_service_takes(svc):
     client, _ = svc
-    huge = {"width": 1, "height": 1, "resolution": 0.05, "origin": [0, 0, 0], "data": [0], "pad": "x" * MAX_UPLOAD_BYTES}
+    huge = {"width": 1, "height": 1, "resolution": 0.05, "origin": [0, 0, 0], "data": [0],
+            "pad": "x" * MAX_UPLOAD_BYTES}
     with pytest.raises(PlanningError, match="larger than the") as info:
         client.upload_map("huge", occupancy_grid=huge)
     assert info.value.code is ErrorCode.INVALID_MAP
@@ -304,4 +305,4 @@ def test_a_query_past_the_transport_limit_is_dropped_and_the_service_serves_on(s
     assert [r.err.payload.to_bytes() for r in replies if r.err is not None] == [b"Timeout"]
     assert all(r.ok is None for r in replies)
     assert client.plan(**{**CLASSIC, "planner": "rrt"}).status == "exact"
-    assert "huge" not in {m["name"] for m in client.maps()}
+    assert "huge" not in {m.name for m in client.maps()}

@@ -127,3 +127,54 @@ def test_no_import_cycle():
 def test_the_cycle_finder_finds_a_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def defines_main(tree: ast.Module) -> bool:
+    return any(isinstance(n, ast.FunctionDef) and n.name == "main" for n in tree.body)
+
+
+def test_argparse_lives_only_in_programs_and_their_flags():
+    """Library code takes settings as data: only a program (a module with a ``main``) or a module
+    of flags (``*flags.py``) knows the command line."""
+    offenders = []
+    for name, path in all_modules().items():
+        tree = ast.parse(path.read_text())
+        uses = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names} | \
+               {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        if "argparse" in uses and not (defines_main(tree) or path.stem.endswith("flags")):
+            offenders.append(name)
+    assert offenders == []
+
+
+def exits_outside_main(tree: ast.Module) -> list[int]:
+    """Lines that raise SystemExit or call sys.exit outside a function named ``main``."""
+    lines = []
+
+    def visit(node: ast.AST, in_main: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            inside = in_main or (isinstance(child, ast.FunctionDef) and child.name == "main")
+            if isinstance(child, ast.Call):
+                named = ast.unparse(child.func)
+            elif isinstance(child, ast.Raise) and isinstance(child.exc, ast.Name):  # raise SystemExit
+                named = child.exc.id
+            else:
+                named = ""
+            if named in ("SystemExit", "sys.exit", "exit") and not inside:
+                lines.append(child.lineno)
+            visit(child, inside)
+
+    visit(tree, False)
+    return lines
+
+
+def test_only_a_programs_main_exits():
+    """Library code raises ValueError or PlanningError; a program's main turns them into an exit code."""
+    offenders = {name: lines for name, path in all_modules().items()
+                 if (lines := exits_outside_main(ast.parse(path.read_text())))}
+    assert offenders == {}
+
+
+def test_the_exit_finder_finds_an_exit_outside_main():
+    tree = ast.parse("import sys\ndef helper():\n    raise SystemExit(2)\ndef main():\n    sys.exit(0)\n"
+                     "def other():\n    sys.exit(1)\n")
+    assert exits_outside_main(tree) == [3, 7]

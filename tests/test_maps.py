@@ -31,8 +31,8 @@ def test_turtlebot3_world_loads_with_its_metadata(tb3):
     assert np.array_equal(tb3.cells == OCCUPIED, pixels == 0)
     assert np.array_equal(tb3.cells == UNKNOWN, pixels == 205)
     info = tb3.info()
-    assert info["bounds"] == pytest.approx([-10.0, -10.0, 9.2, 9.2])
-    assert info["free_fraction"] == pytest.approx(np.mean(pixels == 254), abs=1e-6)
+    assert info.bounds == pytest.approx([-10.0, -10.0, 9.2, 9.2])
+    assert info.free_fraction == pytest.approx(np.mean(pixels == 254), abs=1e-6)
 
 
 def one_row_map(tmp_path, values, extra="", dtype=np.uint8, ext="pgm"):

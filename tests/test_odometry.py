@@ -131,4 +131,5 @@ def test_sim_records_a_sensor_log_a_replay_can_read(processes, short_tmp):
     assert all(b["t"] >= a["t"] for a, b in zip(odoms, odoms[1:]))
     last_odom = odoms[-1]["odom"]
     last_truth = [line for line in lines if "truth" in line][-1]["truth"]
-    assert last_truth["x"] > -1.5 and math.dist((last_odom["x"], last_odom["y"]), (last_truth["x"], last_truth["y"])) < 0.1
+    assert last_truth["x"] > -1.5
+    assert math.dist((last_odom["x"], last_odom["y"]), (last_truth["x"], last_truth["y"])) < 0.1

@@ -32,7 +32,7 @@ request = json.loads(sys.argv[1])
 world = resolve_map(request["map"])
 for motion in json.loads(sys.argv[2]):
     try:
-        reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply
+        reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply.wire()
         print(json.dumps({"motion": motion, "reply": reply}), flush=True)
     except PlanningError as e:
         print(json.dumps({"motion": motion, "error": e.to_dict()["error"]}), flush=True)

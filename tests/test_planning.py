@@ -29,7 +29,7 @@ def run(maps, **fields):
 def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion):
     request, result = run({tb3.name: tb3}, planner=planner, motion=motion, time_limit=0.3,
                           waypoint_spacing=0.02)
-    reply = result.reply
+    reply = result.reply.wire()
     assert reply["status"] == "exact"
     assert reply["map"] == "turtlebot3_world" and reply["motion"] == motion
     check_path(reply, request, TB3_YAML)
@@ -40,30 +40,30 @@ def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion)
 @pytest.mark.parametrize("motion", MOTIONS)
 def test_unsimplified_path_is_valid_too(tb3, motion):
     request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, simplify=False)
-    check_path(result.reply, request, TB3_YAML)
-    assert result.reply["stats"]["raw_length"] == pytest.approx(result.reply["length"])
+    check_path(result.reply.wire(), request, TB3_YAML)
+    assert result.reply.stats.raw_length == pytest.approx(result.reply.length)
 
 
 def test_simplifying_never_lengthens_the_path(tb3):
     for seed in range(3):
         _, raw = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=seed, simplify=False)
         _, simple = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=seed)
-        assert simple.reply["stats"]["raw_length"] == pytest.approx(raw.reply["length"])
-        assert simple.reply["length"] <= raw.reply["length"] + 1e-9
+        assert simple.reply.stats.raw_length == pytest.approx(raw.reply.length)
+        assert simple.reply.length <= raw.reply.length + 1e-9
 
 
 @pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
 def test_a_goal_with_heading_is_reached_with_that_heading(tb3, motion):
     request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, goal=[1.5, 1.5, math.pi / 2],
                           time_limit=2.0)
-    reply = result.reply
+    reply = result.reply.wire()
     check_path(reply, request, TB3_YAML)  # the arcs join the poses, so the heading is driven, not written
     assert abs(math.remainder(reply["path"][-1][2] - math.pi / 2, 2 * math.pi)) <= 0.1 + 1e-9
 
 
 def test_holonomic_headings_follow_the_travel_and_the_goal_heading_is_a_turn_in_place(tb3):
     _, result = run({tb3.name: tb3}, planner="rrt", motion="holonomic", goal=[1.5, 1.5, 2.0], seed=2)
-    path = np.array(result.reply["path"])
+    path = np.array(result.reply.path.tolist())
     travel = np.arctan2(np.diff(path[:, 1]), np.diff(path[:, 0]))
     # The start keeps its heading; every pose between faces along the travel, into the segment
     # that ends there (so at a corner the robot turns in place before going on).
@@ -80,16 +80,16 @@ def test_same_seed_same_path(tb3, motion):
     _, a = run({tb3.name: tb3}, planner="rrt", motion=motion, seed=7)
     _, b = run({tb3.name: tb3}, planner="rrt", motion=motion, seed=7)
     _, c = run({tb3.name: tb3}, planner="rrt", motion=motion, seed=8)
-    assert a.reply["path"] == b.reply["path"]
-    assert a.reply["path"] != c.reply["path"]
+    assert a.reply.path.tolist() == b.reply.path.tolist()
+    assert a.reply.path.tolist() != c.reply.path.tolist()
 
 
 def test_seeded_optimising_planner_is_reproducible_with_an_iteration_budget(tb3):
     fields = dict(planner="informed_rrtstar", motion="dubins", seed=3, max_iterations=300, time_limit=10)
     _, a = run({tb3.name: tb3}, **fields)
     _, b = run({tb3.name: tb3}, **fields)
-    assert a.reply["path"] == b.reply["path"]
-    assert a.reply["stats"]["iterations"] == 300
+    assert a.reply.path.tolist() == b.reply.path.tolist()
+    assert a.reply.stats.iterations == 300
 
 
 def test_target_length_stops_an_optimising_planner_early(tb3):
@@ -97,17 +97,17 @@ def test_target_length_stops_an_optimising_planner_early(tb3):
                   simplify=False)
     _, early = run({tb3.name: tb3}, target_length=4.6, **fields)
     _, full = run({tb3.name: tb3}, **fields)
-    assert early.reply["stats"]["raw_length"] <= 4.6 < full.reply["stats"]["raw_length"] + 0.4
-    assert early.reply["stats"]["iterations"] < full.reply["stats"]["iterations"] == 3000
+    assert early.reply.stats.raw_length <= 4.6 < full.reply.stats.raw_length + 0.4
+    assert early.reply.stats.iterations < full.reply.stats.iterations == 3000
     assert early.time_to_target is not None and full.time_to_target is None
 
 
 def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
     request, result = run(bundled_maps, map="door", start=[1.0, 1.5, 0.0], goal=[5.0, 1.5], motion="dubins",
                           planner="rrtstar", time_limit=0.5)
-    check_path(result.reply, request, MAPS / "door.yaml")
-    xs = np.array(result.reply["path"])[:, 0]
-    crossing = np.array(result.reply["path"])[np.argmin(np.abs(xs - 3.0))]
+    check_path(result.reply.wire(), request, MAPS / "door.yaml")
+    xs = np.array(result.reply.path.tolist())[:, 0]
+    crossing = np.array(result.reply.path.tolist())[np.argmin(np.abs(xs - 3.0))]
     assert 1.35 < crossing[1] < 1.65, "the only way through is the door"
 
 
@@ -118,7 +118,7 @@ def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
 def test_harder_maps(bundled_maps, name, start, goal):
     request, result = run(bundled_maps, map=name, start=start, goal=goal, motion="reeds_shepp",
                           planner="rrt", time_limit=5.0)
-    check_path(result.reply, request, MAPS / f"{name}.yaml")
+    check_path(result.reply.wire(), request, MAPS / f"{name}.yaml")
 
 
 @pytest.mark.parametrize("fields, code, words", [
@@ -144,7 +144,7 @@ def test_errors_name_the_problem(tb3, fields, code, words):
                                               ("BITSTAR", "BITstar")])
 def test_planner_names_are_accepted_case_insensitively(tb3, name, ompl_class):
     _, result = run({tb3.name: tb3}, planner=name, motion="holonomic", time_limit=0.2)
-    assert result.reply["planner"] == ompl_class
+    assert result.reply.planner == ompl_class
 
 
 def test_a_sealed_off_goal_gives_no_solution_within_the_time_limit(tmp_path):
@@ -170,8 +170,8 @@ def test_approximate_answers_only_when_asked(tmp_path):
     m = load_map(write_map(tmp_path, "sealed", sealed_room_pixels()))
     _, result = run({m.name: m}, map="sealed", start=[0.5, 1.0, 0.0], goal=[2.25, 1.0], planner="rrt",
                     motion="holonomic", time_limit=0.3, allow_approximate=True)
-    assert result.reply["status"] == "approximate"
-    assert result.reply["goal_distance"] > 0.1
+    assert result.reply.status == "approximate"
+    assert result.reply.goal_distance > 0.1
 
 
 def test_unknown_is_free_plans_through_unknown_cells(tmp_path):
@@ -185,14 +185,14 @@ def test_unknown_is_free_plans_through_unknown_cells(tmp_path):
     assert info.value.code is ErrorCode.NO_SOLUTION
     request, result = run({m.name: m}, map="band", start=[0.5, 0.5, 0.0], goal=[2.5, 0.5], planner="rrt",
                           motion="holonomic", time_limit=0.3, unknown_is_free=True)
-    check_path(result.reply, request, band_yaml)
+    check_path(result.reply.wire(), request, band_yaml)
 
 
 @pytest.mark.parametrize("motion", MOTIONS)
 def test_a_start_that_meets_the_goal_is_answered_with_the_start_alone(tb3, motion):
     start = [-1.5, -1.5, -6.1e-5]  # a hair from heading 0: a car-like model would make a maneuver of it
     _, result = run({tb3.name: tb3}, planner="rrtstar", motion=motion, start=start, goal=[-1.47, -1.5])
-    assert result.reply["status"] == "exact" and result.reply["length"] == 0.0
-    assert result.reply["path"] == [start]
+    assert result.reply.status == "exact" and result.reply.length == 0.0
+    assert result.reply.path.tolist() == [start]
     _, moving = run({tb3.name: tb3}, planner="rrt", motion=motion, start=start, goal=[-1.47, -1.5, 1.5])
-    assert len(moving.reply["path"]) > 1, "a goal heading it does not meet still needs a path"
+    assert len(moving.reply.path.tolist()) > 1, "a goal heading it does not meet still needs a path"

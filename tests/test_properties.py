@@ -99,7 +99,7 @@ def test_any_bytes_to_the_plan_key_get_exactly_one_answer(svc, raw):
 
 def test_the_service_is_healthy_after_the_fuzzing(svc):
     client, _ = svc
-    assert client.health()["status"] == "ok"
+    assert client.health().status == "ok"
     assert client.plan(**{**CLASSIC, "planner": "rrt"}).status == "exact"
 
 
@@ -117,7 +117,8 @@ def map_or_invalid_map(fn, *args) -> OccupancyMap | None:
 
 
 sizes = st.integers(-3, 40) | st.sampled_from([0, 10**6, 2**40, 10**30]) | json_values
-cell_values = st.integers(-1, 100) | st.sampled_from([-2, 101, 255, 10**20]) | st.floats() | st.booleans() | st.text(max_size=2)
+cell_values = (st.integers(-1, 100) | st.sampled_from([-2, 101, 255, 10**20]) | st.floats() | st.booleans()
+               | st.text(max_size=2))
 
 
 @EXAMPLES
@@ -232,7 +233,7 @@ def test_on_random_worlds_every_path_is_valid_and_every_refusal_a_contract_code(
     yaml_path.write_text("image: world.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
     try:
         m = load_map(yaml_path)
-        reply = plan(parse_plan_request(request), {"world": m}).reply
+        reply = plan(parse_plan_request(request), {"world": m}).reply.wire()
     except PlanningError as e:
         assert e.code.value in CODES and e.code is not ErrorCode.INTERNAL, e
         return

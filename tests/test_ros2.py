@@ -55,7 +55,7 @@ def serve_with_ros2(group: Processes, mode: str):
 def wait_for_map(connect: str, name: str = "map") -> dict:
     with PlannerClient(connect=[connect], timeout=10) as client:
         client.wait_for_service()
-        return wait_until(lambda: next((m for m in client.maps() if m["name"] == name), None), 20,
+        return wait_until(lambda: next((m for m in client.maps() if m.name == name), None), 20,
                           f"map {name!r} installed from /map")
 
 
@@ -106,7 +106,7 @@ def start_ros_drive(group, connect: str, robot: str, result_file: Path):
     both on ROS topics only (their JSON robot ids differ, so /cmd_vel is the only link)."""
     sim = group.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--mode", "client",
                       "--connect", connect, "--ros2", "rmw_zenoh", "--robot", robot, module="clients.sim")
-    controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--zenoh-mode", "client",
+    controller = group.add(Process("--map", "map", "--local-map", "turtlebot3_world", "--mode", "client",
                                    "--connect", connect, "--ros2", "rmw_zenoh", "--goals", "1", "--robot",
                                    "unused", "--result", str(result_file), "--timeout", "60",
                                    module="clients.controller", ready="waiting for a goal"))
@@ -137,10 +137,10 @@ def test_rmw_zenoh_map_in_get_plan_and_plan_out(rmw):
         def publish_until_installed():
             publisher.publish(**sdk_grid(sdk, tb3))
             with PlannerClient(connect=[connect], timeout=5) as c:
-                return next((m for m in c.maps() if m["name"] == "map"), None)
+                return next((m for m in c.maps() if m.name == "map"), None)
 
         info = wait_until(publish_until_installed, 20, "the SDK's /map installed")
-        assert info["width"] == 384 and info["height"] == 384
+        assert info.width == 384 and info.height == 384
         response = client.call(start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0), tolerance=0.0)
         assert response is not None and len(response.plan.poses) > 10
         check_path(path_as_reply(response.plan), plan_request_for_check(), TB3_YAML)
@@ -173,13 +173,14 @@ def test_rmw_zenoh_bad_samples_are_ignored_and_bad_requests_get_an_empty_plan(rm
         grid = map_to_occupancy_grid(load_map(TB3_YAML))
         grid.info.width = 10  # data no longer width x height
         session.put(key, encode(grid, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
-        session.put(key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"))  # no attachment
+        no_attachment = encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid")
+        session.put(key, no_attachment)
         humble = key.rsplit("/", 1)[0] + "/TypeHashNotSupported"  # Humble's rmw_zenoh: accepted
         maze = map_to_occupancy_grid(load_map(TB3_YAML.parent / "maze.yaml"))
         session.put(humble, encode(maze, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
         with PlannerClient(connect=[connect], timeout=5) as planner:
             def map_width():
-                return next((m["width"] for m in planner.maps() if m["name"] == "map"), None)
+                return next((m.width for m in planner.maps() if m.name == "map"), None)
 
             wait_until(lambda: map_width() == 80, 10, "the map of Humble's rmw_zenoh (no type hash) installed")
             session.put(key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"),
@@ -218,11 +219,11 @@ def test_bridge_map_in_get_plan_and_plan_out(processes):
         def installed():
             session.put("map", grid)
             with PlannerClient(connect=[connect], timeout=5) as c:
-                return next((m for m in c.maps() if m["name"] == "map"), None)
+                return next((m for m in c.maps() if m.name == "map"), None)
 
         wait_until(installed, 20, "/map installed through the bridge's key")
-        request = T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
-                                                     tolerance=0.0)
+        request = T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START),
+                                                     goal=pose_stamped(GOAL[0], GOAL[1], 0.0), tolerance=0.0)
         replies = list(session.get("planner/get_plan", payload=encode(request, "nav_msgs/srv/GetPlan_Request"),
                                    timeout=20))
         assert len(replies) == 1 and replies[0].ok is not None
@@ -380,8 +381,8 @@ def test_rmw_zenoh_field_mode_avoids_what_scan_shows(rmw, short_tmp):
     import subprocess
     import sys
 
-    code = subprocess.run([sys.executable, "-m", "clients.controller", "--map", "cylinder_arena", "--mode", "field",
-                           "--goal", "5", "2", "--zenoh-mode", "client", "--connect", connect, "--ros2", "rmw_zenoh",
+    code = subprocess.run([sys.executable, "-m", "clients.controller", "--map", "cylinder_arena", "--control", "field",
+                           "--goal", "5", "2", "--mode", "client", "--connect", connect, "--ros2", "rmw_zenoh",
                            "--robot", "unused", "--result", str(result_file), "--timeout", "60"],
                           capture_output=True, timeout=90).returncode
     summary = json.loads(result_file.read_text())["summary"]
@@ -413,8 +414,8 @@ def test_a_late_subscriber_gets_the_last_map_and_a_namespace_prefixes_every_key(
             listener.close()
         assert late[0].info.width == 384
         wait_for_map(connect)  # the service, under /robot1, got it too
-        request = T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
-                                                     tolerance=0.0)
+        request = T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START),
+                                                     goal=pose_stamped(GOAL[0], GOAL[1], 0.0), tolerance=0.0)
         replies = list(session.get("robot1/planner/get_plan", payload=encode(request, "nav_msgs/srv/GetPlan_Request"),
                                    timeout=20))
         assert len(decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response").plan.poses) > 10

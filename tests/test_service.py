@@ -61,7 +61,7 @@ def test_plan_over_zenoh_is_a_valid_path(svc):
     _, client, _ = svc
     reply = client.plan(**{k: v for k, v in RRT.items()}, motion="dubins", waypoint_spacing=0.02)
     assert reply.status == "exact" and reply.planner == "RRT" and reply.path.shape[1] == 3
-    check_path(reply.raw, {**RRT, "motion": "dubins", "waypoint_spacing": 0.02}, TB3_YAML)
+    check_path(reply.wire(), {**RRT, "motion": "dubins", "waypoint_spacing": 0.02}, TB3_YAML)
 
 
 def test_a_generic_zenoh_client_gets_exactly_one_reply(svc):
@@ -74,14 +74,14 @@ def test_a_generic_zenoh_client_gets_exactly_one_reply(svc):
 
 def test_maps_map_info_and_health(svc):
     _, client, _ = svc
-    names = [m["name"] for m in client.maps()]
+    names = [m.name for m in client.maps()]
     assert "turtlebot3_world" in names and "door" in names
     info = client.map_info("turtlebot3_world")
-    assert info["width"] == 384 and info["bounds"] == pytest.approx([-10, -10, 9.2, 9.2])
-    assert set(info) >= {"name", "width", "height", "resolution", "origin", "bounds", "free_fraction"}
+    assert info.width == 384 and info.bounds == pytest.approx([-10, -10, 9.2, 9.2])
+    assert set(info.wire()) >= {"name", "width", "height", "resolution", "origin", "bounds", "free_fraction"}
     health = client.health()
-    assert health["status"] == "ok" and health["workers"] == 2 and health["maps"] == len(names)
-    assert {"busy", "version"} <= set(health)
+    assert health.status == "ok" and health.workers == 2 and health.maps == len(names)
+    assert {"busy", "version"} <= set(health.wire())
     with pytest.raises(PlannerError) as info:
         client.map_info("nowhere")
     assert info.value.code == "unknown_map"
@@ -104,7 +104,7 @@ def test_every_bad_request_gets_its_error_code_and_the_service_stays_healthy(svc
     oks, errs = raw_get(port, "planner/plan", payload)
     assert not oks and len(errs) == 1
     assert errs[0]["error"]["code"] == code and errs[0]["error"]["message"]
-    assert client.health()["status"] == "ok"
+    assert client.health().status == "ok"
     assert client.plan(**RRT, motion="holonomic").status == "exact"
 
 
@@ -138,7 +138,7 @@ def test_bad_uploads_are_invalid_map_and_change_nothing(svc):
 def test_upload_then_plan_on_it(svc):
     _, client, _ = svc
     info = client.upload_map("uploaded_door", MAPS / "door.yaml")
-    assert info["name"] == "uploaded_door" and info["width"] == 120
+    assert info.name == "uploaded_door" and info.width == 120
     reply = client.plan("uploaded_door", start=(1.0, 1.5, 0.0), goal=(5.0, 1.5), planner="rrt", motion="holonomic")
     assert reply.status == "exact" and reply.map == "uploaded_door"
     # An OccupancyGrid replaces it: the same room with the door shut.
@@ -172,7 +172,7 @@ def test_eight_concurrent_requests_are_all_answered(svc):
     replies, errors = plan_concurrently(client, range(8), motion="dubins")
     assert not errors and len(replies) == 8
     for r in replies:
-        check_path(r.raw, {**RRT, "motion": "dubins"}, TB3_YAML)
+        check_path(r.wire(), {**RRT, "motion": "dubins"}, TB3_YAML)
 
 
 def test_seeded_requests_are_reproducible_in_the_service(svc):
@@ -190,7 +190,7 @@ def test_busy_when_every_worker_and_the_queue_are_taken(processes):
         client.wait_for_service()
         slow = threading.Thread(target=lambda: client.plan(**CLASSIC, planner="rrtstar", time_limit=2.0))
         slow.start()
-        wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
+        wait_until(lambda: client.health().busy == 1, what="the worker to be busy")
         with pytest.raises(PlannerError) as info:
             client.plan(**RRT)
         assert info.value.code == "busy"
@@ -210,7 +210,7 @@ def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_lo
                 replies += done
                 errors += failed
             assert not errors and len(replies) == 20
-            served = {i: client.health(i)["served"] for i in ids}
+            served = {i: client.health(i).served for i in ids}
             assert sum(served.values()) == 20, "each request answered exactly once"
             assert min(served.values()) >= 4, f"both instances share the work: {served}"
             # One instance dies: the other carries on.
@@ -268,7 +268,7 @@ def test_a_request_fails_over_when_its_instance_dies_mid_request():
             t = threading.Thread(target=lambda: result.update(
                 reply=client.plan(**CLASSIC, planner="rrtstar", motion="holonomic", time_limit=1.5)))
             t.start()
-            busy = wait_until(lambda: [i for i in by_id if client.health(i)["busy"]], what="a busy instance")[0]
+            busy = wait_until(lambda: [i for i in by_id if client.health(i).busy], what="a busy instance")[0]
             by_id[busy].proc.kill()
             t.join(30)
             assert result["reply"].status == "exact"
@@ -278,11 +278,11 @@ def test_a_request_fails_over_when_its_instance_dies_mid_request():
 def test_validate_says_whether_a_path_is_still_clear(svc):
     _, client, port = svc
     reply = client.plan(**RRT, motion="holonomic", waypoint_spacing=0.05)
-    assert client.validate("turtlebot3_world", reply.path, 0.0525) == {
+    assert client.validate("turtlebot3_world", reply.path, 0.0525).wire() == {
         "map": "turtlebot3_world", "valid": True, "first_invalid": None}
     through_a_pillar = [[-1.5, 0.0, 0.0], [0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]
     answer = client.validate("turtlebot3_world", through_a_pillar, 0.0525)
-    assert answer["valid"] is False and answer["first_invalid"] == 1
+    assert answer.valid is False and answer.first_invalid == 1
     for body in ({"map": "turtlebot3_world"}, {"map": "turtlebot3_world", "path": [[0, "x"]]},
                  {"map": "turtlebot3_world", "path": [[0.0, 0.0]], "robot_radius": -1}):
         oks, errs = raw_get(port, "planner/validate", json.dumps(body).encode())
@@ -319,16 +319,16 @@ def test_a_plan_running_during_an_upload_is_valid_on_the_map_it_started_on(svc, 
     result = {}
     t = threading.Thread(target=lambda: result.update(reply=client.plan("atomic_door", **request, time_limit=1.5)))
     t.start()
-    wait_until(lambda: client.health()["busy"] >= 1, what="the plan to be running")
+    wait_until(lambda: client.health().busy >= 1, what="the plan to be running")
     client.upload_map("atomic_door", moved)
     t.join(30)
-    check_path(result["reply"].raw, request, MAPS / "door.yaml")
+    check_path(result["reply"].wire(), request, MAPS / "door.yaml")
     assert 1.35 < door_crossing(result["reply"]) < 1.65, "through the door of the map it started on"
     after = client.plan("atomic_door", **{**request, "planner": "rrt"}, time_limit=1.0)
-    check_path(after.raw, request, moved)
+    check_path(after.wire(), request, moved)
     assert 2.4 < door_crossing(after) < 2.7, "the next plan uses the new map's door"
     with pytest.raises(AssertionError):  # so the judge would have caught a plan made on the wrong map
-        check_path(after.raw, request, MAPS / "door.yaml")
+        check_path(after.wire(), request, MAPS / "door.yaml")
 
 
 def answers_to_one_query(port: int, payload: dict, during, timeout: float = 30.0):
@@ -344,8 +344,8 @@ def answers_to_one_query(port: int, payload: dict, during, timeout: float = 30.0
 
 
 def busy_worker(client) -> int:
-    wait_until(lambda: client.health()["busy"] == 1, what="the worker to be busy")
-    return client.health()["worker_pids"][0]
+    wait_until(lambda: client.health().busy == 1, what="the worker to be busy")
+    return client.health().worker_pids[0]
 
 
 @pytest.mark.parametrize("signum, time_limit, words", [
@@ -367,7 +367,7 @@ def test_a_lost_worker_answers_its_query_once_with_internal_and_is_replaced(proc
                                          hit_the_worker)
         assert oks == [] and len(errs) == 1
         assert errs[0]["error"]["code"] == "internal" and words in errs[0]["error"]["message"]
-        assert client.health()["worker_pids"][0] != pids[0]
+        assert client.health().worker_pids[0] != pids[0]
         assert client.plan(**RRT).status == "exact"
 
 
@@ -445,7 +445,7 @@ def test_one_client_gets_half_the_places_and_another_is_served_meanwhile(process
         threads = [threading.Thread(target=slow) for _ in range(2)]
         for t in threads:
             t.start()
-        wait_until(lambda: polite.health()["busy"] + polite.health()["queued"] == 2, what="greedy's two requests")
+        wait_until(lambda: polite.health().busy + polite.health().queued == 2, what="greedy's two requests")
         with pytest.raises(PlannerError) as info:
             greedy.plan(**RRT)
         assert info.value.code == "busy" and "'greedy' has 2 requests in flight" in info.value.message

@@ -31,7 +31,8 @@ def test_integration_follows_closed_form_arcs():
         xs = integrate(*xs, v, -w, 0.005)
     assert xs == pytest.approx(integrate(0.3, -0.1, 1.0, v, -w, 5.0), abs=1e-9)
     # Straight line.
-    assert integrate(1.0, 2.0, math.pi / 4, 0.1, 0.0, 2.0) == pytest.approx((1 + 0.2 / math.sqrt(2), 2 + 0.2 / math.sqrt(2), math.pi / 4))
+    along = 0.2 / math.sqrt(2)
+    assert integrate(1.0, 2.0, math.pi / 4, 0.1, 0.0, 2.0) == pytest.approx((1 + along, 2 + along, math.pi / 4))
 
 
 @pytest.fixture
@@ -78,7 +79,7 @@ def test_driving_into_a_wall_stops_and_reports_a_collision(open_box, tmp_path):
 
 def test_the_simulator_process_drives_on_commands_and_stops_without_them():
     port = free_port()
-    sim = Process("--map", "door", "--pose", "1.0", "1.5", "0.0", "--listen", endpoint(port),
+    sim = Process("--map", "door", "--pose", "1.0", "1.5", "0.0", "--mode", "peer", "--listen", endpoint(port),
                   module="clients.sim").wait_ready()
     poses: list[dict] = []
     got = threading.Condition()

@@ -276,7 +276,8 @@ def test_bad_scans_and_odometry_are_skipped_and_a_jump_is_a_kidnapping(explore_l
         assert expected in reasons
 
 
-scan_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10, 10), st.none(), st.text(max_size=3))
+scan_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10, 10), st.none(),
+                        st.text(max_size=3))
 
 
 @settings(max_examples=150, deadline=None)
@@ -356,7 +357,7 @@ def test_the_slam_node_follows_the_robot_and_its_map_reaches_the_service_and_pla
                    "planner": "informed_rrtstar", "time_limit": 0.5}
         with PlannerClient(session=session, timeout=30) as client:
             reply = client.plan("slam_built", request["start"], request["goal"], motion="holonomic",
-                                planner="informed_rrtstar", time_limit=0.5).raw
+                                planner="informed_rrtstar", time_limit=0.5).wire()
         processes.stop(node)  # saves the map it uploaded and the trajectory
         check_path(reply, request, tmp_path / "slam_built.yaml")
         trajectory = [json.loads(line) for line in (tmp_path / "trajectory.jsonl").read_text().splitlines()]

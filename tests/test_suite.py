@@ -69,7 +69,7 @@ def test_the_default_request_solves_every_case(case, motion, maps):
     occupancy_map = maps(case.map)
     for seed in SEEDS:
         request = case.request(motion=motion, seed=seed)
-        reply = plan(parse_plan_request(request), {occupancy_map.name: occupancy_map}).reply
+        reply = plan(parse_plan_request(request), {occupancy_map.name: occupancy_map}).reply.wire()
         assert reply["status"] == "exact" and reply["planner"] == "InformedRRTstar"
         step = 0.002 if occupancy_map.width * occupancy_map.height < 1_000_000 else 0.01
         check_path(reply, request, MAPS / f"{case.map}.yaml", step=step)

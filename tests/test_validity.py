@@ -133,7 +133,8 @@ def test_dubins_closed_form_matches_ompl_where_rounding_once_made_a_full_circle(
     b = (1.5695850207095792, 0.4862143396945281, -0.05082356404575594)
     model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
     _, _, _, length = dubins.sample(*a, *b, rho, 0.05)
-    assert length == pytest.approx(model.length(model.state(*a), model.state(*b)), abs=1e-9) == pytest.approx(1.12733, abs=1e-5)
+    assert length == pytest.approx(model.length(model.state(*a), model.state(*b)), abs=1e-9)
+    assert length == pytest.approx(1.12733, abs=1e-5)
 
 
 def test_dubins_closed_form_matches_ompl():

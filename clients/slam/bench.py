@@ -116,7 +116,8 @@ def report(results: list[dict]) -> bool:
               f"{np.median([r['slam']['rpe_per_m'] for r in rs]):.4f} / "
               f"{np.median([r['odometry']['rpe_per_m'] for r in rs]):.4f} | "
               f"{min(r['loop_closures'] for r in rs)}-{max(r['loop_closures'] for r in rs)} | "
-              f"{np.median([r['map']['agreement'] for r in rs]):.1%} (worst {min(r['map']['agreement'] for r in rs):.1%}) | "
+              f"{np.median([r['map']['agreement'] for r in rs]):.1%} "
+              f"(worst {min(r['map']['agreement'] for r in rs):.1%}) | "
               f"{mw(lambda r: r['ms_per_scan_median'], 2)} | {mw(lambda r: r['ms_per_keyframe_median'], 1)} | "
               f"{_loop_ms(rs)} | {np.median([r['real_time_factor'] for r in rs]):.0f} |")
     print("\n(median / worst over the seeds; ms per scan: the median scan of each run, then the median and the "
@@ -152,7 +153,8 @@ def print_solvers(results: list[dict]) -> None:
     apart = [r["scipy_vs_gtsam_m"] for r in rows if "scipy_vs_gtsam_m" in r]
     print("\nBoth solvers on each loop graph, from its odometry chain (the run itself optimised after each closure)"
           + (f"; their results differ by at most {max(apart):.4f} m" if apart else "") + ":")
-    print("\n| solver | nodes | edges | time median / worst [ms] | iterations | max distance from the run's own poses |")
+    print("\n| solver | nodes | edges | time median / worst [ms] | iterations "
+          "| max distance from the run's own poses |")
     print("|---|---|---|---|---|---|")
     for name in ("scipy", "gtsam"):
         done = [r for r in rows if isinstance(r[name], dict)]
@@ -171,7 +173,8 @@ def plot_run(path_png: Path, run, route) -> None:
     truth_map = resolve_map(route.map)
     built = map_from_occupancy_grid(run.slam.build_map(run.slam.map_spec()).occupancy_grid(), "built")
     s = score(run)
-    paths = {"true path": np.array(run.truth), f"odometry (ATE {s['odometry']['ate_rmse_m']:.2f} m)": np.array(run.odometry),
+    paths = {"true path": np.array(run.truth),
+             f"odometry (ATE {s['odometry']['ate_rmse_m']:.2f} m)": np.array(run.odometry),
              f"SLAM (ATE {s['slam']['ate_rmse_m']:.3f} m)": np.array([p[1:] for p in run.slam.trajectory()])}
     xy = np.array(run.truth)[:, :2]
     view = (*(xy.min(axis=0) - 1.0), *(xy.max(axis=0) + 1.0))

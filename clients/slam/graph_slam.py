@@ -258,7 +258,8 @@ class GraphSlam:
 
     def _close_loop(self, k: int) -> bool:
         s = self.settings
-        if k - self._last_loop_try < s.loop_cooldown or k < s.loop_min_chain or len(self.keyframes[k].points) < s.min_points:
+        if k - self._last_loop_try < s.loop_cooldown or k < s.loop_min_chain or \
+                len(self.keyframes[k].points) < s.min_points:
             return False
         start = time.perf_counter()
         old = np.array([p[:2] for p in self.graph.poses[:k - s.loop_min_chain + 1]])

@@ -23,24 +23,39 @@ import math
 import queue
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
-from clients.mapper import MapperNode, add_map_flags, run_node
+from clients.mapper import MapperNode, MapperSettings, add_map_flags, map_settings, run_node
 from planner_service.ros2.flags import add_ros2_flags
+from planner_service.service.zenoh_flags import add_session_flags, renamed_flags, session_settings
+from planner_service.tools.program import run_program
 
 from .graph_slam import GraphSlam, SlamSettings
 from .sensor_replay import read_log, replay, score, write_outputs, write_trajectory
 
 
+@dataclass(frozen=True)
+class SlamNodeSettings(MapperSettings):
+    """The mapper's settings, and where the scanner sits on the robot."""
+
+    scanner_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # base_footprint -> the scan's frame
+
+    def slam(self) -> SlamSettings:
+        return SlamSettings(resolution=self.resolution, scanner_mount=self.scanner_mount)
+
+
 class SlamNode(MapperNode):
+    settings: SlamNodeSettings
+
     def _start(self, session, spec) -> list:
-        self.slam = GraphSlam(settings_from_args(self.args, spec.resolution), map_spec=spec, log=self._log)
+        self.slam = GraphSlam(self.settings.slam(), map_spec=spec, log=self._log)
         self.inbox: queue.Queue = queue.Queue()
-        self.pose_out = session.declare_publisher(f"robot/{self.args.robot}/slam_pose")
+        self.pose_out = session.declare_publisher(f"robot/{self.settings.robot}/slam_pose")
         self.worker = threading.Thread(target=self._work, name="slam", daemon=True)
         self.worker.start()
-        return [session.declare_subscriber(f"robot/{self.args.robot}/odom", self._on_odom),
-                session.declare_subscriber(f"robot/{self.args.robot}/scan", self._on_scan)]
+        return [session.declare_subscriber(f"robot/{self.settings.robot}/odom", self._on_odom),
+                session.declare_subscriber(f"robot/{self.settings.robot}/scan", self._on_scan)]
 
     @property
     def mapper(self):
@@ -90,9 +105,9 @@ class SlamNode(MapperNode):
 
     def save(self) -> None:
         super().save()
-        if self.args.save:
+        if self.settings.save:
             with self.lock:
-                write_trajectory(self.slam, Path(self.args.save) / "trajectory.jsonl")
+                write_trajectory(self.slam, Path(self.settings.save) / "trajectory.jsonl")
 
     def close(self) -> None:
         self.inbox.put(None)
@@ -104,10 +119,12 @@ class SlamNode(MapperNode):
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0],
-                                epilog="offline: planner-slam replay LOG.jsonl --out DIR (see planner-slam replay --help)")
+                                epilog="offline: planner-slam replay LOG.jsonl --out DIR "
+                                       "(see planner-slam replay --help)")
     add_map_flags(p)
     add_scanner_flags(p)
     add_ros2_flags(p)
+    add_session_flags(p, "client", modes=("peer", "client"), listen=False)
     return p
 
 
@@ -116,10 +133,6 @@ def add_scanner_flags(p: argparse.ArgumentParser) -> None:
                    help="the scanner's pose on the robot, base_footprint -> the scan's frame [m, m, rad] "
                         "(a TurtleBot3 Burger's: -0.032 0 0, a Waffle's: -0.064 0 0; default: at the centre, "
                         "as planner-sim's)")
-
-
-def settings_from_args(args, resolution: float) -> SlamSettings:
-    return SlamSettings(resolution=resolution, scanner_mount=tuple(args.scanner_mount))
 
 
 def _finite(text: str) -> float:
@@ -143,8 +156,15 @@ def build_replay_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["replay"]:
-        raise SystemExit(run_replay(build_replay_parser().parse_args(argv[1:])))
-    run_node(SlamNode, build_parser().parse_args(argv), "planner-slam")
+        args = build_replay_parser().parse_args(argv[1:])
+        run_program("planner-slam replay", lambda: run_replay(args))
+    args = build_parser().parse_args(renamed_flags(argv, "planner-slam"))
+    run_program("planner-slam", lambda: run_slam_node(args))
+
+
+def run_slam_node(args: argparse.Namespace) -> int:
+    settings = SlamNodeSettings(**map_settings(args), scanner_mount=tuple(args.scanner_mount))
+    return run_node(SlamNode, settings, session_settings(args), "planner-slam")
 
 
 def run_replay(args) -> int:
@@ -153,7 +173,8 @@ def run_replay(args) -> int:
         return 2
     say = lambda line: print(f"planner-slam: {line}", file=sys.stderr, flush=True)  # noqa: E731
     progress = lambda n: n % 500 == 0 and say(f"{n} scans ...")  # noqa: E731
-    run = replay(read_log(args.log), settings_from_args(args, args.resolution), log=say, progress=progress)
+    settings = SlamSettings(resolution=args.resolution, scanner_mount=tuple(args.scanner_mount))
+    run = replay(read_log(args.log), settings, log=say, progress=progress)
     if not run.slam.keyframes:
         print("planner-slam replay: the log has no usable scan with odometry", file=sys.stderr)
         return 1

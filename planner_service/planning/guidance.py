@@ -219,7 +219,8 @@ class GuidedSampler:
         self.along = along
         self.cumulative = None if along is None else \
             np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(along[:, :2], axis=0), axis=1))])
-        self.handed_over = [] if handed_over is None else [tuple(float(v) for v in p) for p in handed_over[::-1] for _ in range(HAND_OVER_OFFERS)]
+        poses = [] if handed_over is None else handed_over[::-1]
+        self.handed_over = [tuple(float(v) for v in p) for p in poses for _ in range(HAND_OVER_OFFERS)]
         self.field, self.radius, self.valid, self.rng = field, radius, valid, rng
         self.uniform_share, self.heading_sigma, self.tries = uniform_share, heading_sigma, tries
         self.bounds = field.free_bounds

@@ -30,6 +30,7 @@ from planner_service.protocol.limits import (
     MAX_YAML_BYTES,
     MIN_RESOLUTION,
 )
+from planner_service.protocol.replies import MapInfo
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
 MODES = ("trinary", "scale", "raw")
@@ -87,19 +88,10 @@ class OccupancyMap:
                 self._fields[unknown_is_free] = ClearanceField.from_map(self, unknown_is_free)
             return self._fields[unknown_is_free]
 
-    def info(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "width": self.width,
-            "height": self.height,
-            "resolution": self.resolution,
-            "origin": list(self.origin),
-            "bounds": list(self.bounds),
-            "free_fraction": round(float(np.count_nonzero(self.cells == FREE)) / self.cells.size, 6),
-        }
-
-
-# ---------------------------------------------------------------- YAML + image
+    def info(self) -> MapInfo:
+        return MapInfo(name=self.name, width=self.width, height=self.height, resolution=self.resolution,
+                       origin=self.origin, bounds=self.bounds,
+                       free_fraction=round(float(np.count_nonzero(self.cells == FREE)) / self.cells.size, 6))
 
 
 def load_map(yaml_path: str | os.PathLike, name: str | None = None) -> OccupancyMap:

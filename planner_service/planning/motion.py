@@ -19,8 +19,7 @@ from ompl import base as ob
 
 from planner_service.planning import dubins
 from planner_service.protocol.errors import ErrorCode, PlanningError
-
-MOTIONS = ("dubins", "reeds_shepp", "holonomic")
+from planner_service.protocol.requests import MOTIONS
 
 
 def normalize_angle(a: float) -> float:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from ompl import geometric as og
 
 from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.requests import MOTIONS
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,6 @@ REGISTRY: dict[str, PlannerConfig] = {
                                               settings=INFORMED_SETTINGS, first_solution="RRTConnect"),
     "rrt_corridor": PlannerConfig("rrt_corridor", "RRT", optimizing=False, guided=True),
 }
-DEFAULT_PLANNER = "informed_rrtstar"
 # Planners the guide may feed: they draw from the goal only to grow toward it, and judge the goal
 # by distanceGoal (RRT-Connect, by contrast, roots its goal tree at what sampleGoal returns).
 GUIDABLE = {"RRT", "RRTstar", "InformedRRTstar"}
@@ -66,7 +66,6 @@ GUIDABLE = {"RRT", "RRTstar", "InformedRRTstar"}
 OMPL_PLANNERS = ("RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC",
                  "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
 OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "PRMstar"}
-MOTIONS = ("dubins", "reeds_shepp", "holonomic")
 
 # Planner x motion pairs that cannot honour a request, found by running every pair in its own
 # process on the classic query (tests/test_planners.py runs the whole table again): refused up

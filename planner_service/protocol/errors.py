@@ -23,6 +23,9 @@ class ErrorCode(str, Enum):
     NO_SOLUTION = "no_solution"
     BUSY = "busy"
     INTERNAL = "internal"
+    # Client-side codes: the client library's own, never sent by the service.
+    TIMEOUT = "timeout"  # no answer within the time the client waited
+    UNAVAILABLE = "unavailable"  # no planning service answered at all
 
 
 class PlanningError(Exception):

@@ -16,6 +16,16 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from planner_service.protocol.errors import invalid_request, short_value
 from planner_service.protocol.limits import MAX_JSON_DEPTH, MAX_REQUEST_BYTES, MIN_TURNING_RADIUS
 
+# The request's defaults, defined here once (the flags of every program use them).
+DEFAULT_PLANNER = "informed_rrtstar"
+MOTIONS = ("dubins", "reeds_shepp", "holonomic")
+DEFAULT_MOTION = "dubins"
+DEFAULT_TURNING_RADIUS = 0.2  # m
+DEFAULT_ROBOT_RADIUS = 0.0525  # m: a TurtleBot3 Burger's disc
+DEFAULT_TIME_LIMIT = 1.0  # s
+DEFAULT_GOAL_TOLERANCE = 0.1  # m
+DEFAULT_WAYPOINT_SPACING = 0.05  # m
+
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
 Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
 
@@ -26,18 +36,18 @@ class PlanRequest(BaseModel):
     map: Annotated[str, Field(min_length=1, max_length=256)]
     start: tuple[Coordinate, Coordinate, Angle]
     goal: tuple[Coordinate, Coordinate] | tuple[Coordinate, Coordinate, Angle]
-    goal_tolerance: Annotated[float, Field(gt=0, le=1e3)] = 0.1
+    goal_tolerance: Annotated[float, Field(gt=0, le=1e3)] = DEFAULT_GOAL_TOLERANCE
     goal_yaw_tolerance: Annotated[float, Field(gt=0, le=math.pi)] = 0.1
-    planner: Annotated[str, Field(min_length=1, max_length=64)] = "informed_rrtstar"
-    motion: Annotated[str, Field(min_length=1, max_length=64)] = "dubins"
-    turning_radius: Annotated[float, Field(ge=MIN_TURNING_RADIUS, le=1e3)] = 0.2
-    robot_radius: Annotated[float, Field(ge=0, le=1e3)] = 0.0525
-    time_limit: Annotated[float, Field(gt=0, le=60)] = 1.0
+    planner: Annotated[str, Field(min_length=1, max_length=64)] = DEFAULT_PLANNER
+    motion: Annotated[str, Field(min_length=1, max_length=64)] = DEFAULT_MOTION
+    turning_radius: Annotated[float, Field(ge=MIN_TURNING_RADIUS, le=1e3)] = DEFAULT_TURNING_RADIUS
+    robot_radius: Annotated[float, Field(ge=0, le=1e3)] = DEFAULT_ROBOT_RADIUS
+    time_limit: Annotated[float, Field(gt=0, le=60)] = DEFAULT_TIME_LIMIT
     target_length: Annotated[float, Field(gt=0, le=1000000000.0)] | None = None
     seed: Annotated[int, Field(ge=0, le=2 ** 31 - 1)] | None = None
     max_iterations: Annotated[int, Field(gt=0, le=10 ** 9)] | None = None
     simplify: bool = True
-    waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = 0.05
+    waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = DEFAULT_WAYPOINT_SPACING
     unknown_is_free: bool = False
     allow_approximate: bool = False
 

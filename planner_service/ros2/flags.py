@@ -15,10 +15,5 @@ def add_ros2_flags(p: argparse.ArgumentParser) -> None:
 
 
 def wire_from_args(args: argparse.Namespace) -> Wire | None:
-    """The wire the flags ask for, or None without --ros2; a bad flag exits with its message."""
-    if not args.ros2:
-        return None
-    try:
-        return Wire(args.ros2, args.ros_domain, args.ros_namespace)
-    except ValueError as e:
-        raise SystemExit(str(e)) from None
+    """The wire the flags ask for, or None without --ros2; ValueError for a bad flag."""
+    return Wire(args.ros2, args.ros_domain, args.ros_namespace) if args.ros2 else None

@@ -23,7 +23,7 @@ log = logging.getLogger("planner_service.ros2")
 BRIDGE_QOS = ":::"  # what the bridge's own tokens carry for a default (volatile, reliable) topic
 _NODE_IDS = itertools.count(1)
 TRANSIENT_HISTORY = 1
-NO_HASH = "TypeHashNotSupported"  # what Humble's rmw_zenoh writes instead of a hash: accepted  # samples a transient-local publisher keeps for late subscribers
+NO_HASH = "TypeHashNotSupported"  # what Humble's rmw_zenoh writes instead of a hash: accepted
 
 
 class Node:

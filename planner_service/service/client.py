@@ -19,64 +19,52 @@ import secrets
 import threading
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import orjson
 import zenoh
 
 from planner_service.planning.maps import read_map_files
-from planner_service.protocol.errors import invalid_map
+from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map
 from planner_service.protocol.limits import MAX_UPLOAD_BYTES
-from planner_service.service.zenoh_config import DEFAULT_ENDPOINT, make_config
+from planner_service.protocol.replies import ErrorReply, Health, MapInfo, MapsReply, PlanReply, Reply, ValidateReply
+from planner_service.protocol.requests import DEFAULT_TIME_LIMIT
+from planner_service.service.zenoh_config import DEFAULT_ENDPOINT, SessionSettings
+
+__all__ = ["PlanReply", "PlannerClient", "PlannerError", "PlannerTimeout", "ServiceUnavailable"]
 
 
-class PlannerError(Exception):
-    """An error reply from the service: ``code`` is one of PROTOCOL.md's error codes."""
+class PlannerError(PlanningError):
+    """An error reply from the service, or the client's own ``timeout`` / ``unavailable``:
+    ``code`` is an ErrorCode of PROTOCOL.md."""
 
-    def __init__(self, code: str, message: str):
-        super().__init__(f"{code}: {message}")
-        self.code = code
-        self.message = message
+    def __init__(self, code: ErrorCode | str, message: str):
+        super().__init__(code, message)
+        self.args = (f"{self.code.value}: {message}",)
+
+    def __reduce__(self):
+        return (type(self), (self.code.value, self.message))
 
 
 class PlannerTimeout(PlannerError):
-    """No answer in time (``code`` "timeout")."""
+    """No answer in time (``code`` timeout)."""
 
     def __init__(self, message: str):
-        super().__init__("timeout", message)
+        super().__init__(ErrorCode.TIMEOUT, message)
+
+    def __reduce__(self):
+        return (type(self), (self.message,))
 
 
 class ServiceUnavailable(PlannerError):
-    """No planning service answered at all (``code`` "unavailable")."""
+    """No planning service answered at all (``code`` unavailable)."""
 
     def __init__(self, message: str):
-        super().__init__("unavailable", message)
+        super().__init__(ErrorCode.UNAVAILABLE, message)
 
-
-@dataclass
-class PlanReply:
-    status: str
-    path: np.ndarray
-    length: float
-    planning_time: float
-    planner: str
-    motion: str
-    map: str
-    stats: dict
-    raw: dict = field(repr=False)
-    instance: str | None = None
-
-    @classmethod
-    def from_dict(cls, d: dict, instance: str | None = None) -> PlanReply:
-        return cls(d["status"], np.asarray(d["path"], float).reshape(-1, 3), d["length"], d["planning_time"],
-                   d["planner"], d["motion"], d["map"], d.get("stats", {}), d, instance)
-
-    @property
-    def goal_distance(self) -> float | None:
-        return self.raw.get("goal_distance")
+    def __reduce__(self):
+        return (type(self), (self.message,))
 
 
 SOFTMIN = 2.0  # how sharply the client prefers the less loaded instance (per request a worker)
@@ -87,7 +75,9 @@ class PlannerClient:
                  timeout: float | None = None, mode: str = "client", config_file: str | None = None,
                  session: zenoh.Session | None = None, attempts: int = 3, name: str | None = None,
                  settings: Sequence[str] = ()):
-        """``name`` is how this client introduces itself to the service (each query's attachment),
+        """Joins zenoh as ``mode`` through ``connect`` (with ``config_file`` and zenoh's own
+        ``KEY:VALUE`` ``settings``), or uses an open ``session`` (which it then leaves open).
+        ``name`` is how this client introduces itself to the service (each query's attachment),
         which counts requests in flight per client; by default a random one per client."""
         if isinstance(connect, str):
             connect = [connect]
@@ -97,8 +87,8 @@ class PlannerClient:
         self.timeout = timeout
         self.attempts = attempts
         self._own_session = session is None
-        self.session = session or zenoh.open(make_config(mode=mode, connect=connect, config_file=config_file,
-                                                         settings=settings))
+        self.session = session or SessionSettings(mode=mode, connect=tuple(connect), config_file=config_file,
+                                                  overrides=tuple(settings)).open()
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self._instances: dict[str, dict] = {}
@@ -189,28 +179,20 @@ class PlannerClient:
 
     # ---------------------------------------------------------------- queries
 
-    def _get(self, key: str, payload: bytes | None, timeout: float) -> tuple[bool, Any] | None:
-        """One query: (ok, decoded body), or None when nothing answered."""
+    def _get(self, key: str, payload: bytes | None, timeout: float) -> bytes | None:
+        """One query: the reply's payload (an error reply raises PlannerError), or None when
+        nothing answered."""
         for reply in self.session.get(key, payload=payload, timeout=timeout, attachment=self._attachment):
             if reply.ok is not None:
-                return True, orjson.loads(reply.ok.payload.to_bytes())
-            text = reply.err.payload.to_bytes()
-            try:
-                return False, orjson.loads(text)["error"]
-            except (ValueError, KeyError, TypeError):
-                if text.decode(errors="replace").strip().lower() == "timeout":
-                    raise PlannerTimeout(f"no answer on {key!r} within {timeout:g} s") from None
-                raise PlannerError("internal", text.decode(errors="replace")) from None
+                return reply.ok.payload.to_bytes()
+            raise _error(key, reply.err.payload.to_bytes(), timeout)
         return None
 
-    def _call(self, key: str, payload: bytes | None = None, timeout: float | None = None) -> Any:
-        result = self._get(key, payload, timeout or self.timeout or 10.0)
-        if result is None:
+    def _call(self, model: type[Reply], key: str, payload: bytes | None = None, timeout: float | None = None):
+        body = self._get(key, payload, timeout or self.timeout or 10.0)
+        if body is None:
             raise ServiceUnavailable(f"no planning service answered on {key!r}")
-        ok, body = result
-        if not ok:
-            raise PlannerError(body.get("code", "internal"), body.get("message", ""))
-        return body
+        return _parse(model, key, body)
 
     def plan(self, map: str, start: Sequence[float], goal: Sequence[float], **fields) -> PlanReply:
         """Plan a path; ``fields`` are any other fields of the plan request (PROTOCOL.md)."""
@@ -219,21 +201,20 @@ class PlannerClient:
 
     def plan_request(self, request: dict) -> PlanReply:
         payload = orjson.dumps(request)
-        timeout = self.timeout or float(request.get("time_limit", 1.0)) + 10.0
+        timeout = self.timeout or float(request.get("time_limit", DEFAULT_TIME_LIMIT)) + 10.0
         tried: list[str] = []
         for _ in range(self.attempts):
             instance = self._pick(tried)
             key = f"{self.prefix}/instances/{instance}/plan" if instance else f"{self.prefix}/plan"
             try:
-                result = self._get(key, payload, timeout)
+                body = self._get(key, payload, timeout)
             finally:
                 if instance:
                     self._done(instance)
-            if result is not None:
-                ok, body = result
-                if not ok:
-                    raise PlannerError(body.get("code", "internal"), body.get("message", ""))
-                return PlanReply.from_dict(body, instance)
+            if body is not None:
+                reply = _parse(PlanReply, key, body)
+                reply.instance = instance
+                return reply
             if instance is None:
                 break
             tried.append(instance)  # it vanished mid-request: try another
@@ -241,27 +222,27 @@ class PlannerClient:
                 self._dead.add(instance)
         raise ServiceUnavailable(f"no planning instance answered (tried {len(tried) or 'the generic key'})")
 
-    def validate(self, map: str, path, robot_radius: float, unknown_is_free: bool = False) -> dict:
-        """Whether a path is still clear on the service's current map: ``{"valid", "first_invalid"}``."""
+    def validate(self, map: str, path, robot_radius: float, unknown_is_free: bool = False) -> ValidateReply:
+        """Whether a path is still clear on the service's current map (``valid``, ``first_invalid``)."""
         body = {"map": map, "path": np.asarray(path, float).tolist(), "robot_radius": robot_radius,
                 "unknown_is_free": unknown_is_free}
-        return self._call(f"{self.prefix}/validate", orjson.dumps(body))
+        return self._call(ValidateReply, f"{self.prefix}/validate", orjson.dumps(body))
 
-    def maps(self) -> list[dict]:
-        return self._call(f"{self.prefix}/maps")["maps"]
+    def maps(self) -> list[MapInfo]:
+        return self._call(MapsReply, f"{self.prefix}/maps").maps
 
-    def map_info(self, name: str) -> dict:
-        return self._call(f"{self.prefix}/maps/{name}")
+    def map_info(self, name: str) -> MapInfo:
+        return self._call(MapInfo, f"{self.prefix}/maps/{name}")
 
-    def health(self, instance: str | None = None) -> dict:
+    def health(self, instance: str | None = None) -> Health:
         key = f"{self.prefix}/instances/{instance}/health" if instance else f"{self.prefix}/health"
-        return self._call(key)
+        return self._call(Health, key)
 
     def upload_map(self, name: str, yaml_path: str | Path | None = None, *, yaml_text: str | None = None,
                    image: bytes | None = None, occupancy_grid: dict | None = None,
-                   timeout: float = 30.0) -> dict:
+                   timeout: float = 30.0) -> MapInfo:
         """Upload a map: a map_server YAML file (its image is read beside it), YAML text plus image
-        bytes, or an OccupancyGrid dict. Returns the map info. A YAML file that cannot be read, or
+        bytes, or an OccupancyGrid dict. Returns the map's info. A YAML file that cannot be read, or
         an upload larger than the service takes, raises ``planner_service.protocol.PlanningError``
         (``invalid_map``) before anything is sent."""
         if occupancy_grid is not None:
@@ -275,4 +256,22 @@ class PlannerClient:
         payload = orjson.dumps(body)
         if len(payload) > MAX_UPLOAD_BYTES:  # the service's transport would drop it: say so instead
             raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} a service takes")
-        return self._call(f"{self.prefix}/maps/{name}", payload, timeout)
+        return self._call(MapInfo, f"{self.prefix}/maps/{name}", payload, timeout)
+
+
+def _error(key: str, text: bytes, timeout: float) -> PlannerError:
+    """What an error reply says: the service's error, or zenoh's own timeout."""
+    try:
+        return PlannerError(*ErrorReply.model_validate_json(text).code_and_message())
+    except ValueError:
+        said = text.decode(errors="replace").strip()
+        if said.lower() == "timeout":
+            return PlannerTimeout(f"no answer on {key!r} within {timeout:g} s")
+        return PlannerError(ErrorCode.INTERNAL, f"{key!r} answered an error that is not the contract's: {said[:200]}")
+
+
+def _parse(model: type[Reply], key: str, body: bytes):
+    try:
+        return model.from_json(body)
+    except ValueError as e:
+        raise PlannerError(ErrorCode.INTERNAL, f"{key!r} answered something that is not the contract's: {e}") from None

@@ -7,12 +7,17 @@ import os
 import signal
 import threading
 from contextlib import ExitStack
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import zenoh
 
 from planner_service.protocol.limits import MAX_UPLOAD_BYTES
 from planner_service.service.leftovers import own_temp_folder, sweep_dead_owners
-from planner_service.service.zenoh_config import make_config
+from planner_service.service.zenoh_config import SessionSettings
+
+if TYPE_CHECKING:  # the ROS 2 face (rosbags' types) loads only when it is used
+    from planner_service.service.ros2_face import RosFaceSettings
 
 TRANSPORT_SLACK = 1024 * 1024  # over the largest payload: zenoh's framing, and room for our own clear error
 
@@ -39,40 +44,21 @@ class StopSignals:
         return self.received[0]
 
 
-def ros_request_fields(text: str | None) -> dict:
-    """--ros-request: a JSON object of plan request fields, checked now on a sample request."""
-    import json
+@dataclass(frozen=True)
+class ServeSettings:
+    """What ``planner-service serve`` runs with, built from its flags in the command line."""
 
-    from planner_service.protocol.errors import PlanningError
-    from planner_service.protocol.requests import parse_plan_request
-
-    if not text:
-        return {}
-    try:
-        fields = json.loads(text)
-        if not isinstance(fields, dict) or {"map", "start", "goal"} & set(fields):
-            raise ValueError("give a JSON object of request fields other than map, start and goal")
-        parse_plan_request({"map": "m", "start": [0, 0, 0], "goal": [1, 1], **fields})
-    except (ValueError, PlanningError) as e:
-        raise SystemExit(f"planner-service serve: --ros-request: {getattr(e, 'message', e)}") from None
-    return fields
+    session: SessionSettings = field(default_factory=lambda: SessionSettings(default_mode="peer", serves=True))
+    maps_dir: str | None = None  # None: the bundled maps
+    prefix: str = "planner"
+    workers: int | None = None  # None: one a CPU core
+    queue: int | None = None  # requests that may wait for a worker; None: 4 x workers
+    id_file: str | None = None  # where to write this instance's id (a container's health check reads it)
+    protect_maps: bool = False  # the maps loaded at start-up cannot be replaced by uploads
+    ros: RosFaceSettings | None = None  # the ROS 2 face, if any
 
 
-def start_ros2_face(args, service, fields: dict):
-    """The ROS 2 face beside the JSON keys, with --ros2 (else None); ``fields``: --ros-request's."""
-    from planner_service.ros2.flags import wire_from_args
-
-    wire = wire_from_args(args)
-    if wire is None:
-        return None
-    from planner_service.service.ros2_face import RosFace
-
-    face = RosFace(service, wire, args.ros_map_name, request_fields=fields)
-    face.start()
-    return face
-
-
-def serve(args) -> int:
+def serve(settings: ServeSettings) -> int:
     from planner_service.planning.catalog import default_maps_dir
     from planner_service.planning.maps import load_maps_dir
     from planner_service.service.mapstore import MapStore
@@ -80,10 +66,10 @@ def serve(args) -> int:
     from planner_service.service.workers import WorkerPool
 
     signals = StopSignals()
-    fields = ros_request_fields(args.ros_request)  # a bad one exits here, before any process or session
     sweep_dead_owners()
     own_temp_folder()
-    maps_dir = args.maps or str(default_maps_dir())
+    maps_dir = settings.maps_dir or str(default_maps_dir())
+    config = settings.session.config(max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK)  # a bad one fails now
     with ExitStack() as cleanup:  # undone in reverse: ROS face, service, session, workers, maps
         store = MapStore()
         cleanup.callback(store.close)
@@ -92,40 +78,38 @@ def serve(args) -> int:
             log.warning("map not loaded: %s", problem)
         for m in maps.values():
             store.put(m)
-        workers = args.workers or os.cpu_count() or 1
-        pool = WorkerPool(workers, args.queue if args.queue is not None else 4 * workers)
+        workers = settings.workers or os.cpu_count() or 1
+        pool = WorkerPool(workers, settings.queue if settings.queue is not None else 4 * workers)
         cleanup.callback(pool.close)  # a no-op after service.stop() has closed it
-        listen = args.listen or (["tcp/127.0.0.1:7447"] if args.mode != "client" else [])
-        session = zenoh.open(make_config(mode=args.mode, listen=listen, connect=args.connect or [],
-                                         config_file=args.config, multicast_scouting=args.scouting,
-                                         max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK, settings=args.cfg))
+        session = zenoh.open(config)
         cleanup.callback(session.close)
-        service = PlannerService(session, store, pool, args.prefix,
-                                 protected=set(store.names()) if args.protect_maps else set())
+        service = PlannerService(session, store, pool, settings.prefix,
+                                 protected=set(store.names()) if settings.protect_maps else set())
         service.start()
         cleanup.callback(service.stop)
-        face = start_ros2_face(args, service, fields)
-        if face is not None:
+        if settings.ros is not None:
+            from planner_service.service.ros2_face import RosFace
+
+            face = RosFace(service, settings.ros)
+            face.start()
             cleanup.callback(face.stop)
-        if args.id_file:
-            with open(args.id_file, "w") as f:
+        if settings.id_file:
+            with open(settings.id_file, "w") as f:
                 f.write(service.instance)
-        print(f"planner-service ready: instance {service.instance}, prefix {args.prefix!r}, {args.mode} "
-              f"mode, listening on {', '.join(listen) or 'nothing'}"
-              + (f", connecting to {', '.join(args.connect)}" if args.connect else "")
-              + f"; maps: {', '.join(store.names()) or 'none'}; {workers} workers", flush=True)
+        print(f"planner-service ready: instance {service.instance}, prefix {settings.prefix!r}, "
+              f"{settings.session.describe(config)}; maps: {', '.join(store.names()) or 'none'}; {workers} workers",
+              flush=True)
         log.info("%s received: stopping", signals.wait())
     print("planner-service stopped", flush=True)
     return 0
 
 
-def router(args) -> int:
+def router(settings: SessionSettings) -> int:
     signals = StopSignals()
-    listen = args.listen or ["tcp/127.0.0.1:7447"]
-    session = zenoh.open(make_config(mode="router", listen=listen, connect=args.connect or [],
-                                     config_file=args.config, multicast_scouting=args.scouting, settings=args.cfg))
+    config = settings.config()
+    session = zenoh.open(config)
     try:
-        print(f"zenoh router ready: {session.zid()} listening on {', '.join(listen)}", flush=True)
+        print(f"zenoh router ready: {session.zid()}, {settings.describe(config)}", flush=True)
         signals.wait()
     finally:
         session.close()

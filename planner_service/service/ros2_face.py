@@ -10,11 +10,12 @@ plan and the reason is logged.
 
 from __future__ import annotations
 
+import json
 import logging
-
-import orjson
+from dataclasses import dataclass, field
 
 from planner_service.protocol.errors import PlanningError
+from planner_service.protocol.replies import PlanReply
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.ros2.messages import GET_PLAN, T, occupancy_grid_to_map, path_message, yaw_of
 from planner_service.ros2.node import Node
@@ -25,13 +26,34 @@ FRAME = "map"
 ROS_CLIENT = "ros2"  # the admission share every ROS caller counts against
 
 
+@dataclass(frozen=True)
+class RosFaceSettings:
+    wire: Wire
+    map_name: str = "map"  # the map each /map message replaces
+    request_fields: dict = field(default_factory=dict)  # plan request fields every GetPlan adds (--ros-request)
+    node_name: str = "planner_service"
+
+
+def ros_request_fields(text: str | None) -> dict:
+    """``serve --ros-request``: a JSON object of plan request fields, checked now on a sample
+    request; ValueError saying what is wrong."""
+    if not text:
+        return {}
+    try:
+        fields = json.loads(text)
+        if not isinstance(fields, dict) or {"map", "start", "goal"} & set(fields):
+            raise ValueError("give a JSON object of request fields other than map, start and goal")
+        parse_plan_request({"map": "m", "start": [0, 0, 0], "goal": [1, 1], **fields})
+    except (ValueError, PlanningError) as e:
+        raise ValueError(f"--ros-request: {getattr(e, 'message', e)}") from None
+    return fields
+
+
 class RosFace:
-    def __init__(self, service, wire: Wire, map_name: str = "map", node_name: str = "planner_service",
-                 request_fields: dict | None = None):
-        """``request_fields``: plan request fields every GetPlan adds (planner, motion, robot_radius,
-        ...), as PROTOCOL.md names them (``serve --ros-request``)."""
-        self.service, self.wire, self.map_name, self.node_name = service, wire, map_name, node_name
-        self.request_fields = dict(request_fields or {})
+    def __init__(self, service, settings: RosFaceSettings):
+        self.service, self.settings = service, settings
+        self.wire, self.map_name, self.node_name = settings.wire, settings.map_name, settings.node_name
+        self.request_fields = dict(settings.request_fields)
         self.node: Node | None = None
         self.plan_publisher = None
         self.maps_installed = 0
@@ -68,7 +90,7 @@ class RosFace:
         def done(result) -> None:
             if isinstance(result, PlanningError):
                 return empty(f"{result.code.value}: {result.message}")
-            path = path_message(orjson.loads(result)["path"], FRAME)
+            path = path_message(PlanReply.from_json(result).path.tolist(), FRAME)
             reply(T["nav_msgs/srv/GetPlan_Response"](plan=path))
             self.plan_publisher.publish(path)
 

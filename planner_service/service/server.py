@@ -12,7 +12,7 @@ Keys, with ``P`` the prefix (``planner`` by default) and ``ID`` this instance's 
   share load and to fail over);
 - ``P/maps``, ``P/maps/<name>`` (with a payload: upload), ``P/health``, ``P/instances/ID/health``;
 - ``P/validate``: is a path (``{"map", "path", "robot_radius", "unknown_is_free"}``) still clear
-  on the current map? ``{"valid", "first_invalid"}``;
+  on the current map? ``{"map", "valid", "first_invalid"}``;
 - ``P/events/maps/<name>``: a publication after each upload of that map;
 - liveliness token ``P/instances/ID`` while this instance serves; its load is published on
   ``P/instances/ID/load`` whenever it changes and every second.
@@ -26,17 +26,17 @@ import logging
 import threading
 import time
 
-import numpy as np
 import orjson
 import zenoh
 
 from planner_service import __version__
+from planner_service.planning.checks import check_request
 from planner_service.planning.clearance import UPLOAD_SUBCELL
 from planner_service.planning.maps import check_map_name, map_from_occupancy_grid, map_from_upload
-from planner_service.planning.pipeline import check_request
 from planner_service.planning.validity import check_spacing, first_invalid_waypoint
-from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map, invalid_request
-from planner_service.protocol.limits import MAX_UPLOAD_BYTES, MAX_VALIDATE_BYTES, MAX_VALIDATE_WAYPOINTS
+from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map
+from planner_service.protocol.limits import MAX_UPLOAD_BYTES
+from planner_service.protocol.replies import Health, MapInfo, MapsReply, Reply, ValidateReply, parse_validate_request
 from planner_service.protocol.requests import decode_json_object, parse_plan_request
 from planner_service.service.admission import Admission, client_of
 from planner_service.service.mapstore import MapStore
@@ -97,8 +97,8 @@ class PlannerService:
     # ---------------------------------------------------------------- answers
 
     @staticmethod
-    def _reply(query: zenoh.Query, body: bytes | dict) -> None:
-        payload = body if isinstance(body, bytes) else orjson.dumps(body)
+    def _reply(query: zenoh.Query, body: bytes | Reply) -> None:
+        payload = body if isinstance(body, bytes) else body.to_json()
         with query:
             query.reply(query.key_expr, payload, encoding="application/json")
 
@@ -173,7 +173,7 @@ class PlannerService:
 
     def on_maps(self, query: zenoh.Query) -> None:
         self._guard(query, "maps", lambda: self._reply(
-            query, {"maps": [self.store.get(name).info() for name in self.store.names()]}))
+            query, MapsReply(maps=[self.store.get(name).info() for name in self.store.names()])))
 
     def on_map(self, query: zenoh.Query) -> None:
         name = str(query.key_expr).rsplit("/", 1)[-1]
@@ -183,7 +183,7 @@ class PlannerService:
         else:
             self._guard(query, f"map {name}", lambda: self._reply(query, self.store.get(name).info()))
 
-    def _upload(self, name: str, payload: bytes) -> dict:
+    def _upload(self, name: str, payload: bytes) -> MapInfo:
         check_map_name(name)
         if name in self.protected:
             raise invalid_map(f"map {name!r} was loaded at start-up and is protected (serve --protect-maps): "
@@ -208,7 +208,7 @@ class PlannerService:
                               "or 'occupancy_grid'")
         return self.install_map(occupancy_map, "uploaded")
 
-    def install_map(self, occupancy_map, how: str) -> dict:
+    def install_map(self, occupancy_map, how: str) -> MapInfo:
         """Put a map received at run time in the store and tell controllers on it that it changed."""
         name = occupancy_map.name
         # Fields are built for the first request, for the variant it needs, a little coarser than
@@ -217,42 +217,28 @@ class PlannerService:
         log.info("map %s %s (%d x %d cells)", name, how, occupancy_map.width, occupancy_map.height)
         info = self.store.get(name).info()
         # Tell controllers driving on this map that it changed (so they replan).
-        self.session.put(f"{self.prefix}/events/maps/{name}", orjson.dumps(info))
+        self.session.put(f"{self.prefix}/events/maps/{name}", info.to_json())
         return info
 
     def on_validate(self, query: zenoh.Query) -> None:
         self._guard(query, "validate", lambda: self._reply(query, self._validate(_payload(query))))
 
-    def _validate(self, payload: bytes) -> dict:
+    def _validate(self, payload: bytes) -> ValidateReply:
         """Is this path still clear on the current map? (for controllers, after an upload)"""
-        body = decode_json_object(payload, limit=MAX_VALIDATE_BYTES)
-        usage = 'validate takes {"map", "path": [[x, y, yaw], ...], "robot_radius", "unknown_is_free"}'
+        request = parse_validate_request(payload)
+        handle, shared = self.store.acquire(request.map, request.unknown_is_free)
         try:
-            path = np.asarray(body["path"], float)
-            radius = float(body.get("robot_radius", 0.0525))
-            unknown_is_free = body.get("unknown_is_free", False)
-            name = body["map"]
-        except (KeyError, TypeError, ValueError):
-            raise invalid_request(usage) from None
-        if path.ndim != 2 or path.shape[1] not in (2, 3) or not len(path) or not np.all(np.isfinite(path)) \
-                or not 0 <= radius < 1e3 or not isinstance(unknown_is_free, bool) or not isinstance(name, str):
-            raise invalid_request(usage)
-        if len(path) > MAX_VALIDATE_WAYPOINTS:
-            raise invalid_request(f"validate takes at most {MAX_VALIDATE_WAYPOINTS} waypoints (got {len(path)})")
-        handle, shared = self.store.acquire(name, unknown_is_free)
-        try:
-            bad = first_invalid_waypoint(shared.clearance(unknown_is_free), path, radius,
-                                         check_spacing(shared.resolution, radius))
+            bad = first_invalid_waypoint(shared.clearance(request.unknown_is_free), request.path,
+                                         request.robot_radius, check_spacing(shared.resolution, request.robot_radius))
         finally:
             self.store.release(handle)
-        return {"map": name, "valid": bad is None, "first_invalid": bad}
+        return ValidateReply(map=request.map, valid=bad is None, first_invalid=bad)
 
-    def health(self) -> dict:
+    def health(self) -> Health:
         stats = self.pool.stats()
-        return {"status": "ok", "maps": len(self.store.names()), "workers": stats["workers"],
-                "busy": stats["busy"], "queued": stats["queued"], "version": __version__,
-                "instance": self.instance, "served": self.served, "worker_pids": stats["worker_pids"],
-                "uptime": round(time.time() - self.started, 3)}
+        return Health(status="ok", maps=len(self.store.names()), workers=stats["workers"], busy=stats["busy"],
+                      queued=stats["queued"], version=__version__, instance=self.instance, served=self.served,
+                      worker_pids=stats["worker_pids"], uptime=round(time.time() - self.started, 3))
 
     def on_health(self, query: zenoh.Query) -> None:
         self._guard(query, "health", lambda: self._reply(query, self.health()))

@@ -25,8 +25,6 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import orjson
-
 from planner_service.planning.pipeline import SIMPLIFY_MAX_TIME
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.requests import PlanRequest
@@ -74,7 +72,7 @@ def worker_main(conn) -> None:
                 maps[handle.name] = (handle.version, open_map(handle))
             occupancy_map = maps[handle.name][1]
             reply = plan(request, {handle.name: occupancy_map}, in_this_process=True).reply
-            conn.send(("ok", orjson.dumps(reply, option=orjson.OPT_SERIALIZE_NUMPY)))
+            conn.send(("ok", reply.to_json()))
         except PlanningError as e:
             conn.send(("error", e.code.value, e.message))
         except Exception as e:  # noqa: BLE001 - a bug must come back as `internal`, not kill the worker

@@ -22,10 +22,24 @@ import numpy as np
 
 from planner_service.planning import seeding
 from planner_service.planning.catalog import resolve_map
+from planner_service.planning.checks import check_request
 from planner_service.planning.pipeline import Planning, plan
+from planner_service.planning.problem import Problem
 from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.tools.progress import Progress
+
+
+class PerStateProblem(Problem):
+    """Motions checked by OMPL itself, which calls the Python state check at every point (the
+    naive way): the baseline our motion validator is measured against."""
+
+    def check_motions(self) -> None:
+        self.si.setStateValidityCheckingResolution(self.checker.spacing / self.si.getMaximumExtent())
+
+
+class PerStatePlanning(Planning):
+    problem_class = PerStateProblem
 
 
 def one_run(request_dict: dict, occupancy_map, per_state_baseline: bool = False) -> dict:
@@ -33,16 +47,17 @@ def one_run(request_dict: dict, occupancy_map, per_state_baseline: bool = False)
     request = parse_plan_request(request_dict)
     try:
         if per_state_baseline:
+            check_request(request, occupancy_map)
             seeding.seed_this_process(request.seed)
-            result = Planning(request, occupancy_map, per_state_baseline=True).run()
+            result = PerStatePlanning(request, occupancy_map).run()
         else:
             result = plan(request, {occupancy_map.name: occupancy_map})
     except PlanningError as e:
         return {"ok": False, "code": e.code.value}
     reply = result.reply
-    return {"ok": True, "time": reply["planning_time"], "raw_length": reply["stats"]["raw_length"],
-            "length": reply["length"], "time_to_target": result.time_to_target,
-            "checks": reply["stats"]["validity_checks"], "iterations": reply["stats"].get("iterations")}
+    return {"ok": True, "time": reply.planning_time, "raw_length": reply.stats.raw_length,
+            "length": reply.length, "time_to_target": result.time_to_target,
+            "checks": reply.stats.validity_checks, "iterations": reply.stats.iterations}
 
 
 def summarize(planner: str, motion: str, request: dict, runs: list[dict]) -> dict:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from planner_service.tools.processes import Processes, router_and_instances
+from planner_service.tools.program import ProgramError
 
 START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
 
@@ -45,7 +46,7 @@ def drive(connect: str, *controller_args: str, timeout: float) -> Drive:
         subprocess.run([sys.executable, "-m", "clients.controller", "--connect", connect, "--result", str(result),
                         "--timeout", str(timeout), *controller_args], timeout=timeout + 30, stdout=subprocess.DEVNULL)
         if not result.exists():
-            raise SystemExit("planner-service demo: the controller stopped without a result")
+            raise ProgramError("demo: the controller stopped without a result")
         data = json.loads(result.read_text())
     return Drive(data["summary"], [np.array(p) for p in data["plans"]], np.array(data["trajectory"]).reshape(-1, 4))
 
@@ -89,7 +90,8 @@ def run_explore_demo(args) -> int:
     sensing = ["--odom-noise", "--odom-bias", str(EXPLORE_ODOM_BIAS), "--seed", "1",
                "--record-log", str(out / "sensors.jsonl")] if slam else []
     with tempfile.TemporaryDirectory() as no_maps, Processes() as group:
-        say(f"starting a router, a service with no map, the robot with a lidar{' and drifting odometry' if slam else ''} "
+        odometry = " and drifting odometry" if slam else ""
+        say(f"starting a router, a service with no map, the robot with a lidar{odometry} "
             f"and {'planner-slam' if slam else 'the mapper (true poses)'} ...")
         connect, _ = router_and_instances(group, 1, "--maps", no_maps, "--workers", "2", "--log-level", "warning")
         group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", *sensing, "--mode", "client",
@@ -148,7 +150,8 @@ def slam_figures(out: Path, truth) -> dict:
             if key in event:
                 rows.append((event["t"], event[key]["x"], event[key]["y"]))
     true_path, odometry = np.array(true_path), np.array(odometry)
-    slam = np.array([(p["t"], p["x"], p["y"]) for p in map(json.loads, (out / "trajectory.jsonl").read_text().splitlines())])
+    estimates = map(json.loads, (out / "trajectory.jsonl").read_text().splitlines())
+    slam = np.array([(p["t"], p["x"], p["y"]) for p in estimates])
     truth_at_scans = at_times(slam[:, 0], true_path)
     clearance = ClearanceField.from_map(truth).at_many(true_path[:, 1], true_path[:, 2])
     return {"paths": {"true": true_path[:, 1:], "odometry": odometry[:, 1:], "SLAM": slam[:, 1:]},

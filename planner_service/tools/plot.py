@@ -76,10 +76,10 @@ def plot_plan(path_png: str, occupancy_map: OccupancyMap, request, reply: dict |
                                          label=f"tree ({len(tree_edges)} edges)"))
     title = f"{request.planner} / {request.motion} on {occupancy_map.name}"
     if reply is not None:
-        path = np.asarray(reply["path"])
+        path = reply.path
         ax.plot(path[:, 0], path[:, 1], "-", color="tab:orange", lw=2.2, zorder=4,
-                label=f"path {reply['length']:.2f} m ({reply['status']})")
-        title += f"\n{reply['length']:.2f} m in {reply['planning_time']:.3f} s"
+                label=f"path {reply.length:.2f} m ({reply.status})")
+        title += f"\n{reply.length:.2f} m in {reply.planning_time:.3f} s"
     if error:
         title += f"\n{error}"
     r = request.robot_radius

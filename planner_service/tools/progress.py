@@ -16,7 +16,8 @@ class Progress:
 
     def update(self, done: int, **counts) -> None:
         extra = "".join(f"  {key} {value:>3}" for key, value in counts.items())
-        line = f"  {self.label:<48} run {done:>3}/{self.total}{extra}  elapsed {time.perf_counter() - self.started:6.1f} s"
+        elapsed = time.perf_counter() - self.started
+        line = f"  {self.label:<48} run {done:>3}/{self.total}{extra}  elapsed {elapsed:6.1f} s"
         if self.in_place:
             print(f"\r{line}", end="", file=self.stream, flush=True)
         else:

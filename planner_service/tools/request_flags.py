@@ -4,6 +4,17 @@ from __future__ import annotations
 
 import argparse
 
+from planner_service.protocol.requests import (
+    DEFAULT_GOAL_TOLERANCE,
+    DEFAULT_MOTION,
+    DEFAULT_PLANNER,
+    DEFAULT_ROBOT_RADIUS,
+    DEFAULT_TIME_LIMIT,
+    DEFAULT_TURNING_RADIUS,
+    DEFAULT_WAYPOINT_SPACING,
+    MOTIONS,
+)
+
 
 def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True, required: bool = True) -> None:
     """The flags that make a plan request (shared by ``plan``, ``bench`` and ``query plan``)."""
@@ -12,25 +23,29 @@ def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True
     p.add_argument("--goal", required=required, nargs="+", type=float, metavar="X Y [YAW]",
                    help="goal position, and heading if it matters")
     if single_planner:
-        p.add_argument("--planner", default="informed_rrtstar",
-                       help="rrt, rrtstar, informed_rrtstar (the default, guided), informed_rrtstar_unguided, "
-                            "or an OMPL class name")
-    p.add_argument("--motion", default="dubins", help="dubins, reeds_shepp or holonomic")
-    p.add_argument("--turning-radius", type=float, default=0.2)
-    p.add_argument("--robot-radius", type=float, default=0.0525)
-    p.add_argument("--time-limit", type=float, default=1.0)
+        add_planner_flag(p)
+    p.add_argument("--motion", default=DEFAULT_MOTION, help=f"{', '.join(MOTIONS)} (default: {DEFAULT_MOTION})")
+    p.add_argument("--turning-radius", type=float, default=DEFAULT_TURNING_RADIUS)
+    p.add_argument("--robot-radius", type=float, default=DEFAULT_ROBOT_RADIUS)
+    p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT)
     p.add_argument("--target-length", type=float)
-    p.add_argument("--goal-tolerance", type=float, default=0.1)
+    p.add_argument("--goal-tolerance", type=float, default=DEFAULT_GOAL_TOLERANCE)
     p.add_argument("--max-iterations", type=int)
     p.add_argument("--no-simplify", dest="simplify", action="store_false")
-    p.add_argument("--spacing", type=float, default=0.05, help="max distance between waypoints [m]")
+    p.add_argument("--spacing", type=float, default=DEFAULT_WAYPOINT_SPACING, help="max distance between waypoints [m]")
     p.add_argument("--unknown-is-free", action="store_true")
     p.add_argument("--allow-approximate", action="store_true")
 
 
+def add_planner_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--planner", default=DEFAULT_PLANNER,
+                   help=f"rrt, rrtstar, {DEFAULT_PLANNER} (the default, guided), informed_rrtstar_unguided, "
+                        "or an OMPL class name")
+
+
 def request_from_args(args: argparse.Namespace, map_name: str, **override) -> dict:
     if len(args.goal) not in (2, 3):
-        raise SystemExit("--goal takes X Y or X Y YAW")
+        raise ValueError("--goal takes X Y or X Y YAW")
     request = {
         "map": map_name, "start": list(args.start), "goal": list(args.goal), "motion": args.motion,
         "turning_radius": args.turning_radius, "robot_radius": args.robot_radius,

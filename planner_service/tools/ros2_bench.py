@@ -37,6 +37,7 @@ from planner_service.service.client import PlannerClient
 from planner_service.service.mapstore import MapStore
 from planner_service.service.zenoh_config import make_config
 from planner_service.tools.processes import Processes, router_and_instances, wait_until
+from planner_service.tools.program import ProgramError
 from planner_service.tools.service_bench import percentile
 
 ROS_REQUEST = {"planner": "rrt", "motion": "holonomic"}
@@ -65,7 +66,8 @@ def ms(seconds: float) -> float:
 def get_plan_round_trips(session, runs: int) -> list[float]:
     wire, gid = Wire("rmw_zenoh"), Gid()
     key = wire.key("/planner/get_plan", GET_PLAN)
-    request = encode(T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START), goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
+    request = encode(T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START),
+                                                       goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
                                                        tolerance=0.0), "nav_msgs/srv/GetPlan_Request")
     times = []
     for _ in range(runs):
@@ -74,7 +76,7 @@ def get_plan_round_trips(session, runs: int) -> list[float]:
         times.append(time.perf_counter() - t0)
         response = decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response")
         if not response.plan.poses:
-            raise SystemExit("planner-service bench --ros2: GetPlan returned an empty plan")
+            raise ProgramError("bench --ros2: GetPlan returned an empty plan")
     return times
 
 
@@ -86,7 +88,7 @@ def run_ros2_bench(args) -> int:
     request = {"map": "map", "start": list(START), "goal": list(GOAL), **ROS_REQUEST}
     world = resolve_map("turtlebot3_world")
     # The worker's whole time on the request (OMPL set-up, planning, simplification, waypoints).
-    planning = [plan(parse_plan_request(request), {"map": world}).reply["stats"]["compute_time"]
+    planning = [plan(parse_plan_request(request), {"map": world}).reply.stats.compute_time
                 for _ in range(args.runs)]
     with Processes() as group:
         connect, _ = router_and_instances(group, 1, "--workers", "1", "--log-level", "warning", "--ros2", "rmw_zenoh",
@@ -106,7 +108,7 @@ def run_ros2_bench(args) -> int:
                     reply = client.plan("map", START, GOAL, **ROS_REQUEST)
                     rtt = time.perf_counter() - t0
                     json_rtt.append(rtt)
-                    json_overhead.append(rtt - reply.raw["stats"]["compute_time"])
+                    json_overhead.append(rtt - reply.stats.compute_time)
             node.close()
     planner = statistics.median(planning)
     results["get_plan"] = {
@@ -114,7 +116,8 @@ def run_ros2_bench(args) -> int:
         "round_trip_p50_ms": ms(percentile(ros, 50)), "round_trip_p99_ms": ms(percentile(ros, 99)),
         "overhead_p50_ms": ms(percentile(ros, 50) - planner), "overhead_p99_ms": ms(percentile(ros, 99) - planner),
         "json_round_trip_p50_ms": ms(percentile(json_rtt, 50)),
-        "json_overhead_p50_ms": ms(percentile(json_overhead, 50)), "json_overhead_p99_ms": ms(percentile(json_overhead, 99))}
+        "json_overhead_p50_ms": ms(percentile(json_overhead, 50)),
+        "json_overhead_p99_ms": ms(percentile(json_overhead, 99))}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:

@@ -71,7 +71,7 @@ def overhead(client, runs: int) -> dict:
         reply = client.plan(**RRT)
         rtt = time.perf_counter() - t0
         rtts.append(rtt * 1e3)
-        overheads.append((rtt - reply.stats["compute_time"]) * 1e3)
+        overheads.append((rtt - reply.stats.compute_time) * 1e3)
     return {"runs": runs, "rtt_p50_ms": round(percentile(rtts, 50), 3),
             "overhead_p50_ms": round(percentile(overheads, 50), 3),
             "overhead_p99_ms": round(percentile(overheads, 99), 3)}
@@ -191,7 +191,8 @@ def report(r: dict) -> str:
     return "\n".join([
         "", "| measure | value |", "|---|---|",
         f"| round trip, rrt on the classic query (p50) | {o['rtt_p50_ms']:.2f} ms |",
-        f"| overhead over in-process planning, p50 / p99 | {o['overhead_p50_ms']:.2f} / {o['overhead_p99_ms']:.2f} ms |",
+        f"| overhead over in-process planning, p50 / p99 | {o['overhead_p50_ms']:.2f} / "
+        f"{o['overhead_p99_ms']:.2f} ms |",
         f"| throughput, --workers 1 ({t1['requests']} requests, {t1['clients']} clients, median of "
         f"{t1['repeats']} runs) | {t1['per_second']:.0f} /s, {t1['ok']} ok, {t1['errors']} errors |",
         f"| throughput, --workers 2 (same, runs alternated) | {t2['per_second']:.0f} /s, {t2['ok']} ok, "

@@ -156,8 +156,9 @@ def run_soak(args) -> int:
                   outcomes_near_chaos=dict(tally.chaos_outcomes), memory=memory_summary(memory, total))
     print(report(result))
     if args.json:
+        chaos_at = [round(t - tally.started, 2) for t in tally.events]
         Path(args.json).write_text(json.dumps({**result, "memory_samples": memory, "unanswered_at": tally.unanswered,
-                                               "chaos_at": [round(t - tally.started, 2) for t in tally.events]}, indent=2))
+                                               "chaos_at": chaos_at}, indent=2))
     return 0
 
 
@@ -189,10 +190,12 @@ def report(r: dict) -> str:
         f"| outcomes away from chaos | {', '.join(f'{k} {v}' for k, v in sorted(o.items()))} | |",
         f"| unanswered or answered twice, away from chaos | {unanswered} | 0 |",
         f"| internal errors away from chaos | {o.get('internal', 0)} | 0 |",
-        f"| outcomes within {CHAOS_WINDOW:g} s of a chaos event | {', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'} | (reported) |",
+        f"| outcomes within {CHAOS_WINDOW:g} s of a chaos event | "
+        f"{', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'} | (reported) |",
         f"| survivor PSS, quiet stretch: after warm-up / before chaos ({m.get('quiet_requests', 0)} requests) | "
         f"{m.get('after_warm_up_mib', 0):.1f} / {m.get('before_chaos_mib', 0):.1f} MiB (growth "
-        f"{m.get('quiet_growth_mib', 0):+.1f} MiB, {m.get('quiet_growth_per_10k_mib', 0):+.2f} MiB per 10 000 requests) "
+        f"{m.get('quiet_growth_mib', 0):+.1f} MiB, "
+        f"{m.get('quiet_growth_per_10k_mib', 0):+.2f} MiB per 10 000 requests) "
         f"| growth <= 5 MiB |",
         f"| survivor PSS at the end (after taking the killed instance's clients) | {m.get('end_mib', 0):.1f} MiB | |",
         f"| a request served after SIGKILL of one instance | {r['served_after_kill_s']} s | 1 s |",

@@ -27,11 +27,11 @@ from planner_service.planning import seeding
 from planner_service.planning.catalog import default_maps_dir, resolve_map
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.errors import PlanningError
-from planner_service.protocol.requests import parse_plan_request
+from planner_service.protocol.requests import DEFAULT_PLANNER, parse_plan_request
 from planner_service.tools.progress import Progress
 from planner_service.tools.reference_paths import holonomic_reference
 
-DEFAULT = "informed_rrtstar"  # what a request without "planner" gets
+DEFAULT = DEFAULT_PLANNER  # what a request without "planner" gets
 PLANNERS = (DEFAULT, "rrt", "rrtstar", "informed_rrtstar_unguided", "RRTConnect")
 ABLATION = ("informed_rrtstar_corridor", "informed_rrtstar_connect")
 MOTIONS = ("dubins", "holonomic")
@@ -71,14 +71,14 @@ def one_run(request_dict: dict, occupancy_map, keep_path: bool) -> dict:
         return {"ok": False, "code": e.code.value, "message": e.message,
                 "elapsed": round(time.perf_counter() - started, 4)}
     reply = result.reply
-    stats = reply["stats"]
-    first = stats.get("first_solution_time")
+    stats = reply.stats
+    first = stats.first_solution_time
     if first is None:
-        first = result.cost_trace[0][0] if result.cost_trace else reply["planning_time"]
-    run = {"ok": True, "first": round(first, 5), "length": reply["length"], "raw_length": stats["raw_length"],
+        first = result.cost_trace[0][0] if result.cost_trace else reply.planning_time
+    run = {"ok": True, "first": round(first, 5), "length": reply.length, "raw_length": stats.raw_length,
            "trace": [[round(t, 4), round(c, 4)] for t, c in (result.cost_trace or [])]}
     if keep_path:
-        run["path"] = [[round(x, 3), round(y, 3)] for x, y, _ in reply["path"]]
+        run["path"] = [[round(x, 3), round(y, 3)] for x, y, _ in reply.path.tolist()]
     return run
 
 
@@ -270,7 +270,8 @@ def targets(results: dict) -> list[str]:
                 ratio = default["first_median"] / connect["first_median"]
                 extra = f", and <= 0.05 s: {default['first_median']:.3f} s" if case["name"] == "warehouse" else ""
                 ok = ratio <= 2.0 and (case["name"] != "warehouse" or default["first_median"] <= 0.05)
-                out.append(f"{mark(ok)} {where}: first solution {ratio:.2f} x RRT-Connect's median (target <= 2{extra})")
+                out.append(f"{mark(ok)} {where}: first solution {ratio:.2f} x RRT-Connect's median "
+                           f"(target <= 2{extra})")
             if default.get("ratio_median") is not None:
                 bound = 1.02 if motion == "holonomic" else 1.05
                 out.append(f"{mark(default['ratio_median'] <= bound)} {where}: length {default['ratio_median']:.3f} x "

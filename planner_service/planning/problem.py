@@ -1,0 +1,88 @@
+"""The OMPL objects of one planning problem, made in the order OMPL wants them: the motion model's
+state space, the validity checker and motion validator, start, goal and objective, in one
+``SimpleSetup``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+
+from planner_service.planning.goals import PoseGoal
+from planner_service.planning.maps import OccupancyMap
+from planner_service.planning.motion import make_motion_model, normalize_angle
+from planner_service.planning.planners import PlannerConfig, planner_config
+from planner_service.planning.validity import ArcMotionValidator, ValidityChecker
+from planner_service.protocol.requests import PlanRequest
+
+
+class Problem:
+    """One request's problem, for a request that has passed ``checks.check_request``."""
+
+    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
+        self.request = request
+        self.map = occupancy_map
+        self.config: PlannerConfig = planner_config(request.planner, request.motion)
+        self.field = occupancy_map.clearance(request.unknown_is_free)
+        self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
+        self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
+        self.ss = None
+        self.si = None
+        self.goal = None
+        self.validator: ArcMotionValidator | None = None
+
+    def set_up(self) -> Problem:
+        """Make the OMPL objects (once OMPL's random numbers may be used in this process)."""
+        req = self.request
+        self.ss = og.SimpleSetup(self.model.space)
+        self.si = self.ss.getSpaceInformation()
+        self.ss.setStateValidityChecker(self.checker)
+        self.validator = ArcMotionValidator(self.si, self.checker)
+        self.check_motions()
+        self.ss.setStartState(self.model.state(*req.start))
+        self.goal = self._goal()
+        self.ss.setGoal(self.goal)
+        objective = ob.PathLengthOptimizationObjective(self.si)
+        objective.setCostThreshold(ob.Cost(req.target_length if req.target_length else 0.0))
+        self.ss.setOptimizationObjective(objective)
+        return self
+
+    def check_motions(self) -> None:
+        """How motions are checked: whole, along their curve, by our validator."""
+        self.si.setMotionValidator(self.validator)
+
+    def _goal(self):
+        req = self.request
+        gx, gy = req.goal[0], req.goal[1]
+        if not self.model.has_heading and not self.config.guided:
+            goal = ob.GoalState(self.si)
+            goal.setState(self.model.state(gx, gy))
+            goal.setThreshold(req.goal_tolerance)
+            return goal
+        return PoseGoal(self.si, self.model, gx, gy, req.goal_yaw, req.goal_tolerance, req.goal_yaw_tolerance)
+
+    # ---------------------------------------------------------------- paths
+
+    def states(self, path) -> list:
+        return [path.getState(i) for i in range(path.getStateCount())]
+
+    def length(self, path) -> float:
+        """A path's length under the motion model (its curves, not its chords)."""
+        states = self.states(path)
+        return float(sum(self.model.length(a, b) for a, b in zip(states, states[1:])))
+
+    def goal_distance(self, path) -> float:
+        return self.goal.distanceGoal(path.getState(path.getStateCount() - 1))
+
+    def waypoints(self, path) -> np.ndarray:
+        """The path at most ``waypoint_spacing`` apart, yaw along it, start pose first."""
+        req = self.request
+        states = self.states(path)
+        pieces = [self.model.sample(a, b, req.waypoint_spacing)[1:] for a, b in zip(states, states[1:])]
+        start = np.array([[req.start[0], req.start[1], req.start[2]]])
+        poses = np.concatenate([start] + pieces) if pieces else start
+        if not self.model.has_heading and req.goal_yaw is not None and len(poses) > 1:
+            poses[-1, 2] = req.goal_yaw
+        poses[:, 2] = [normalize_angle(a) for a in poses[:, 2]]
+        return poses

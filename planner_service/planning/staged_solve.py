@@ -1,0 +1,131 @@
+"""The solve, in stages: a quick first path (RRT-Connect, for the configurations that have one),
+handed over to the optimiser as its first samples, then the optimiser (guided along the grid
+corridor, for the guided configurations) for the rest of the time limit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from ompl import geometric as og
+
+from planner_service.planning.guidance import GuidedSampler, find_corridor
+from planner_service.planning.problem import Problem
+from planner_service.planning.termination import IterationWatch, StopRule, termination_condition
+
+# A guided planner draws from the goal with this probability, and of those draws this share are
+# guide samples (the rest are the goal's own states): about 40% of all samples follow the corridor.
+GUIDE_GOAL_BIAS = 0.5
+GUIDE_SHARE = 0.9
+# The first path is handed to the optimiser as poses this far apart, or farther so that there are
+# at most this many: on a long path, handing it over would otherwise take most of the budget.
+HAND_OVER_SPACING = 0.25
+HAND_OVER_POSES = 60
+HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
+
+
+@dataclass
+class Solved:
+    """What the stages ended with: OMPL's last status, the last planner, and every path found
+    (a copy each, with whether it reaches the goal), the first path's time."""
+
+    status: object
+    planner: object
+    found: list[tuple[object, bool]]
+    first_solution_time: float | None = None
+    trace: list[tuple[float, float]] | None = field(default=None)  # (seconds, best raw length)
+
+
+class StagedSolve:
+    def __init__(self, problem: Problem, t0: float, trace: bool = False):
+        """``t0``: when the time limit started; ``trace`` records the best raw length over time
+        (a Python call per iteration)."""
+        self.problem, self.t0 = problem, t0
+        self.trace = [] if trace else None
+        self.rule = StopRule(problem.request.max_iterations)
+
+    def run(self) -> Solved:
+        p, req = self.problem, self.problem.request
+        found = []
+        first_solution_time = None
+        if p.config.first_solution:
+            first = getattr(og, p.config.first_solution)(p.si)
+            status = self._solve_with(first)
+            if not p.ss.haveExactSolutionPath():
+                return Solved(status, first, self._take_paths(), None, self.trace)
+            first_solution_time = time.perf_counter() - self.t0
+            found = self._take_paths()
+            length = p.length(found[0][0])
+            if self.trace is not None:
+                self.trace.append((first_solution_time, length))
+            if (req.target_length is not None and length <= req.target_length) or \
+                    time.perf_counter() - self.t0 >= req.time_limit:
+                return Solved(status, first, found, first_solution_time, self.trace)
+        planner = p.config.make(p.si, p.model.name)
+        each_iteration = None
+        if p.config.guided:
+            handed_over = self._hand_over(found[0][0]) if found else None
+            each_iteration = self._guide(planner, handed_over)
+        status = self._solve_with(planner, each_iteration)
+        if p.config.guided:
+            p.goal.guide = None  # the simplifier samples the goal: its own states only from here
+        if first_solution_time is None and p.ss.haveExactSolutionPath() and self.trace:
+            first_solution_time = self.trace[0][0]
+        return Solved(status, planner, found + self._take_paths(), first_solution_time, self.trace)
+
+    def _solve_with(self, planner, each_iteration=None):
+        p = self.problem
+        p.ss.setPlanner(planner)
+        p.ss.setup()
+        watch = IterationWatch(self.rule, self.t0, planner, self.trace, each_iteration)
+        seconds_left = p.request.time_limit - (time.perf_counter() - self.t0)
+        return p.ss.solve(termination_condition(seconds_left, watch)).getStatus()
+
+    def _take_paths(self) -> list:
+        """The solution path (a copy) with its exactness; the problem is left with none."""
+        ss = self.problem.ss
+        if not ss.haveSolutionPath():
+            return []
+        taken = [(og.PathGeometric(ss.getSolutionPath()), ss.haveExactSolutionPath())]
+        ss.getProblemDefinition().clearSolutionPaths()
+        return taken
+
+    def _hand_over(self, first_path) -> np.ndarray:
+        """The first path, shortened by the simplifier, as poses for the optimiser's tree to grow
+        along (a copy: the first path itself stays the fallback)."""
+        p = self.problem
+        path = og.PathGeometric(first_path)
+        og.PathSimplifier(p.si, p.goal).simplify(path, HAND_OVER_SIMPLIFY * p.request.time_limit)
+        states = p.states(path)
+        spacing = max(HAND_OVER_SPACING, p.length(path) / HAND_OVER_POSES)
+        return np.concatenate([p.model.sample(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
+
+    def _guide(self, planner, handed_over: np.ndarray | None):
+        """Guide samples through the goal (see goals.py): the path handed over, then the corridor.
+        Returns what to do at each iteration while the path is being handed over (else None)."""
+        p, req = self.problem, self.problem.request
+        corridor = find_corridor(p.field, req.robot_radius, req.start[:2], req.goal[:2],
+                                 smoothing=req.turning_radius)
+        if corridor is None and handed_over is None:
+            return None
+        rng = np.random.default_rng(req.seed)
+        along = None if corridor is None else corridor.middle if p.model.has_heading else corridor.taut
+        guide = GuidedSampler(along, p.field, req.robot_radius, p.checker.pose_valid, rng, handed_over)
+        if handed_over is None:
+            p.goal.set_guide(guide, GUIDE_SHARE)
+            planner.setGoalBias(GUIDE_GOAL_BIAS)
+            return None
+        p.goal.set_guide(guide, 1.0)  # every sample from the path until it is handed over
+        planner.setGoalBias(1.0)
+        switched = False
+
+        def after_hand_over() -> None:  # then guide as usual
+            nonlocal switched
+            if not switched and not guide.handed_over:
+                p.goal.guide_share = GUIDE_SHARE
+                planner.setGoalBias(GUIDE_GOAL_BIAS)
+                switched = True
+
+        return after_hand_over
