@@ -6,6 +6,9 @@ from __future__ import annotations
 import datetime
 import ipaddress
 import json
+import subprocess
+import sys
+import threading
 
 import pytest
 import zenoh
@@ -17,11 +20,12 @@ from cryptography.x509.oid import NameOID
 from planner_service.planning.maps import load_map, occupancy_grid
 from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.service.zenoh_config import make_config
-from planner_service.tools.processes import free_port
+from planner_service.tools.processes import free_port, wait_until
 from tests.conftest import CLASSIC, MAPS, REPO
 
 ROUTER_PROFILE, CLIENT_PROFILE = REPO / "docker" / "zenoh-secure.json5", REPO / "docker" / "zenoh-secure-client.json5"
-PASSWORDS = {"service": "service-secret", "planner": "planner-secret", "mapper": "mapper-secret"}
+PASSWORDS = {"service": "service-secret", "planner": "planner-secret", "mapper": "mapper-secret",
+             "controller": "controller-secret", "robot": "robot-secret"}
 
 
 def certificate(subject: str, key, issuer=None, issuer_key=None, ca: bool = False) -> x509.Certificate:
@@ -83,12 +87,16 @@ def secured(secrets):
                     *cfg("transport/link/tls/listen_certificate", str(secrets / "router.pem")),
                     *cfg("transport/link/tls/listen_private_key", str(secrets / "router.key")),
                     *cfg("transport/auth/usrpwd/dictionary_file", str(secrets / "credentials.txt"))]
-    service_flags = ["--mode", "client", "--connect", endpoint, "--config", str(CLIENT_PROFILE), "--workers", "1",
-                     "--protect-maps", *[f for s in client_settings(secrets, "service") for f in ("--cfg", s)]]
     with Processes() as group:
         group.start("router", *router_flags)
-        group.start("serve", *service_flags)
+        group.start("serve", *program_flags(secrets, endpoint, "service"), "--workers", "1", "--protect-maps")
         yield endpoint
+
+
+def program_flags(secrets, endpoint: str, user: str) -> list[str]:
+    """How any of our programs joins the secured router as ``user``: the shipped client profile."""
+    return ["--mode", "client", "--connect", endpoint, "--config", str(CLIENT_PROFILE),
+            *[f for s in client_settings(secrets, user) for f in ("--cfg", s)]]
 
 
 def client(secrets, endpoint: str, user: str) -> PlannerClient:
@@ -142,3 +150,42 @@ def test_plain_tcp_to_the_tls_port_gets_no_session(secured, secrets):
                         settings=client_settings(secrets, "planner")[1:] + ["connect/timeout_ms:2000"])
     with pytest.raises(zenoh.ZError):
         zenoh.open(plain)
+
+
+def test_the_whole_drive_runs_over_tls_each_program_with_its_own_user(secured, secrets, processes, tmp_path):
+    """Router, service, simulator (robot), planner-slam (mapper) and planner-controller
+    (controller), each joining as its own user: the controller plans on the service, drives on
+    SLAM's pose, commands the robot; SLAM's map reaches the service."""
+    processes.start("--map", "turtlebot3_world", "--pose", "-1.5", "-1.5", "0", "--lidar", "--odom-noise",
+                    "--seed", "1", *program_flags(secrets, secured, "robot"), module="clients.sim")
+    processes.start("--name", "secure_slam", "--size", "6", "6", "--origin", "-3", "-3",
+                    *program_flags(secrets, secured, "mapper"), module="clients.slam.node")
+    result = tmp_path / "drive.json"
+    drive = subprocess.run([sys.executable, "-m", "clients.controller", "--map", "turtlebot3_world", "--goal", "-0.6",
+                            "-1.5", "--pose-topic", "slam_pose", "--planner", "rrt", "--timeout", "40",
+                            "--result", str(result), *program_flags(secrets, secured, "controller")],
+                           capture_output=True, text=True, timeout=90)
+    assert drive.returncode == 0, drive.stdout[-1000:] + drive.stderr[-1000:]
+    assert json.loads(result.read_text())["summary"]["reached"]
+    with client(secrets, secured, "planner") as planner:
+        assert wait_until(lambda: "secure_slam" in {m.name for m in planner.maps()}, 20, "SLAM's map uploaded")
+
+
+def test_only_the_controller_may_command_the_robot(secured, secrets):
+    """A planner's cmd_vel is dropped by the router; the controller's, sent after it, arrives."""
+    heard, arrived = [], threading.Event()
+
+    def on_cmd(sample):
+        heard.append(json.loads(sample.payload.to_bytes()))
+        arrived.set()
+
+    with session(secrets, secured, "robot") as robot, session(secrets, secured, "planner") as planner, \
+            session(secrets, secured, "controller") as controller:
+        robot.declare_subscriber("robot/acl/cmd_vel", on_cmd)
+        commander = controller.declare_publisher("robot/acl/cmd_vel")
+        intruder = planner.declare_publisher("robot/acl/cmd_vel")
+        wait_until(lambda: commander.matching_status.matching, 10, "the robot's subscriber seen by the controller")
+        intruder.put(json.dumps({"v": 9.0, "w": 0.0}))
+        commander.put(json.dumps({"v": 0.1, "w": 0.0}))
+        assert arrived.wait(10)
+    assert heard == [{"v": 0.1, "w": 0.0}]

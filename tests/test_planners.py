@@ -59,3 +59,58 @@ def test_each_planner_plans_or_is_refused_with_each_motion(planner, tb3):
             assert "reply" in outcome, f"{planner} with {motion}: {outcome}"
             assert outcome["reply"]["status"] == "exact"
             check_path(outcome["reply"], {**request, "motion": motion}, TB3_YAML)
+
+
+# OMPL's KPIECE planners ask the motion validator for the last valid state of a motion that fails
+# (checkMotion's lastValid). OMPL 2.0.1's Python bindings never pass it to a Python validator: the
+# three-argument call runs the two-argument one and leaves lastValid as the planner set it (0.0,
+# std::pair's zero), so a failed motion's valid part is dropped, never an unchecked state kept.
+KPIECE_RUNS = """
+import json, sys
+from ompl import util as ou
+ou.setLogLevel(ou.LogLevel.LOG_NONE)
+from planner_service.planning import validity
+arities = {2: 0, 3: 0}
+check = validity.ArcMotionValidator.checkMotion
+def counting(self, s1, s2, *last_valid):
+    arities[2 + len(last_valid)] += 1
+    return check(self, s1, s2, *last_valid)
+validity.ArcMotionValidator.checkMotion = counting
+from planner_service.planning.catalog import resolve_map
+from planner_service.planning.pipeline import plan
+from planner_service.protocol.errors import PlanningError
+from planner_service.protocol.requests import parse_plan_request
+for request in map(json.loads, sys.argv[1:]):
+    world = resolve_map(request["map"])
+    try:
+        print(json.dumps({"reply": plan(parse_plan_request(request), {world.name: world}).reply.wire()}), flush=True)
+    except PlanningError as e:
+        print(json.dumps({"error": e.to_dict()["error"]}), flush=True)
+print(json.dumps({"arities": arities}))
+"""
+KPIECE_QUERIES = [(CLASSIC, TB3_YAML),
+                  ({"map": "maze", "start": [0.4, 0.4, 0.0], "goal": [3.6, 3.6], "goal_tolerance": 0.1,
+                    "robot_radius": 0.0525}, TB3_YAML.parent / "maze.yaml")]
+
+
+@pytest.mark.parametrize("planner", ["KPIECE1", "BKPIECE1", "LBKPIECE1"])
+def test_kpiece_planners_paths_are_valid_with_every_motion_they_are_offered_with(planner):
+    """Each path judged by the exact checker (3 runs x 2 maps x each allowed motion); a run that
+    finds nothing in its time is allowed, a path through a wall is not."""
+    cases = [({**query, "planner": planner, "motion": motion, "time_limit": 0.6}, yaml)
+             for motion in MOTIONS if (planner, motion) not in UNSUPPORTED
+             for query, yaml in KPIECE_QUERIES for _ in range(3)]
+    run = subprocess.run([sys.executable, "-c", KPIECE_RUNS, *(json.dumps(r) for r, _ in cases)],
+                         capture_output=True, text=True, timeout=2.0 * len(cases) + 20)
+    assert run.returncode == 0, run.stderr[-500:]
+    *outcomes, counted = map(json.loads, run.stdout.splitlines())
+    solved = 0
+    for (request, yaml), outcome in zip(cases, outcomes, strict=True):
+        if "error" in outcome:
+            assert outcome["error"]["code"] == "no_solution", outcome
+            continue
+        check_path(outcome["reply"], request, yaml)
+        solved += 1
+    assert solved >= len(cases) // 2
+    assert counted["arities"]["3"] == 0 and counted["arities"]["2"] > 0, \
+        "the bindings now pass lastValid: fill it in ArcMotionValidator.checkMotion"

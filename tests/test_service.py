@@ -428,31 +428,55 @@ def test_a_killed_service_leaves_nothing_that_the_next_start_does_not_remove(pro
     assert any(f"-{live.proc.pid}-" in name for name in after), "a live instance's folder is never touched"
 
 
-def test_one_client_gets_half_the_places_and_another_is_served_meanwhile(processes):
+def test_a_lone_client_may_use_every_place_of_an_idle_service(svc):
+    """Eight requests at once from one unnamed client, on 2 workers with a queue of 8: all planned."""
+    _, _, port = svc
+    replies, done = [], threading.Semaphore(0)
+
+    def on_reply(reply):
+        replies.append("ok" if reply.ok is not None else json.loads(reply.err.payload.to_bytes())["error"]["code"])
+
+    with zenoh.open(make_config(mode="client", connect=[endpoint(port)])) as session:
+        payload = json.dumps({**CLASSIC, "planner": "rrtstar", "time_limit": 0.3}).encode()
+        for _ in range(8):  # no attachment: the anonymous client
+            session.get("planner/plan", zenoh.handlers.Callback(on_reply, done.release), payload=payload, timeout=30)
+        for _ in range(8):
+            assert done.acquire(timeout=40)
+    assert replies == ["ok"] * 8
+
+
+def test_a_flooding_client_loses_places_to_another_which_is_served_in_turn(processes):
+    """1 worker + 3 queued places. A flood of 6 fills them (2 busy); another client's request then
+    takes the flood's newest queued place, and is dispatched in turn with the flood's, not after it."""
     port = free_port()
-    processes.add(service(port, "--workers", "1", "--queue", "3"))  # 4 places: 2 a client
-    with PlannerClient(connect=[endpoint(port)], timeout=20, name="greedy") as greedy, \
-            PlannerClient(connect=[endpoint(port)], timeout=20, name="polite") as polite:
-        greedy.wait_for_service()
-        results = []
+    processes.add(service(port, "--workers", "1", "--queue", "3"))
+    finished, lock = [], threading.Lock()
+    with PlannerClient(connect=[endpoint(port)], timeout=30, name="flood") as flood, \
+            PlannerClient(connect=[endpoint(port)], timeout=30, name="polite") as polite:
+        flood.wait_for_service()
 
-        def slow():
+        def ask(client, n, **fields):
             try:
-                results.append(greedy.plan(**CLASSIC, planner="rrtstar", time_limit=1.0).status)
+                outcome = client.plan(**{**CLASSIC, "planner": "rrtstar", "time_limit": 1.5, **fields}).status
             except PlannerError as e:
-                results.append(e)
+                outcome = e.code.value
+            with lock:
+                finished.append((client.name, n, outcome))
 
-        threads = [threading.Thread(target=slow) for _ in range(2)]
-        for t in threads:
+        floods = [threading.Thread(target=ask, args=(flood, n)) for n in range(6)]
+        for t in floods:
             t.start()
-        wait_until(lambda: polite.health().busy + polite.health().queued == 2, what="greedy's two requests")
-        with pytest.raises(PlannerError) as info:
-            greedy.plan(**RRT)
-        assert info.value.code == "busy" and "'greedy' has 2 requests in flight" in info.value.message
-        assert polite.plan(**RRT).status == "exact"
-        for t in threads:
+        wait_until(lambda: sum(1 for f in finished if f[2] == "busy") == 2, what="the flood's surplus refused")
+        assert polite.health().busy + polite.health().queued == 4
+        ask(polite, 0, planner="rrt")
+        for t in floods:
             t.join(30)
-        assert results == ["exact", "exact"]
+    outcomes = [(name, outcome) for name, _, outcome in finished]
+    assert ("polite", "exact") in outcomes
+    assert outcomes.count(("flood", "busy")) == 3, "the flood's newest queued request gave its place up"
+    assert outcomes.count(("flood", "exact")) == 3
+    planned = [name for name, outcome in outcomes if outcome == "exact"]
+    assert planned.index("polite") < len(planned) - 1, "the other client was not served after the whole flood"
 
 
 def test_uploads_of_one_map_past_the_rate_are_busy_and_others_go_on(svc):

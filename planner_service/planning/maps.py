@@ -88,6 +88,15 @@ class OccupancyMap:
                 self._fields[unknown_is_free] = ClearanceField.from_map(self, unknown_is_free)
             return self._fields[unknown_is_free]
 
+    def has_clearance(self, unknown_is_free: bool) -> bool:
+        """Whether that clearance field is built (or attached) already."""
+        return unknown_is_free in self._fields
+
+    def attach_clearance(self, unknown_is_free: bool, field: ClearanceField) -> None:
+        """Use a field built elsewhere (the service's, in shared memory) as this map's."""
+        with self._lock:
+            self._fields[unknown_is_free] = field
+
     def info(self) -> MapInfo:
         return MapInfo(name=self.name, width=self.width, height=self.height, resolution=self.resolution,
                        origin=self.origin, bounds=self.bounds,

@@ -71,6 +71,9 @@ OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "P
 # process on the classic query (tests/test_planners.py runs the whole table again): refused up
 # front with the reason, rather than a crash or a hang in a worker.
 CURVED_HANG = "does not stop at its time limit with curved motion (its roadmap thread stalls in OMPL 2.0's bindings)"
+# Measured: every motion of their paths that hits an obstacle is clear the other way round.
+TWO_TREES_ONE_WAY = ("drives its goal tree's motions the other way round from how it checked them, which Dubins "
+                     "motion does not allow (its paths pass through obstacles)")
 UNSUPPORTED: dict[tuple[str, str], str] = {
     ("AORRTC", "dubins"): "crashes OMPL 2.0.1 with Dubins motion",
     ("PRM", "dubins"): CURVED_HANG, ("PRM", "reeds_shepp"): CURVED_HANG,
@@ -78,8 +81,8 @@ UNSUPPORTED: dict[tuple[str, str], str] = {
     ("FMT", "dubins"): "finds no path with Dubins motion (it needs a symmetric distance)",
     ("FMT", "reeds_shepp"): "finds no path with Reeds-Shepp motion, even on easy queries",
     ("BFMT", "dubins"): "finds no path with Dubins motion (its two trees need reversible motion)",
-    ("BKPIECE1", "dubins"): "returns paths through obstacles with Dubins motion (seen by the independent checker)",
-    ("LBKPIECE1", "dubins"): "returns paths through obstacles with Dubins motion (seen by the independent checker)",
+    ("BKPIECE1", "dubins"): TWO_TREES_ONE_WAY,
+    ("LBKPIECE1", "dubins"): TWO_TREES_ONE_WAY,
 }
 
 

@@ -23,7 +23,6 @@ MAX_JSON_DEPTH = 1024  # nesting of any JSON payload (orjson's own limit)
 MAX_WAYPOINTS = 200_000  # waypoints of one plan reply (length / waypoint_spacing)
 MAX_VALIDATE_WAYPOINTS = 100_000  # waypoints of one validate request
 MAX_VALIDATE_CHECKS = 20_000_000  # points a validate request may make the service check
-CLIENT_SHARE = 0.5  # of the pool's places (workers + queue) one client may hold in flight (at least one)
 MAX_UPLOADS_PER_SECOND = 5  # per map name (a mapper uploads about once a second)
 GOAL_TOLERANCE_MAP_FRACTION = 0.1  # goal_tolerance <= this x the map's diagonal
 MIN_TURNING_RADIUS = 0.001  # metres; below it, use holonomic motion (a robot that turns in place)

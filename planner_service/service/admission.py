@@ -1,10 +1,11 @@
-"""Who may take how much of the service: requests in flight per client, uploads per second per map.
+"""Who asks, and how often a map may be replaced.
 
 A client names itself in each query's attachment (``client=<id>``; the client library does it);
-queries without a name share one anonymous allowance. A name is a courtesy, not a proof: it
-keeps a runaway client (a controller replanning in a loop, a mapper uploading too fast) from
-crowding out the others; a hostile one is bounded by the pool's own queue (``busy``) and kept
-out by zenoh's access control (see the README).
+queries without a name count as one client, ``anonymous``. The worker pool shares its places
+among clients by name (fair_queue.py). A name is a courtesy, not a proof: it keeps a runaway
+client (a controller replanning in a loop) from crowding out the others; a hostile one is bounded
+by the pool's own places (``busy``) and kept out by zenoh's access control (see the README).
+Uploads are limited per map name and second.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import time
 from collections import defaultdict, deque
 
 from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.protocol.limits import CLIENT_SHARE, MAX_UPLOADS_PER_SECOND
+from planner_service.protocol.limits import MAX_UPLOADS_PER_SECOND
 
 ANONYMOUS = "anonymous"
 CLIENT_NAME = re.compile(rb"^client=([A-Za-z0-9_.\-]{1,64})$")
@@ -26,30 +27,16 @@ def client_of(attachment: bytes | None) -> str:
     return match.group(1).decode() if match else ANONYMOUS
 
 
-class Admission:
-    def __init__(self, places: int):
-        """``places``: what the pool holds at once (workers + queue)."""
-        self.per_client = max(1, int(places * CLIENT_SHARE))
+class UploadRate:
+    """Uploads of one map name in any one second, at most MAX_UPLOADS_PER_SECOND (a mapper
+    uploads about once a second; more is a runaway)."""
+
+    def __init__(self):
         self._lock = threading.Lock()
-        self._in_flight: dict[str, int] = defaultdict(int)
         self._uploads: dict[str, deque[float]] = defaultdict(deque)
 
-    def enter(self, client: str) -> None:
-        """Count a request in; ``busy`` when this client already has its share in flight."""
-        with self._lock:
-            if self._in_flight[client] >= self.per_client:
-                raise PlanningError(ErrorCode.BUSY, f"client {client!r} has {self._in_flight[client]} requests in "
-                                                    f"flight, the most one client may have; try again")
-            self._in_flight[client] += 1
-
-    def leave(self, client: str) -> None:
-        with self._lock:
-            self._in_flight[client] -= 1
-            if not self._in_flight[client]:
-                del self._in_flight[client]
-
-    def upload(self, name: str, now: float | None = None) -> None:
-        """Count an upload of map ``name``; ``busy`` past MAX_UPLOADS_PER_SECOND in any second."""
+    def count(self, name: str, now: float | None = None) -> None:
+        """Count an upload of map ``name``; ``busy`` past the rate."""
         now = time.monotonic() if now is None else now
         with self._lock:
             recent = self._uploads[name]

@@ -51,7 +51,7 @@ def open_map(handle: MapHandle) -> OccupancyMap:
                      cells=np.load(handle.cells_path, mmap_mode="r"),
                      occupancy=np.load(handle.occupancy_path, mmap_mode="r"), source="shared")
     for unknown_is_free, (meta, path) in handle.fields.items():
-        m._fields[unknown_is_free] = replace(meta, values=np.load(path, mmap_mode="r"))
+        m.attach_clearance(unknown_is_free, replace(meta, values=np.load(path, mmap_mode="r")))
     return m
 
 
@@ -103,15 +103,15 @@ class MapStore:
         """This version's clearance field as a handle holds it (meta, file), built now if not yet."""
         key = (handle.name, handle.version)
         with self._building:
-            if unknown_is_free not in shared._fields:
+            if not shared.has_clearance(unknown_is_free):
                 built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[key])
                 fd, path, values = _save(built.values, "clearance")
                 with self._lock:
                     self._files[key].append(fd)
                     self._field_paths[key, unknown_is_free] = path
-                shared._fields[unknown_is_free] = replace(built, values=values)
+                shared.attach_clearance(unknown_is_free, replace(built, values=values))
             path = self._field_paths[key, unknown_is_free]
-        return replace(shared._fields[unknown_is_free], values=None), path
+        return replace(shared.clearance(unknown_is_free), values=None), path
 
     # ---------------------------------------------------------------- reading
 

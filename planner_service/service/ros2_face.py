@@ -23,7 +23,7 @@ from planner_service.ros2.wire import Wire
 
 log = logging.getLogger("planner_service.ros2")
 FRAME = "map"
-ROS_CLIENT = "ros2"  # the admission share every ROS caller counts against
+ROS_CLIENT = "ros2"  # the client name every ROS caller shares (fair_queue.py)
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_ma
 from planner_service.protocol.limits import MAX_UPLOAD_BYTES
 from planner_service.protocol.replies import Health, MapInfo, MapsReply, Reply, ValidateReply, parse_validate_request
 from planner_service.protocol.requests import decode_json_object, parse_plan_request
-from planner_service.service.admission import Admission, client_of
+from planner_service.service.admission import UploadRate, client_of
 from planner_service.service.mapstore import MapStore
 from planner_service.service.workers import Job, WorkerPool
 
@@ -67,7 +67,7 @@ class PlannerService:
         self._publisher = None
         self._stop_load = threading.Event()
         pool.on_change = self.publish_load
-        self.admission = Admission(pool.size + pool.queue_limit)
+        self.uploads = UploadRate()
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -140,17 +140,11 @@ class PlannerService:
         is called once, from the pool's thread. Raises PlanningError for a request refused at once."""
         if self._closing:
             raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
-        self.admission.enter(client)
-        try:
-            handle, shared = self.store.acquire(request.map, request.unknown_is_free)
-        except BaseException:
-            self.admission.leave(client)
-            raise
+        handle, shared = self.store.acquire(request.map, request.unknown_is_free)
         t0 = time.perf_counter()
 
         def finished(result):
             self.store.release(handle)
-            self.admission.leave(client)
             self.served += 1
             elapsed = time.perf_counter() - t0
             if isinstance(result, PlanningError):
@@ -163,10 +157,9 @@ class PlannerService:
 
         try:
             check_request(request, shared)
-            self.pool.submit(Job(request, handle, finished))
+            self.pool.submit(Job(request, handle, finished, client))
         except BaseException:
             self.store.release(handle)
-            self.admission.leave(client)
             raise
 
     # ---------------------------------------------------------------- maps and health
@@ -188,7 +181,7 @@ class PlannerService:
         if name in self.protected:
             raise invalid_map(f"map {name!r} was loaded at start-up and is protected (serve --protect-maps): "
                               "upload it under another name")
-        self.admission.upload(name)
+        self.uploads.count(name)
         if len(payload) > MAX_UPLOAD_BYTES:
             raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} allowed")
         try:

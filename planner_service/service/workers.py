@@ -5,7 +5,9 @@ plans, so each worker starts with OMPL untouched). One dispatcher thread hands j
 workers and collects their answers. Every job ends in exactly one call of its ``done`` callback:
 the reply's JSON bytes, or a ``PlanningError``:
 
-- the queue is full: ``busy`` at once, from ``submit``;
+- every place (workers + queue) is taken: ``busy`` for the client holding the most places
+  (see fair_queue.py): at once from ``submit`` if that is the newcomer, else for that client's
+  newest queued job;
 - a worker overruns its job's deadline, crashes or is killed: ``internal`` with what happened,
   and a fresh worker takes its place;
 - the pool closes with jobs still pending or running: ``internal`` ("shutting down").
@@ -21,13 +23,13 @@ import os
 import selectors
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from planner_service.planning.pipeline import SIMPLIFY_MAX_TIME
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.requests import PlanRequest
+from planner_service.service.fair_queue import FairQueue, biggest_holder
 from planner_service.service.mapstore import MapHandle
 
 log = logging.getLogger("planner_service.service.workers")
@@ -41,6 +43,7 @@ class Job:
     request: PlanRequest
     handle: MapHandle
     done: Callable[[bytes | PlanningError], None]
+    client: str = "anonymous"  # who asked (fair_queue.py shares the places among clients)
     submitted: float = field(default_factory=time.monotonic)
 
     @property
@@ -68,7 +71,7 @@ def worker_main(conn) -> None:
         try:
             cached = maps.get(handle.name)
             if cached is None or cached[0] != handle.version or \
-                    not set(handle.fields) <= set(cached[1]._fields):
+                    not all(cached[1].has_clearance(unknown_is_free) for unknown_is_free in handle.fields):
                 maps[handle.name] = (handle.version, open_map(handle))
             occupancy_map = maps[handle.name][1]
             reply = plan(request, {handle.name: occupancy_map}, in_this_process=True).reply
@@ -126,7 +129,7 @@ class WorkerPool:
         self.queue_limit = queue_limit
         self.on_change = on_change or (lambda: None)
         self._lock = threading.Lock()
-        self._pending: deque[Job] = deque()
+        self._pending: FairQueue[Job] = FairQueue()
         self._next_index = 0
         self._selector = selectors.DefaultSelector()  # kept, not rebuilt at every wait
         self._wake_r, self._wake_w = os.pipe()
@@ -146,14 +149,22 @@ class WorkerPool:
     # ---------------------------------------------------------------- public
 
     def submit(self, job: Job) -> None:
+        refused = None
         with self._lock:
             if self._closing:
                 raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
-            idle = sum(w.job is None for w in self._workers)
-            if len(self._pending) >= self.queue_limit + idle:
-                raise PlanningError(ErrorCode.BUSY, f"all {self.size} workers are busy and "
-                                                    f"{len(self._pending)} requests are queued; try again")
-            self._pending.append(job)
+            running = [w.job.client for w in self._workers if w.job is not None]
+            if len(running) + len(self._pending) >= self.size + self.queue_limit:
+                loser = biggest_holder(running, self._pending, job.client)
+                busy = PlanningError(ErrorCode.BUSY, f"all {self.size} workers are busy and {len(self._pending)} "
+                                                     f"requests are queued; client {loser!r} holds the most of "
+                                                     "them: try again")
+                if loser == job.client:
+                    raise busy
+                refused = (self._pending.pop_newest(loser), busy)
+            self._pending.push(job)
+        if refused is not None:
+            self._finish(*refused)
         self._wake()
 
     def stats(self) -> dict:
@@ -168,7 +179,7 @@ class WorkerPool:
             if self._closing:
                 return
             self._closing = True
-            pending, self._pending = list(self._pending), deque()
+            pending = self._pending.drain()
         for job in pending:
             self._finish(job, PlanningError(ErrorCode.INTERNAL, "the service is shutting down"))
         end = time.monotonic() + grace
@@ -216,8 +227,8 @@ class WorkerPool:
     def _assign(self) -> bool:
         """Hand pending jobs to idle workers (called with the lock held); True if any was."""
         assigned = False
-        while self._pending and not self._closing:
-            job = self._pending[0]
+        while len(self._pending) and not self._closing:
+            job = self._pending.peek()
             idle = [w for w in self._workers if w.job is None]
             if not idle:
                 break
@@ -230,13 +241,13 @@ class WorkerPool:
             else:
                 used = [w for w in idle if not w.pristine]
                 worker = (used or idle)[0]
-            self._pending.popleft()
+            self._pending.pop()
             try:
                 worker.give(job)
                 assigned = True
             except OSError:
                 worker.job = None
-                self._pending.appendleft(job)
+                self._pending.push_front(job)
                 self._replace(worker)
         return assigned
 
