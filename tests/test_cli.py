@@ -92,6 +92,21 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
     assert "3/3" in out.stderr  # progress
 
 
+@pytest.mark.parametrize("flags, keys", [
+    (["--ros2", "--runs", "5"], {"map_install", "get_plan"}),
+    (["--service", "--runs", "10", "--requests", "20", "--repeats", "1", "--clients", "2"],
+     {"overhead", "throughput_ratio", "two_instances", "memory_bundled_maps"}),
+    (["--mapping", "--runs", "2"], {"scans", "uploads"}),
+])
+def test_each_benchmark_runs_end_to_end_on_a_small_budget(tmp_path, flags, keys):
+    """The benchmark commands the README's figures come from still run (a changed API breaks
+    this test, not a benchmark found broken later)."""
+    result = tmp_path / "bench.json"
+    out = cli("bench", *flags, "--json", str(result), timeout=120)
+    assert out.returncode == 0, out.stdout[-1000:] + out.stderr[-1000:]
+    assert keys <= set(json.loads(result.read_text()))
+
+
 def test_an_unexpected_error_exits_2_with_one_line_and_no_traceback(tmp_path):
     out = cli("plan", *CLASSIC, "--planner", "rrt", "--plot", str(tmp_path / "no-such-folder" / "plan.png"))
     assert out.returncode == 2

@@ -99,7 +99,7 @@ def run_ros2_bench(args) -> int:
                 map_to_occupancy_grid(world))
             with PlannerClient(session=session, timeout=10) as client:
                 client.wait_for_service()
-                wait_until(lambda: any(m["name"] == "map" for m in client.maps()), 20, "/map installed")
+                wait_until(lambda: any(m.name == "map" for m in client.maps()), 20, "/map installed")
                 get_plan_round_trips(session, 20)  # warm up: the worker maps the map, imports settle
                 ros = get_plan_round_trips(session, args.runs)
                 json_rtt, json_overhead = [], []

@@ -171,9 +171,9 @@ def run_service_bench(args) -> int:
         connect, _ = router_and_instances(group, 2, "--workers", "1", "--queue", "64", "--log-level", "warning")
         with PlannerClient(connect=[connect], timeout=30) as client:
             ids = client.wait_for_service(count=2)
-            before = {i: client.health(i)["served"] for i in ids}
+            before = {i: client.health(i).served for i in ids}
             scale = throughput(client, args.requests, args.clients)
-            served = {i: client.health(i)["served"] - before[i] for i in ids}
+            served = {i: client.health(i).served - before[i] for i in ids}
             scale["served_by_instance"] = list(served.values())
             scale["answered_once"] = sum(served.values()) == args.requests
             scale["smallest_share"] = round(min(served.values()) / max(1, sum(served.values())), 3)
