@@ -26,6 +26,8 @@ from planner_service.tools.program import run_program
 
 from .mapping import GridSpec, OccupancyGridMapper
 
+UPLOAD_WAIT = 5.0  # s an upload may take to reach every planning instance (then it is logged, not retried)
+
 
 @dataclass(frozen=True)
 class MapperSettings:
@@ -102,7 +104,7 @@ class MapperNode:
         if self.ros is not None:
             self.ros.publish(grid)
         try:
-            self.client.upload_map(self.settings.name, occupancy_grid=grid)
+            self.client.upload_map(self.settings.name, occupancy_grid=grid, wait=UPLOAD_WAIT)
         except PlannerError as e:
             print(f"planner-mapper: upload failed: {e.code.value}: {e.message}", file=sys.stderr, flush=True)
             return False

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner_service.planning.maps import cells_from_occupancy, map_saver_files
+
 L_FREE, L_OCCUPIED = -0.85, 1.2  # one observation: p = 0.30 free, 0.77 occupied
 L_MIN, L_MAX = -4.0, 4.0
 
@@ -100,16 +102,9 @@ class OccupancyGridMapper:
         """Write ``name.yaml`` + ``name.pgm`` as map_saver does (254 free, 0 occupied, 205 unknown)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        occ = self.occupancy()
-        pixels = np.full(occ.shape, 205, np.uint8)
-        pixels[(occ >= 0) & (occ <= 19)] = 254
-        pixels[occ >= 65] = 0
-        pixels = np.flipud(pixels)  # image row 0 is the top of the map
-        header = f"P5\n# CREATOR: planner-mapper {self.spec.resolution:.3f} m/pix\n" \
-                 f"{self.spec.width} {self.spec.height}\n255\n".encode()
-        (folder / f"{name}.pgm").write_bytes(header + pixels.tobytes())
+        cells = cells_from_occupancy(np.flipud(self.occupancy()))  # image row 0 is the top of the map
+        yaml_text, pgm = map_saver_files(cells, self.spec.resolution, self.spec.origin, f"{name}.pgm", "planner-mapper")
+        (folder / f"{name}.pgm").write_bytes(pgm)
         yaml_path = folder / f"{name}.yaml"
-        yaml_path.write_text(f"image: {name}.pgm\nresolution: {self.spec.resolution}\n"
-                             f"origin: [{self.spec.origin[0]}, {self.spec.origin[1]}, 0.0]\nnegate: 0\n"
-                             "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+        yaml_path.write_text(yaml_text)
         return yaml_path

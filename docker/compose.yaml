@@ -1,4 +1,4 @@
-# A zenoh router, two planner replicas behind it, and (see the controller) the robot side.
+# A zenoh router, two planner replicas behind it (each with its own map store), and the robot side.
 #   docker compose -f docker/compose.yaml up --build
 # Clients connect to the router: tcp/localhost:7447 from the host.
 name: planner
@@ -17,16 +17,21 @@ services:
     healthcheck:
       disable: true
 
-  planner:
+  # Two planner replicas. Each keeps the uploaded maps in a volume of its own (--store), so a
+  # restart (a crash, an update) brings them back; an upload to either reaches both.
+  planner-a: &planner
     <<: *image
     command: ["serve", "--mode", "client", "--connect", "tcp/router:7447", "--workers", "2",
-              "--id-file", "/tmp/planner-instance"]
+              "--id-file", "/tmp/planner-instance", "--store", "/var/lib/planner-service/maps"]
     environment:
       PLANNER_CONNECT: tcp/router:7447
+    volumes: ["store-a:/var/lib/planner-service/maps"]
     depends_on: [router]
-    deploy:
-      replicas: 2
     restart: unless-stopped
+
+  planner-b:
+    <<: *planner
+    volumes: ["store-b:/var/lib/planner-service/maps"]
 
   sim:
     <<: *image
@@ -40,8 +45,12 @@ services:
     <<: *image
     command: ["controller", "--map", "turtlebot3_world", "--goal", "1.5", "1.5",
               "--connect", "tcp/router:7447", "--plot", "/data/drive.png", "--record", "/data/drive.mcap"]
-    depends_on: [planner, sim]
+    depends_on: [planner-a, planner-b, sim]
     volumes: ["./out:/data"]
     restart: "no"
     healthcheck:
       disable: true
+
+volumes:
+  store-a:
+  store-b:

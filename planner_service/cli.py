@@ -8,6 +8,7 @@ import os
 import sys
 from contextlib import nullcontext
 
+from planner_service.protocol.limits import MAX_STORE_BYTES, MAX_UPLOADED_MAPS_MEMORY
 from planner_service.ros2.flags import add_ros2_flags
 from planner_service.service.zenoh_flags import add_session_flags, session_settings
 from planner_service.tools.program import EXIT_ERROR, EXIT_OK, ProgramError, exit_code, leave
@@ -90,6 +91,12 @@ def build_parser() -> argparse.ArgumentParser:
                                                            "e.g. '{\"robot_radius\": 0.105, \"motion\": \"dubins\"}'")
     s.add_argument("--protect-maps", action="store_true",
                    help="the maps loaded at start-up cannot be replaced by uploads (other names still can)")
+    s.add_argument("--store", metavar="DIR", help="keep uploaded maps in this folder (map_server YAML + PGM) and "
+                                                  "load them at start-up: they survive a restart")
+    s.add_argument("--store-limit", type=float, default=MAX_STORE_BYTES / 2**20, metavar="MIB",
+                   help="the most the store's maps may take on disk (default: %(default).0f MiB)")
+    s.add_argument("--maps-memory", type=float, default=MAX_UPLOADED_MAPS_MEMORY / 2**20, metavar="MIB",
+                   help="the most the uploaded maps may hold in memory (default: %(default).0f MiB)")
     s.set_defaults(run=cmd_serve)
 
     r = sub.add_parser("router", help="run a zenoh router (no separate zenohd needed)")
@@ -236,7 +243,8 @@ def serve_settings(args: argparse.Namespace):
         raise ValueError("--ros-request needs --ros2")
     return ServeSettings(session=session_settings(args), maps_dir=args.maps, prefix=args.prefix,
                          workers=args.workers, queue=args.queue, id_file=args.id_file,
-                         protect_maps=args.protect_maps, ros=ros)
+                         protect_maps=args.protect_maps, store=args.store, store_limit=int(args.store_limit * 2**20),
+                         maps_memory=int(args.maps_memory * 2**20), ros=ros)
 
 
 def cmd_router(args: argparse.Namespace) -> int:

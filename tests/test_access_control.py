@@ -189,3 +189,19 @@ def test_only_the_controller_may_command_the_robot(secured, secrets):
         commander.put(json.dumps({"v": 0.1, "w": 0.0}))
         assert arrived.wait(10)
     assert heard == [{"v": 0.1, "w": 0.0}]
+
+
+def test_uploads_replicate_between_instances_under_the_acl_and_nobody_else_can_replicate(secured, secrets,
+                                                                                         processes):
+    from planner_service.service.map_replication import encode_replica
+
+    processes.start("serve", *program_flags(secrets, secured, "service"), "--workers", "1")
+    with client(secrets, secured, "mapper") as mapper:
+        ids = mapper.wait_for_service(2)
+        with session(secrets, secured, "planner") as planner:  # a forged replica, as a planner
+            forged = load_map(MAPS / "door.yaml")
+            forged.name = "forged"
+            planner.put("planner/replication/maps/forged", encode_replica(forged, "99999999999999999999/ff"))
+        info = mapper.upload_map("replicated_door", occupancy_grid=door_grid())  # waits for both instances
+        assert [mapper.map_info("replicated_door", i).version for i in ids] == [info.version] * 2
+        assert "forged" not in {m.name for m in mapper.maps()}

@@ -55,11 +55,14 @@ def parse_command(command: list[str]):
 def test_compose_services_run_commands_that_exist():
     compose = yaml.safe_load((DOCKER / "compose.yaml").read_text())
     services = compose["services"]
-    assert set(services) == {"router", "planner", "sim", "controller"}
-    assert services["planner"]["deploy"]["replicas"] == 2
+    assert set(services) == {"router", "planner-a", "planner-b", "sim", "controller"}
     for name, service in services.items():
         command, args = parse_command(service["command"])
-        assert command == {"planner": "serve"}.get(name, name)
+        assert command == ("serve" if name.startswith("planner") else name)
         if name != "router":
             assert args.connect == ["tcp/router:7447"], name
+    stores = [services[p]["volumes"][0].split(":") for p in ("planner-a", "planner-b")]
+    assert stores[0][0] != stores[1][0] and set(compose["volumes"]) == {"store-a", "store-b"}, "a store each"
+    for name, (_, mount) in zip(("planner-a", "planner-b"), stores):
+        assert parse_command(services[name].get("command", services["planner-a"]["command"]))[1].store == mount
     assert services["controller"]["volumes"] == ["./out:/data"]

@@ -7,6 +7,8 @@ Any problem with a map raises ``PlanningError(invalid_map)`` naming the file and
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import re
@@ -48,6 +50,7 @@ class OccupancyMap:
     occupancy: np.ndarray  # int8, (height, width): -1 unknown, 0..100 percent
     source: str = ""
     _fields: dict = field(default_factory=dict, repr=False, compare=False)
+    _hash: str | None = field(default=None, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def __getstate__(self):  # picklable, to hand a map to another process
@@ -97,10 +100,21 @@ class OccupancyMap:
         with self._lock:
             self._fields[unknown_is_free] = field
 
-    def info(self) -> MapInfo:
+    def grid_hash(self) -> str:
+        """What planning sees of the map (size, resolution, origin, each cell free, occupied or
+        unknown), hashed: two maps with one hash plan alike. (A map's cells are never changed in
+        place, so it is computed once.)"""
+        if self._hash is None:
+            digest = hashlib.sha256(f"{self.width}x{self.height}@{self.resolution!r}:{self.origin!r}".encode())
+            digest.update(np.ascontiguousarray(self.cells, np.uint8).tobytes())
+            self._hash = digest.hexdigest()[:16]
+        return self._hash
+
+    def info(self, version: str | None = None) -> MapInfo:
         return MapInfo(name=self.name, width=self.width, height=self.height, resolution=self.resolution,
                        origin=self.origin, bounds=self.bounds,
-                       free_fraction=round(float(np.count_nonzero(self.cells == FREE)) / self.cells.size, 6))
+                       free_fraction=round(float(np.count_nonzero(self.cells == FREE)) / self.cells.size, 6),
+                       version=version, hash=self.grid_hash())
 
 
 def load_map(yaml_path: str | os.PathLike, name: str | None = None) -> OccupancyMap:
@@ -330,6 +344,37 @@ def map_from_occupancy_values(values: np.ndarray, width: int, height: int, resol
         raise invalid_map(f"{where}: 'data' must hold integers from -1 to 100")
     occupancy = np.flipud(values.astype(np.int8).reshape(height, width)).copy()
     cells = cells_from_occupancy(occupancy)
+    return _finish(name, resolution, origin, cells, occupancy, where)
+
+
+def map_saver_files(cells: np.ndarray, resolution: float, origin, image_name: str, creator: str,
+                    extra: dict[str, str] | None = None) -> tuple[str, bytes]:
+    """The YAML text and PGM bytes map_saver writes for these cells (254 free, 0 occupied, 205
+    unknown; trinary thresholds), which read back as exactly these cells. ``extra`` YAML keys
+    (strings) are added; map_server ignores them."""
+    pixels = np.full(cells.shape, 205, np.uint8)
+    pixels[cells == FREE] = 254
+    pixels[cells == OCCUPIED] = 0
+    height, width = cells.shape
+    pgm = f"P5\n# CREATOR: {creator} {resolution:.3f} m/pix\n{width} {height}\n255\n".encode() + pixels.tobytes()
+    yaml_text = (f"image: {image_name}\nresolution: {resolution!r}\norigin: [{origin[0]!r}, {origin[1]!r}, 0.0]\n"
+                 "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+                 + "".join(f"{key}: {json.dumps(value)}\n" for key, value in (extra or {}).items()))
+    return yaml_text, pgm
+
+
+def map_from_cells(cells: np.ndarray, occupancy: np.ndarray, resolution, origin, name: str,
+                   where: str) -> OccupancyMap:
+    """A map from its cells and OccupancyGrid values as OccupancyMap holds them (row 0 at the
+    top), checked as any map is (``invalid_map``)."""
+    if cells.dtype != np.uint8 or occupancy.dtype != np.int8 or cells.ndim != 2 or cells.shape != occupancy.shape:
+        raise invalid_map(f"{where}: cells (uint8) and values (int8) of one 2-D shape are needed")
+    check_cell_count(cells.shape[1], cells.shape[0], where)
+    resolution, origin = _check_geometry(resolution, origin, where)
+    if cells.size and cells.max() > UNKNOWN:
+        raise invalid_map(f"{where}: cells must be free, occupied or unknown")
+    if occupancy.size and (occupancy.min() < -1 or occupancy.max() > 100):
+        raise invalid_map(f"{where}: values must be integers from -1 to 100")
     return _finish(name, resolution, origin, cells, occupancy, where)
 
 

@@ -15,6 +15,8 @@ MIN_RESOLUTION, MAX_RESOLUTION = 0.001, 10.0  # metres per cell
 MAX_MAP_EXTENT = 1e6  # metres: |origin| and origin + size stay within this
 MAX_YAML_BYTES = 64 * 1024  # a map_server YAML is a few hundred bytes
 MAX_UPLOAD_BYTES = 64 * 1024 * 1024  # one upload's JSON (a 4000 x 4000 grid is about 40 MB)
+MAX_UPLOADED_MAPS_MEMORY = 2 * 1024**3  # bytes the uploaded maps' cells and values may hold (serve --maps-memory)
+MAX_STORE_BYTES = 4 * 1024**3  # bytes the map store may take on disk (serve --store-limit)
 
 # Requests
 MAX_REQUEST_BYTES = 1_000_000  # plan requests
@@ -26,3 +28,11 @@ MAX_VALIDATE_CHECKS = 20_000_000  # points a validate request may make the servi
 MAX_UPLOADS_PER_SECOND = 5  # per map name (a mapper uploads about once a second)
 GOAL_TOLERANCE_MAP_FRACTION = 0.1  # goal_tolerance <= this x the map's diagonal
 MIN_TURNING_RADIUS = 0.001  # metres; below it, use holonomic motion (a robot that turns in place)
+
+
+def size_text(n: float) -> str:
+    """A size in bytes for a message: 14.1 KiB, 3.2 MiB, 1.5 GiB."""
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n:.0f} bytes"

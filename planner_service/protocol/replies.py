@@ -76,6 +76,17 @@ class PlanReply(Reply):
     instance: str | None = Field(default=None, exclude=True)  # who answered (the client library sets it)
 
 
+def version_order(version: str | None) -> tuple[int, str]:
+    """A map version (``"<NTP64 time>/<zenoh id>"``, MapInfo.version) as something to compare;
+    None (a map loaded from files, not uploaded) comes before every upload's."""
+    if version is None:
+        return (-1, "")
+    time_part, sep, zid = version.partition("/")
+    if not sep or not time_part.isdigit() or not zid:
+        raise ValueError(f"not a map version: {version!r}")
+    return (int(time_part), zid)
+
+
 class MapInfo(Reply):
     name: str
     width: int
@@ -84,6 +95,8 @@ class MapInfo(Reply):
     origin: tuple[float, float, float]
     bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax
     free_fraction: float
+    version: str | None = None  # an upload's zenoh timestamp ("<NTP64 time>/<zenoh id>"); None: from --maps
+    hash: str | None = None  # of what planning sees (size, resolution, origin, cells): equal maps, equal hashes
 
 
 class MapsReply(Reply):
@@ -101,6 +114,7 @@ class Health(Reply):
     served: int = 0
     worker_pids: list[int] = []
     uptime: float = 0.0
+    map_versions: dict[str, str | None] = {}  # each map's version (MapInfo.version), to see that instances agree
 
 
 class ValidateReply(Reply):

@@ -28,7 +28,16 @@ import zenoh
 from planner_service.planning.maps import read_map_files
 from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map
 from planner_service.protocol.limits import MAX_UPLOAD_BYTES
-from planner_service.protocol.replies import ErrorReply, Health, MapInfo, MapsReply, PlanReply, Reply, ValidateReply
+from planner_service.protocol.replies import (
+    ErrorReply,
+    Health,
+    MapInfo,
+    MapsReply,
+    PlanReply,
+    Reply,
+    ValidateReply,
+    version_order,
+)
 from planner_service.protocol.requests import DEFAULT_TIME_LIMIT
 from planner_service.service.zenoh_config import DEFAULT_ENDPOINT, SessionSettings
 
@@ -68,6 +77,7 @@ class ServiceUnavailable(PlannerError):
 
 
 SOFTMIN = 2.0  # how sharply the client prefers the less loaded instance (per request a worker)
+POLL = 0.02  # s between asking the instances whether an upload has reached them
 
 
 class PlannerClient:
@@ -94,6 +104,7 @@ class PlannerClient:
         self._instances: dict[str, dict] = {}
         self._inflight: dict[str, int] = {}
         self._dead: set[str] = set()
+        self._stop = threading.Event()  # set on close: ends a wait
         self._subs = [
             self.session.liveliness().declare_subscriber(f"{prefix}/instances/*", self._on_token, history=True),
             self.session.declare_subscriber(f"{prefix}/instances/*/load", self._on_load),
@@ -102,6 +113,7 @@ class PlannerClient:
     # ---------------------------------------------------------------- lifecycle
 
     def close(self) -> None:
+        self._stop.set()
         for sub in self._subs:
             sub.undeclare()
         self._subs = []
@@ -231,8 +243,12 @@ class PlannerClient:
     def maps(self) -> list[MapInfo]:
         return self._call(MapsReply, f"{self.prefix}/maps").maps
 
-    def map_info(self, name: str) -> MapInfo:
-        return self._call(MapInfo, f"{self.prefix}/maps/{name}")
+    def map_info(self, name: str, instance: str | None = None) -> MapInfo:
+        """A map's info (with its version), from any instance or from that one."""
+        return self._call(MapInfo, self._map_key(name, instance))
+
+    def _map_key(self, name: str, instance: str | None) -> str:
+        return f"{self.prefix}/instances/{instance}/maps/{name}" if instance else f"{self.prefix}/maps/{name}"
 
     def health(self, instance: str | None = None) -> Health:
         key = f"{self.prefix}/instances/{instance}/health" if instance else f"{self.prefix}/health"
@@ -240,11 +256,16 @@ class PlannerClient:
 
     def upload_map(self, name: str, yaml_path: str | Path | None = None, *, yaml_text: str | None = None,
                    image: bytes | None = None, occupancy_grid: dict | None = None,
-                   timeout: float = 30.0) -> MapInfo:
+                   timeout: float = 30.0, wait: float | None = 10.0, instance: str | None = None) -> MapInfo:
         """Upload a map: a map_server YAML file (its image is read beside it), YAML text plus image
         bytes, or an OccupancyGrid dict. Returns the map's info. A YAML file that cannot be read, or
         an upload larger than the service takes, raises ``planner_service.protocol.PlanningError``
-        (``invalid_map``) before anything is sent."""
+        (``invalid_map``) before anything is sent.
+
+        The instance that answers passes the map on to the others; this then waits, up to ``wait``
+        seconds, until every instance this client knows has that version (or a newer one), so that
+        a plan made next, wherever it goes, is made on it (``PlannerTimeout`` names those that did
+        not; ``wait=None``: return at once). ``instance``: upload through that instance."""
         if occupancy_grid is not None:
             body = {"occupancy_grid": occupancy_grid}
         else:
@@ -256,7 +277,36 @@ class PlannerClient:
         payload = orjson.dumps(body)
         if len(payload) > MAX_UPLOAD_BYTES:  # the service's transport would drop it: say so instead
             raise invalid_map(f"upload of {len(payload)} bytes is larger than the {MAX_UPLOAD_BYTES} a service takes")
-        return self._call(MapInfo, f"{self.prefix}/maps/{name}", payload, timeout)
+        info = self._call(MapInfo, self._map_key(name, instance), payload, timeout)
+        if wait and info.version is not None:
+            self.wait_for_map(name, info.version, wait)
+        return info
+
+    def wait_for_map(self, name: str, version: str, timeout: float = 10.0) -> None:
+        """Wait until every live instance this client knows serves map ``name`` at ``version`` or
+        newer; ``PlannerTimeout`` names those that do not."""
+        end = time.monotonic() + timeout
+        if not self.instances():  # just made: its liveliness subscriber may not have heard them yet
+            try:
+                self.wait_for_service(timeout=min(timeout, 1.0))
+            except ServiceUnavailable:
+                return
+        wanted, pending = version_order(version), set(self.instances())
+        while pending:
+            for instance in sorted(pending):
+                try:
+                    have = self.map_info(name, instance).version
+                except PlannerError:  # not there yet, gone, or slow: asked again, or dropped when its token goes
+                    continue
+                if have is not None and version_order(have) >= wanted:
+                    pending.discard(instance)
+            pending &= set(self.instances())
+            if pending and time.monotonic() > end:
+                raise PlannerTimeout(f"map {name!r} version {version} was uploaded but has not reached "
+                                     f"{len(pending)} of the instances within {timeout:g} s: "
+                                     f"{', '.join(sorted(pending))}")
+            if pending:
+                self._stop.wait(POLL)
 
 
 def _error(key: str, text: bytes, timeout: float) -> PlannerError:

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import zenoh
 
-from planner_service.protocol.limits import MAX_UPLOAD_BYTES
+from planner_service.protocol.limits import MAX_STORE_BYTES, MAX_UPLOAD_BYTES, MAX_UPLOADED_MAPS_MEMORY
 from planner_service.service.leftovers import own_temp_folder, sweep_dead_owners
 from planner_service.service.zenoh_config import SessionSettings
 
@@ -55,12 +55,17 @@ class ServeSettings:
     queue: int | None = None  # requests that may wait for a worker; None: 4 x workers
     id_file: str | None = None  # where to write this instance's id (a container's health check reads it)
     protect_maps: bool = False  # the maps loaded at start-up cannot be replaced by uploads
+    store: str | None = None  # a folder: uploaded maps are kept there and loaded at start-up
+    store_limit: int = MAX_STORE_BYTES  # bytes the store's maps may take on disk
+    maps_memory: int = MAX_UPLOADED_MAPS_MEMORY  # bytes the uploaded maps may hold in memory
     ros: RosFaceSettings | None = None  # the ROS 2 face, if any
 
 
 def serve(settings: ServeSettings) -> int:
     from planner_service.planning.catalog import default_maps_dir
     from planner_service.planning.maps import load_maps_dir
+    from planner_service.service.map_archive import MapArchive
+    from planner_service.service.map_replication import ServiceMaps
     from planner_service.service.mapstore import MapStore
     from planner_service.service.server import PlannerService
     from planner_service.service.workers import WorkerPool
@@ -69,22 +74,26 @@ def serve(settings: ServeSettings) -> int:
     sweep_dead_owners()
     own_temp_folder()
     maps_dir = settings.maps_dir or str(default_maps_dir())
-    config = settings.session.config(max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK)  # a bad one fails now
+    # A bad configuration fails now. Timestamps: each upload's version is one (map_replication.py).
+    config = settings.session.config(max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK, timestamping=True)
+    archive = MapArchive(settings.store, settings.store_limit) if settings.store else None
     with ExitStack() as cleanup:  # undone in reverse: ROS face, service, session, workers, maps
         store = MapStore()
         cleanup.callback(store.close)
-        maps, problems = load_maps_dir(maps_dir)
+        startup, problems = load_maps_dir(maps_dir)
         for problem in problems:
             log.warning("map not loaded: %s", problem)
-        for m in maps.values():
-            store.put(m)
+        maps = ServiceMaps(store, archive, protected=set(startup) if settings.protect_maps else set(),
+                           memory_limit=settings.maps_memory)
+        for m in startup.values():
+            maps.add_startup(m)
+        restored = maps.restore()
         workers = settings.workers or os.cpu_count() or 1
         pool = WorkerPool(workers, settings.queue if settings.queue is not None else 4 * workers)
         cleanup.callback(pool.close)  # a no-op after service.stop() has closed it
         session = zenoh.open(config)
         cleanup.callback(session.close)
-        service = PlannerService(session, store, pool, settings.prefix,
-                                 protected=set(store.names()) if settings.protect_maps else set())
+        service = PlannerService(session, maps, pool, settings.prefix)
         service.start()
         cleanup.callback(service.stop)
         if settings.ros is not None:
@@ -96,9 +105,10 @@ def serve(settings: ServeSettings) -> int:
         if settings.id_file:
             with open(settings.id_file, "w") as f:
                 f.write(service.instance)
+        kept = f" ({restored} from the store {settings.store})" if archive else ""
         print(f"planner-service ready: instance {service.instance}, prefix {settings.prefix!r}, "
-              f"{settings.session.describe(config)}; maps: {', '.join(store.names()) or 'none'}; {workers} workers",
-              flush=True)
+              f"{settings.session.describe(config)}; maps: {', '.join(store.names()) or 'none'}{kept}; "
+              f"{workers} workers", flush=True)
         log.info("%s received: stopping", signals.wait())
     print("planner-service stopped", flush=True)
     return 0

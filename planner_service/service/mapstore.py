@@ -27,7 +27,7 @@ from planner_service.protocol.errors import ErrorCode, PlanningError
 @dataclass(frozen=True)
 class MapHandle:
     name: str
-    version: int
+    generation: int  # this store's count of the maps it was given (not the map's replicated version)
     resolution: float
     origin: tuple[float, float, float]
     cells_path: str
@@ -63,7 +63,7 @@ class MapStore:
         self._current: dict[str, tuple[MapHandle, OccupancyMap]] = {}
         self._holds: dict[tuple[str, int], int] = {}
         self._subcell: dict[tuple[str, int], float] = {}
-        self._version = 0
+        self._generation = 0
         self._building = threading.Lock()  # one clearance field built at a time, outside ``_lock``
 
     # ---------------------------------------------------------------- writing
@@ -76,19 +76,19 @@ class MapStore:
         on the first request that needs it. ``subcell`` is the fields' finest sub-cell.
         """
         with self._lock:
-            self._version += 1
-            version = self._version
-        key = (occupancy_map.name, version)
+            self._generation += 1
+            generation = self._generation
+        key = (occupancy_map.name, generation)
         cells_fd, cells_path, cells = _save(np.ascontiguousarray(occupancy_map.cells), "cells")
         occupancy_fd, occupancy_path, occupancy = _save(np.ascontiguousarray(occupancy_map.occupancy), "occupancy")
         with self._lock:
             self._files[key] = [cells_fd, occupancy_fd]
-        handle = MapHandle(occupancy_map.name, version, occupancy_map.resolution, occupancy_map.origin,
+        handle = MapHandle(occupancy_map.name, generation, occupancy_map.resolution, occupancy_map.origin,
                            cells_path, occupancy_path)
         shared = OccupancyMap(name=occupancy_map.name, resolution=occupancy_map.resolution,
                               origin=occupancy_map.origin, cells=cells, occupancy=occupancy,
                               source=occupancy_map.source)
-        self._subcell[occupancy_map.name, version] = subcell
+        self._subcell[occupancy_map.name, generation] = subcell
         for unknown_is_free in fields:
             handle = replace(handle, fields={**handle.fields,
                                              unknown_is_free: self._field_entry(handle, shared, unknown_is_free)})
@@ -101,7 +101,7 @@ class MapStore:
 
     def _field_entry(self, handle: MapHandle, shared: OccupancyMap, unknown_is_free: bool) -> tuple:
         """This version's clearance field as a handle holds it (meta, file), built now if not yet."""
-        key = (handle.name, handle.version)
+        key = (handle.name, handle.generation)
         with self._building:
             if not shared.has_clearance(unknown_is_free):
                 built = ClearanceField.from_map(shared, unknown_is_free, self._subcell[key])
@@ -135,7 +135,7 @@ class MapStore:
         self.get(name)  # unknown_map if absent
         with self._lock:
             handle, shared = self._current[name]
-            key = (name, handle.version)
+            key = (name, handle.generation)
             self._holds[key] = self._holds.get(key, 0) + 1
         if unknown_is_free not in handle.fields:
             try:
@@ -149,13 +149,13 @@ class MapStore:
         entry = self._field_entry(handle, shared, unknown_is_free)
         with self._lock:
             current = self._current.get(handle.name)
-            if current is not None and current[0].version == handle.version:
+            if current is not None and current[0].generation == handle.generation:
                 self._current[handle.name] = (replace(current[0], fields={**current[0].fields, unknown_is_free: entry}),
                                               shared)
         return replace(handle, fields={**handle.fields, unknown_is_free: entry})
 
     def release(self, handle: MapHandle) -> None:
-        key = (handle.name, handle.version)
+        key = (handle.name, handle.generation)
         with self._lock:
             self._holds[key] -= 1
             if self._holds[key] == 0:
@@ -163,11 +163,11 @@ class MapStore:
         self._maybe_remove(handle)
 
     def _maybe_remove(self, handle: MapHandle) -> None:
+        key = (handle.name, handle.generation)
         with self._lock:
             current = self._current.get(handle.name)
-            if (current and current[0].version == handle.version) or (handle.name, handle.version) in self._holds:
+            if (current and current[0].generation == handle.generation) or key in self._holds:
                 return
-        key = (handle.name, handle.version)
         with self._lock:
             self._subcell.pop(key, None)
             for unknown_is_free in (False, True):

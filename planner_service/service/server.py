@@ -10,10 +10,12 @@ Keys, with ``P`` the prefix (``planner`` by default) and ``ID`` this instance's 
   instance, not computed by all of them;
 - ``P/instances/ID/plan``: the same, for this instance only (what the client library uses to
   share load and to fail over);
-- ``P/maps``, ``P/maps/<name>`` (with a payload: upload), ``P/health``, ``P/instances/ID/health``;
+- ``P/maps``, ``P/maps/<name>`` (with a payload: upload), ``P/health``; ``P/instances/ID/health``
+  and ``P/instances/ID/maps/<name>``, the same for this instance only;
 - ``P/validate``: is a path (``{"map", "path", "robot_radius", "unknown_is_free"}``) still clear
   on the current map? ``{"map", "valid", "first_invalid"}``;
-- ``P/events/maps/<name>``: a publication after each upload of that map;
+- ``P/events/maps/<name>``: a publication after each new version of that map;
+- ``P/replication/maps/<name>``: maps between instances (map_replication.py);
 - liveliness token ``P/instances/ID`` while this instance serves; its load is published on
   ``P/instances/ID/load`` whenever it changes and every second.
 """
@@ -31,7 +33,6 @@ import zenoh
 
 from planner_service import __version__
 from planner_service.planning.checks import check_request
-from planner_service.planning.clearance import UPLOAD_SUBCELL
 from planner_service.planning.maps import check_map_name, map_from_occupancy_grid, map_from_upload
 from planner_service.planning.validity import check_spacing, first_invalid_waypoint
 from planner_service.protocol.errors import ErrorCode, PlanningError, invalid_map
@@ -39,7 +40,7 @@ from planner_service.protocol.limits import MAX_UPLOAD_BYTES
 from planner_service.protocol.replies import Health, MapInfo, MapsReply, Reply, ValidateReply, parse_validate_request
 from planner_service.protocol.requests import decode_json_object, parse_plan_request
 from planner_service.service.admission import UploadRate, client_of
-from planner_service.service.mapstore import MapStore
+from planner_service.service.map_replication import ServiceMaps
 from planner_service.service.workers import Job, WorkerPool
 
 log = logging.getLogger("planner_service.service.server")
@@ -49,12 +50,10 @@ LOAD_MIN_INTERVAL = 0.05  # ... and at most this often (clients add their own re
 
 
 class PlannerService:
-    def __init__(self, session: zenoh.Session, store: MapStore, pool: WorkerPool, prefix: str = "planner",
-                 protected: set[str] = frozenset()):
-        """``protected``: map names uploads may not replace (serve --protect-maps)."""
-        self.protected = set(protected)
+    def __init__(self, session: zenoh.Session, maps: ServiceMaps, pool: WorkerPool, prefix: str = "planner"):
         self.session = session
-        self.store = store
+        self.maps = maps
+        self.store = maps.store
         self.pool = pool
         self.prefix = prefix
         self.instance = str(session.zid())
@@ -72,10 +71,13 @@ class PlannerService:
     # ---------------------------------------------------------------- lifecycle
 
     def start(self) -> None:
+        """Catch up with the other instances' maps, then serve (the liveliness token last)."""
+        self.maps.join(self.session, self.prefix)
         p, me = self.prefix, f"{self.prefix}/instances/{self.instance}"
         self._publisher = self.session.declare_publisher(f"{me}/load")
         for key, handler, complete in ((f"{p}/plan", self.on_plan, True), (f"{me}/plan", self.on_plan, True),
                                        (f"{p}/maps", self.on_maps, True), (f"{p}/maps/*", self.on_map, True),
+                                       (f"{me}/maps/*", self.on_map, True),
                                        (f"{p}/validate", self.on_validate, True),
                                        (f"{p}/health", self.on_health, False),
                                        (f"{me}/health", self.on_health, True)):
@@ -93,6 +95,7 @@ class PlannerService:
         for q in self._declared:
             q.undeclare()
         self._declared.clear()
+        self.maps.leave()
 
     # ---------------------------------------------------------------- answers
 
@@ -166,7 +169,7 @@ class PlannerService:
 
     def on_maps(self, query: zenoh.Query) -> None:
         self._guard(query, "maps", lambda: self._reply(
-            query, MapsReply(maps=[self.store.get(name).info() for name in self.store.names()])))
+            query, MapsReply(maps=self.maps.all_info())))
 
     def on_map(self, query: zenoh.Query) -> None:
         name = str(query.key_expr).rsplit("/", 1)[-1]
@@ -174,11 +177,11 @@ class PlannerService:
         if payload:
             self._guard(query, f"upload {name}", lambda: self._reply(query, self._upload(name, payload)))
         else:
-            self._guard(query, f"map {name}", lambda: self._reply(query, self.store.get(name).info()))
+            self._guard(query, f"map {name}", lambda: self._reply(query, self.maps.info(name)))
 
     def _upload(self, name: str, payload: bytes) -> MapInfo:
         check_map_name(name)
-        if name in self.protected:
+        if name in self.maps.protected:
             raise invalid_map(f"map {name!r} was loaded at start-up and is protected (serve --protect-maps): "
                               "upload it under another name")
         self.uploads.count(name)
@@ -202,16 +205,8 @@ class PlannerService:
         return self.install_map(occupancy_map, "uploaded")
 
     def install_map(self, occupancy_map, how: str) -> MapInfo:
-        """Put a map received at run time in the store and tell controllers on it that it changed."""
-        name = occupancy_map.name
-        # Fields are built for the first request, for the variant it needs, a little coarser than
-        # for maps loaded at start-up: a mapper uploads every second.
-        self.store.put(occupancy_map, fields=(), subcell=UPLOAD_SUBCELL)
-        log.info("map %s %s (%d x %d cells)", name, how, occupancy_map.width, occupancy_map.height)
-        info = self.store.get(name).info()
-        # Tell controllers driving on this map that it changed (so they replan).
-        self.session.put(f"{self.prefix}/events/maps/{name}", info.to_json())
-        return info
+        """A map received at run time (an upload, /map): on every instance, the newest wins."""
+        return self.maps.upload(occupancy_map, how)
 
     def on_validate(self, query: zenoh.Query) -> None:
         self._guard(query, "validate", lambda: self._reply(query, self._validate(_payload(query))))
@@ -231,7 +226,8 @@ class PlannerService:
         stats = self.pool.stats()
         return Health(status="ok", maps=len(self.store.names()), workers=stats["workers"], busy=stats["busy"],
                       queued=stats["queued"], version=__version__, instance=self.instance, served=self.served,
-                      worker_pids=stats["worker_pids"], uptime=round(time.time() - self.started, 3))
+                      worker_pids=stats["worker_pids"], uptime=round(time.time() - self.started, 3),
+                      map_versions=self.maps.versions())
 
     def on_health(self, query: zenoh.Query) -> None:
         self._guard(query, "health", lambda: self._reply(query, self.health()))

@@ -70,9 +70,9 @@ def worker_main(conn) -> None:
         request, handle = message
         try:
             cached = maps.get(handle.name)
-            if cached is None or cached[0] != handle.version or \
+            if cached is None or cached[0] != handle.generation or \
                     not all(cached[1].has_clearance(unknown_is_free) for unknown_is_free in handle.fields):
-                maps[handle.name] = (handle.version, open_map(handle))
+                maps[handle.name] = (handle.generation, open_map(handle))
             occupancy_map = maps[handle.name][1]
             reply = plan(request, {handle.name: occupancy_map}, in_this_process=True).reply
             conn.send(("ok", reply.to_json()))

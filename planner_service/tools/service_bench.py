@@ -8,6 +8,8 @@
 3. Two instances behind a router: each request answered once, and each instance's share.
 4. Memory: proportional set size (PSS, shared pages split between the processes that map them)
    of the service and all its processes, with the bundled maps and with a 2000 x 2000 map.
+5. One map on every instance (replication_bench.py): plans after an upload, a late joiner, a
+   restart from the stores after SIGKILL, a 2000 x 2000 upload on every instance.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import numpy as np
 
 from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.tools.processes import Process, Processes, endpoint, free_port, router_and_instances
+from planner_service.tools.replication_bench import report as replication_report
+from planner_service.tools.replication_bench import run_replication_bench
 
 RRT = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt"}
 
@@ -179,6 +183,8 @@ def run_service_bench(args) -> int:
             scale["smallest_share"] = round(min(served.values()) / max(1, sum(served.values())), 3)
             results["two_instances"] = scale
 
+    results["replication"] = run_replication_bench(args.runs, say)
+
     print(report(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
@@ -205,4 +211,6 @@ def report(r: dict) -> str:
         f"| memory, bundled maps ({m1['processes']} processes) | PSS {m1['pss_mib']:.0f} MiB "
         f"(RSS sum {m1['rss_mib']:.0f} MiB) |",
         f"| memory, plus a 2000 x 2000 map | PSS {m2['pss_mib']:.0f} MiB (RSS sum {m2['rss_mib']:.0f} MiB) |",
+        "", "| one map on every instance | value | target |", "|---|---|---|",
+        *replication_report(r["replication"]),
     ])
