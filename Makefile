@@ -13,12 +13,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-# The suite waits on processes far more than it computes: four workers on two cores, each test
-# module on one worker (its processes and fixtures are shared by its tests).
+# The suite waits on processes far more than it computes: four workers on two cores; the modules
+# whose fixtures start processes for all their tests are each kept on one worker (xdist_group).
 TEST_WORKERS ?= 4
 
 test: install lint
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadscope
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 lint: install
 	$(BIN)/ruff check .

@@ -181,8 +181,9 @@ def run_node(node_class, settings: MapperSettings, session: SessionSettings, pro
     try:
         signals.wait()
     finally:
+        node.stop_event.set()
+        thread.join(5.0)  # its upload in flight finishes before the node leaves zenoh
         node.close()
-        thread.join(5.0)
         node.save()
         session.close()
     print(f"{prog} stopped after {node.mapper.scans} scans and {node.uploads} uploads", flush=True)

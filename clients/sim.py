@@ -119,6 +119,7 @@ class SimNode:
         self.publisher = session.declare_publisher(f"robot/{robot_id}/pose")
         self.subscriber = session.declare_subscriber(f"robot/{robot_id}/cmd_vel", self._on_cmd)
         self.faces: list = []  # more outputs of each pose and scan (the ROS 2 face, the log)
+        self.thread: threading.Thread | None = None
 
     def now(self) -> float:
         return time.monotonic() - self.t0
@@ -166,8 +167,15 @@ class SimNode:
         self.odom.put(json.dumps(odom))
         return odom
 
+    def start(self) -> None:
+        self.thread = threading.Thread(target=self.run, name="sim", daemon=True)
+        self.thread.start()
+
     def close(self) -> None:
+        """Stop the physics thread, then leave zenoh (never while the thread still publishes)."""
         self.stop_event.set()
+        if self.thread is not None:
+            self.thread.join(2.0)
         self.subscriber.undeclare()
         if self.odom is not None:
             self.odom.undeclare()
@@ -249,14 +257,12 @@ def run(args: argparse.Namespace) -> int:
         from .ros2_sim import SimRosFace
 
         node.faces.append(SimRosFace(session, wire, robot, node.now, args.stamped_cmd_vel, lidar is not None))
-    thread = threading.Thread(target=node.run, name="sim", daemon=True)
-    thread.start()
+    node.start()
     print(f"planner-sim ready: robot {args.robot!r} on {occupancy_map.name} at {tuple(args.pose)}", flush=True)
     try:
         signals.wait()
     finally:
         node.close()
-        thread.join(2.0)
         for face in node.faces:
             face.close()
         session.close()

@@ -23,6 +23,9 @@ from planner_service.service.zenoh_config import make_config
 from planner_service.tools.processes import free_port, wait_until
 from tests.conftest import CLASSIC, MAPS, REPO
 
+# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
+pytestmark = pytest.mark.xdist_group("test_access_control")
+
 ROUTER_PROFILE, CLIENT_PROFILE = REPO / "docker" / "zenoh-secure.json5", REPO / "docker" / "zenoh-secure-client.json5"
 PASSWORDS = {"service": "service-secret", "planner": "planner-secret", "mapper": "mapper-secret",
              "controller": "controller-secret", "robot": "robot-secret"}

@@ -18,6 +18,9 @@ from planner_service.service.zenoh_config import make_config
 from planner_service.tools.processes import Process, Processes, free_port, router_and_instances
 from tests.conftest import MAPS
 
+# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
+pytestmark = pytest.mark.xdist_group("test_drive")
+
 
 @pytest.fixture(scope="module")
 def network():

@@ -109,6 +109,7 @@ def test_a_late_joiner_has_every_current_map_before_it_is_ready(processes, netwo
         second = client.upload_map("early_boxed", occupancy_grid=door_grid(box_at=40))
         late = processes.add(serve(network))
         late_id = instance_id(late)
+        client.wait_for_service(2)  # its token, declared after its queryables: they are routed too
         assert client.map_info("early", late_id).version == first.version
         assert client.map_info("early_boxed", late_id).hash == second.hash
         with zenoh.open(make_config(mode="client", connect=[network])) as session:

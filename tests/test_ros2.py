@@ -39,6 +39,9 @@ from tests.conftest import TB3_YAML
 from tests.exact_geometry import check_path
 from tests.ros2_definitions import DEFINITIONS, write_definitions
 
+# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
+pytestmark = pytest.mark.xdist_group("test_ros2")
+
 START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
 
 

@@ -31,6 +31,9 @@ from planner_service.tools.processes import (
 from tests.conftest import CLASSIC, MAPS, TB3_YAML, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 
+# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
+pytestmark = pytest.mark.xdist_group("test_service")
+
 RRT = {**CLASSIC, "planner": "rrt"}
 
 

@@ -19,6 +19,10 @@ from tests.exact_geometry import check_path
 CASES = load_cases(MAPS / "suite.json")
 SOLVABLE = [c for c in CASES if c.solvable]
 SEEDS = (3, 11)
+# The suite's time limits are the benchmark's, on an idle machine (bench --suite checks them). Here
+# the suite shares two cores with the rest of the tests: where RRT-Connect's first path already
+# takes a good part of the second when idle, a 1 s budget would be a timed assertion.
+LOADED_MACHINE_TIME_LIMIT = {"maze_narrow": 3.0}
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +73,8 @@ def test_the_default_request_solves_every_case(case, motion, maps):
     occupancy_map = maps(case.map)
     for seed in SEEDS:
         request = case.request(motion=motion, seed=seed)
+        if case.name in LOADED_MACHINE_TIME_LIMIT:
+            request["time_limit"] = LOADED_MACHINE_TIME_LIMIT[case.name]
         reply = plan(parse_plan_request(request), {occupancy_map.name: occupancy_map}).reply.wire()
         assert reply["status"] == "exact" and reply["planner"] == "InformedRRTstar"
         step = 0.002 if occupancy_map.width * occupancy_map.height < 1_000_000 else 0.01

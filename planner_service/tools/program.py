@@ -11,6 +11,7 @@ from __future__ import annotations
 import atexit
 import os
 import sys
+import traceback
 from collections.abc import Callable
 from typing import NoReturn
 
@@ -49,8 +50,15 @@ def one_line(e: BaseException) -> str:
 
 
 def run_program(prog: str, body: Callable[[], int]) -> NoReturn:
-    """A program's whole run: :func:`exit_code`, then :func:`leave`."""
-    leave(exit_code(prog, body))
+    """A program's whole run: :func:`exit_code`, then :func:`leave`. Also after a bug (its
+    traceback printed): a normal interpreter exit would wait for ever on zenoh's callback threads
+    of whatever the bug left declared."""
+    try:
+        code = exit_code(prog, body)
+    except BaseException:  # noqa: BLE001 - a bug: say it, and still leave
+        traceback.print_exc()
+        code = EXIT_ERROR
+    leave(code)
 
 
 def leave(code: int) -> NoReturn:
