@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo demo-explore demo-ros2 bench bench-suite bench-slam maps clean
+.PHONY: install test lint demo demo-explore demo-ros2 bench bench-suite bench-slam bench-chaos maps clean
 
 install: $(STAMP)
 
@@ -41,6 +41,9 @@ bench-suite: install
 
 bench-slam: install
 	$(BIN)/planner-service bench --slam --runs 20 --solvers --json slam-results.json --plot slam-plots
+
+bench-chaos: install
+	$(BIN)/planner-service bench --chaos --json chaos-results.json
 
 maps: install
 	$(BIN)/python maps/make_maps.py

@@ -4,8 +4,11 @@ It reads ``robot/<id>/pose`` (or ``slam_pose``, see ``--pose-topic``), asks ``pl
 path from where the robot is (``--control path``, the default) and sends ``robot/<id>/cmd_vel`` at
 10 Hz until the robot is within the goal tolerance. ``--control field`` needs no plan: a potential
 field on the map's obstacles. It replans when the robot strays from the path or the map is
-replaced (a new upload). Exit 0 at the goal, 1 when the drive fails (collision, timeout, no plan,
-no service or no robot) with a one-line reason, 2 for a bad setting.
+replaced (a new upload). It rides through outages: on a stale pose it holds the robot still and
+waits up to ``--outage-grace``, then checks its path and drives on; a plan it needs while no
+planning instance answers is retried with backoff within the grace. Exit 0 at the goal, 1 when the
+drive fails (collision, timeout, no plan, the pose or the service gone for longer than the grace,
+no robot) with a one-line reason, 2 for a bad setting.
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
 
 CONTROL_RATE = 10.0
 POSE_STALE = 1.0
+# A plan that fails because no planning instance answers (or all are busy) is tried again after
+# these waits, doubling, while the outage grace lasts.
+RETRY_FIRST, RETRY_MAX = 0.25, 2.0
+RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
 POSE_TOPICS = ("pose", "slam_pose")
 
@@ -81,13 +88,17 @@ class DriveResult:
     min_clearance: float = math.inf
     replans: int = 0
     collision: tuple[float, float] | None = None
+    outages: int = 0  # times the pose went quiet and came back
+    outage_time: float = 0.0  # seconds the robot was held still, waiting for the pose or the service
+    stale_commands: int = 0  # commands other than zero sent while the pose was stale (never, by design)
 
     def summary(self) -> dict:
         return {"reached": self.reached, "reason": self.reason, "plan_time": round(self.plan_time, 4),
                 "path_length": round(self.path_length, 4), "drive_time": round(self.drive_time, 3),
                 "max_cross_track": round(self.max_cross_track, 4),
                 "min_clearance": round(self.min_clearance, 4) if math.isfinite(self.min_clearance) else None,
-                "replans": self.replans}
+                "replans": self.replans, "outages": self.outages, "outage_time": round(self.outage_time, 3),
+                "stale_commands": self.stale_commands}
 
     def write_json(self, path: str) -> None:
         with open(path, "w") as f:
@@ -121,7 +132,8 @@ class ControllerSettings:
     replan_distance: float = 0.15  # replan when this far off the path
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
     timeout: float = 120.0
-    pose_timeout: float = 10.0
+    pose_timeout: float = 10.0  # for the first pose
+    outage_grace: float = 15.0  # how long the pose, or a needed service, may be gone before the drive fails
     pose_topic: str = "pose"  # robot/<id>/pose, or slam_pose (planner-slam's estimate)
     # outputs
     plot: str | None = None
@@ -178,6 +190,8 @@ class Controller:
                                                  lambda _sample: self.map_changed.set())
         self.log = open(settings.log, "w") if settings.log else None  # noqa: SIM115 - closed in close()
         self.goal = tuple(settings.goal) if settings.goal else None
+        self._replan_after = 0.0  # a failed replan is not tried again before this
+        self.stale_commands = 0
 
     def _record_pose(self, pose: dict) -> None:
         self.recorder.log_pose(pose["x"], pose["y"], pose["yaw"])
@@ -192,32 +206,50 @@ class Controller:
         if self.log:
             self.log.close()
 
-    def send(self, v: float, w: float) -> None:
+    def send(self, v: float, w: float) -> tuple[float, float]:
+        """Command the robot; what was sent. While the pose is stale only zero goes out, whatever
+        is asked (the drive asks for zero then; ``stale_commands`` counts it if it ever did not)."""
+        if (v or w) and self.poses.get()[1] > POSE_STALE:
+            self.stale_commands += 1
+            v = w = 0.0
         if self.ros is not None:
             self.ros.send(v, w)
         else:
             self.cmd.put(json.dumps({"v": v, "w": w}))
         if self.recorder:
             self.recorder.log_cmd(v, w)
+        return v, w
 
     # ---------------------------------------------------------------- planning
 
-    def plan_from(self, pose: dict, result: DriveResult) -> PathTracker:
+    def plan_from(self, pose: dict, result: DriveResult, hold: bool = False) -> PathTracker:
+        """A plan from ``pose`` to the goal. A map not on the service yet (a mapper builds it) is
+        waited for up to ``map_timeout``; with ``hold``, no planning instance (or a busy one) is
+        retried with backoff for up to ``outage_grace``, the robot held still meanwhile."""
         st = self.settings
         request = st.plan_request()
         if st.seed is not None:
             request["seed"] = st.seed + result.replans
         start = (pose["x"], pose["y"], pose["yaw"])
-        end = time.monotonic() + st.map_timeout
+        now = time.monotonic()
+        map_end, service_end, backoff = now + st.map_timeout, now + st.outage_grace, RETRY_FIRST
         while True:
             try:
                 reply = self.client.plan(st.map, start, self.goal, **request)
                 break
             except PlannerError as e:
-                # A map being built (by a mapper) may not be on the service yet: wait for its upload.
-                if e.code != ErrorCode.UNKNOWN_MAP or not self.map_changed.wait(max(0.0, end - time.monotonic())):
+                now = time.monotonic()
+                if e.code == ErrorCode.UNKNOWN_MAP and self.map_changed.wait(max(0.0, map_end - now)):
+                    self.map_changed.clear()
+                    continue
+                if not hold or e.code not in RETRIED or now + backoff > service_end:
                     raise
-                self.map_changed.clear()
+                print(f"  waiting for the planning service ({e.code.value}): retrying in {backoff:.2f} s, "
+                      f"{service_end - now:.0f} s of the outage grace left", file=sys.stderr, flush=True)
+                t0 = time.monotonic()
+                self._hold_still(backoff)
+                result.outage_time += time.monotonic() - t0
+                backoff = min(2 * backoff, RETRY_MAX)
         result.plans.append(reply.path)
         result.plan_time += reply.planning_time
         if len(result.plans) == 1:
@@ -244,16 +276,48 @@ class Controller:
             st.radius) if obstacles is not None else None
         if st.control == "path":
             try:
-                tracker = self.plan_from(pose, result)
+                tracker = self.plan_from(pose, result, hold=True)
             except PlannerError as e:
                 result.reason = f"no plan: {e.code.value}: {e.message}"
                 return result
         t0 = time.monotonic()
         next_tick, last_progress = t0, t0
+        quiet_since = None  # while the pose is stale: when it went quiet
+        service_seen = bool(self.client and self.client.instances())
         while True:
             pose, age = self.poses.get()
             now = time.monotonic()
             elapsed = now - t0
+            if age > POSE_STALE:  # never move on a stale pose: hold still, wait out the grace
+                self.send(0.0, 0.0)
+                quiet_since = quiet_since or now - age
+                if age > st.outage_grace:
+                    result.reason = (f"no pose from robot {st.robot!r} for {age:.1f} s, longer than the "
+                                     f"{st.outage_grace:g} s outage grace: stopped")
+                    result.outage_time += now - quiet_since
+                    break
+                if now - last_progress >= 1.0:
+                    last_progress = now
+                    print(f"  {elapsed:5.1f} s  waiting for the pose of {st.robot!r}: none for {age:.1f} s, "
+                          f"giving up after {st.outage_grace:g} s", file=sys.stderr, flush=True)
+                next_tick = self._tick(next_tick)
+                continue
+            if quiet_since is not None:  # the pose is back: check the path before driving on
+                gap = now - quiet_since
+                result.outages += 1
+                result.outage_time += gap
+                quiet_since = None
+                print(f"  the pose is back after {gap:.1f} s: checking the path", file=sys.stderr, flush=True)
+                if tracker is not None:
+                    self.map_changed.set()  # against the service's newest map, when it answers
+                    if not self._clear_on_own_map(tracker):
+                        tracker = self._replan(pose, result, "the path is no longer clear on the robot's map") \
+                            or tracker
+            if self.client is not None:  # the service back after being gone: it may have a newer map
+                seen = bool(self.client.instances())
+                if seen and not service_seen:
+                    self.map_changed.set()
+                service_seen = seen
             x, y, theta = pose["x"], pose["y"], pose["yaw"]
             if self.geometry is not None:
                 clearance = self.geometry.clearance(x, y, up_to=st.radius + 1.0) - st.radius
@@ -263,9 +327,6 @@ class Controller:
                 result.collision = (x, y)
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
                 break
-            if age > POSE_STALE:
-                result.reason = f"no pose from robot {st.robot!r} for {age:.1f} s"
-                break
             if self.ros is not None and self.ros.new_goal.is_set():
                 result.reason = "a new goal on /goal_pose replaced this one"
                 break
@@ -273,13 +334,16 @@ class Controller:
                 result.reason = (f"timed out after {st.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m "
                                  "from the goal")
                 break
-            if tracker is not None and self.map_changed.is_set():
+            if tracker is not None and self.map_changed.is_set() and self._service_answers():
                 self.map_changed.clear()
-                if not self._still_valid(tracker):
+                valid = self._still_valid(tracker)
+                if valid is None:
+                    self.map_changed.set()  # not answered: asked again at a later tick
+                elif not valid:
                     tracker = self._replan(pose, result, "the new map blocks the path") or tracker
             command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
-            if tracker is not None and command["cross_track"] > st.replan_distance:
+            if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
                 tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path") or tracker
                 command = tracker.command(x, y, theta)
             if command["done"]:
@@ -290,40 +354,69 @@ class Controller:
                 result.reason = (f"reached the goal ({error:.3f} m from it) in {elapsed:.1f} s" if result.reached
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
                 break
-            self.send(command["v"], command["w"])
-            self._log_step(elapsed, x, y, theta, command)
+            sent = self.send(command["v"], command["w"])
+            self._log_step(elapsed, x, y, theta, command, sent, age)
             if now - last_progress >= 1.0:
                 last_progress = now
                 print(f"  {elapsed:5.1f} s  left {command['left']:5.2f} m  v {command['v']:5.2f} m/s  "
                       f"cross-track {command['cross_track']:.3f} m", file=sys.stderr, flush=True)
-            next_tick += 1.0 / CONTROL_RATE
-            time.sleep(max(0.0, next_tick - time.monotonic()))  # the control period, not synchronisation
+            next_tick = self._tick(next_tick)
         result.drive_time = result.drive_time or (time.monotonic() - t0)
+        result.stale_commands = self.stale_commands
         return result
 
-    def _still_valid(self, tracker: PathTracker) -> bool:
-        """Is the rest of the path clear on the service's newest map? (asked after each upload)"""
+    @staticmethod
+    def _tick(next_tick: float) -> float:
+        """Sleep to the next control period (a period, not synchronisation); its start."""
+        next_tick += 1.0 / CONTROL_RATE
+        time.sleep(max(0.0, next_tick - time.monotonic()))
+        return next_tick
+
+    def _hold_still(self, seconds: float) -> None:
+        """Zero velocity at the control rate for ``seconds`` (waiting for the service)."""
+        end, next_tick = time.monotonic() + seconds, time.monotonic()
+        while time.monotonic() < end:
+            self.send(0.0, 0.0)
+            next_tick = self._tick(next_tick)
+
+    def _service_answers(self) -> bool:
+        return self.client is not None and bool(self.client.instances())
+
+    def _clear_on_own_map(self, tracker: PathTracker) -> bool:
+        """Is the rest of the path clear on the robot's own copy of the map (if it has one)?"""
+        if self.geometry is None:
+            return True
+        rest = tracker.xy[tracker.index:]
+        radius = self.settings.radius
+        return all(self.geometry.clearance(x, y, up_to=radius + 0.01) > radius for x, y in rest[:, :2])
+
+    def _still_valid(self, tracker: PathTracker) -> bool | None:
+        """Is the rest of the path clear on the service's newest map (None: no answer now)?"""
         st = self.settings
         rest = tracker.xy[tracker.index:-1]
         try:
             return self.client.validate(st.map, rest, st.radius, st.unknown_is_free).valid
-        except PlannerError:
-            return False
+        except PlannerError as e:
+            return None if e.code in RETRIED else False
 
     def _replan(self, pose: dict, result: DriveResult, why: str) -> PathTracker | None:
+        """A new plan from where the robot is, or None (the current path kept): a failed replan is
+        tried again after RETRY_MAX, not at every tick."""
         result.replans += 1
         print(f"  replanning: {why}", file=sys.stderr, flush=True)
         try:
             return self.plan_from(pose, result)
         except PlannerError as e:
+            self._replan_after = time.monotonic() + RETRY_MAX
             print(f"  replanning failed ({e.code.value}); keeping the current path", file=sys.stderr, flush=True)
             return None
 
-    def _log_step(self, t, x, y, theta, command) -> None:
+    def _log_step(self, t, x, y, theta, command, sent: tuple[float, float], pose_age: float) -> None:
         if self.log:
-            self.log.write(json.dumps({"t": round(t, 3), "x": x, "y": y, "yaw": theta, "v": command["v"],
-                                       "w": command["w"], "cross_track": command["cross_track"],
-                                       "left": command["left"], "mode": self.settings.control}) + "\n")
+            self.log.write(json.dumps({"t": round(t, 3), "x": x, "y": y, "yaw": theta, "v": sent[0],
+                                       "w": sent[1], "cross_track": command["cross_track"],
+                                       "left": command["left"], "mode": self.settings.control,
+                                       "pose_age": round(pose_age, 3)}) + "\n")
 
 
 def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, radius: float, title: str) -> None:
@@ -393,7 +486,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal-tolerance", type=float, default=DEFAULT_GOAL_TOLERANCE)
     p.add_argument("--replan-distance", type=float, default=0.15, help="replan when this far off the path [m]")
     p.add_argument("--timeout", type=float, default=120.0)
-    p.add_argument("--pose-timeout", type=float, default=10.0)
+    p.add_argument("--pose-timeout", type=float, default=10.0, help="how long to wait for the first pose [s]")
+    p.add_argument("--outage-grace", type=float, default=15.0,
+                   help="how long the pose (or, when a plan is needed, the planning service) may be gone before "
+                        "the drive fails [s]; meanwhile the robot is held still (default: %(default)g)")
     p.add_argument("--pose-topic", default="pose", choices=POSE_TOPICS,
                    help="drive on robot/<id>/pose (the simulator's truth, or a robot's localisation) or on "
                         "robot/<id>/slam_pose (planner-slam's estimate)")
@@ -421,7 +517,8 @@ def settings_from_args(args: argparse.Namespace) -> ControllerSettings:
         turning_radius=args.turning_radius, time_limit=args.time_limit, seed=args.seed,
         unknown_is_free=args.unknown_is_free, map_timeout=args.map_timeout, radius=args.radius,
         safety_margin=args.safety_margin, goal_tolerance=args.goal_tolerance, replan_distance=args.replan_distance,
-        tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, pose_topic=args.pose_topic,
+        tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, outage_grace=args.outage_grace,
+        pose_topic=args.pose_topic,
         plot=args.plot, log=args.log, record=args.record, foxglove=args.foxglove, wire=wire_from_args(args),
         stamped_cmd_vel=args.stamped_cmd_vel, goals=args.goals)
 
@@ -439,10 +536,10 @@ def run(settings: ControllerSettings, session_settings: SessionSettings) -> Driv
     controller = Controller(session, settings, occupancy_map, client)
     try:
         if client is not None:
-            try:
-                client.wait_for_service(timeout=settings.pose_timeout)
-            except PlannerError as e:
-                return DriveResult(False, f"no planning service: {e.message}")
+            try:  # learn the instances (plans are shared among them); none yet is waited out when planning
+                client.wait_for_service(timeout=min(settings.pose_timeout, 2.0))
+            except PlannerError:
+                pass
         start = controller.poses.wait_first(settings.pose_timeout)
         if controller.ros is not None and controller.goal is None:
             return drive_ros_goals(controller)

@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scanners", nargs="+", metavar="NAME",
                    help="with --slam: simulated scanners (lds, the TurtleBot3's, by default; hokuyo, rplidar, "
                         "front180, sparse90)")
+    b.add_argument("--chaos", action="store_true",
+                   help="the whole drive under scripted faults instead: router down 2 s and 10 s, the service "
+                        "killed, a 30%% loss window, an outage beyond the grace")
     b.add_argument("--soak", type=int, metavar="N",
                    help="with --service: N mixed requests from --clients clients, with an instance killed and "
                         "the router restarted mid-run (memory, answers, errors)")
@@ -287,6 +290,10 @@ def _query(client, args: argparse.Namespace) -> dict:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    if args.chaos:
+        from planner_service.tools.chaos_bench import run_chaos_bench
+
+        return run_chaos_bench(args)
     if args.service and args.soak:
         from planner_service.tools.soak import run_soak
 

@@ -26,9 +26,6 @@ from planner_service.tools.processes import endpoint, free_port, service
 from tests.conftest import CLASSIC, box_map
 from tests.test_service import raw_get
 
-# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
-pytestmark = pytest.mark.xdist_group("test_hostile_inputs")
-
 GOOD_YAML = "image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n"
 
 

@@ -18,7 +18,8 @@ from tests.conftest import CLASSIC, TB3_YAML
 from tests.exact_geometry import check_path
 
 TIME_LIMIT = 0.3
-PER_MOTION = 1.0 + 3.0 + 1.0  # the longest time limit, the worker pool's deadline grace, a fresh process
+FIRST_PATH_LIMIT = 3.0  # for planners that stop at their first path: it costs nothing when they find one
+PER_MOTION = FIRST_PATH_LIMIT + 3.0 + 1.0  # the longest time limit, the worker pool's deadline grace, a fresh process
 
 PLAN_EACH_MOTION = """
 import json, sys
@@ -43,8 +44,10 @@ for motion in json.loads(sys.argv[2]):
 def test_each_planner_plans_or_is_refused_with_each_motion(planner, tb3):
     optimizing = planner in REGISTRY and REGISTRY[planner].optimizing or planner in OPTIMIZING
     # Seeded, so a run is reproducible; a planner that stops at its first path gets more time,
-    # which costs nothing when it finds one (BFMT with Reeds-Shepp misses a quarter of 0.3 s runs).
-    request = {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT if optimizing else 1.0, "seed": 7}
+    # which costs nothing when it finds one (BFMT with Reeds-Shepp misses a quarter of 0.3 s runs,
+    # and under the suite's load it once took more than 1 s).
+    request = {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT if optimizing else FIRST_PATH_LIMIT,
+               "seed": 7}
     run = subprocess.run([sys.executable, "-c", PLAN_EACH_MOTION, json.dumps(request), json.dumps(MOTIONS)],
                          capture_output=True, text=True, timeout=PER_MOTION * len(MOTIONS) + 10)
     assert run.returncode == 0, f"{planner} crashed (exit {run.returncode}): {run.stderr[-500:]}"

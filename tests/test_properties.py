@@ -33,9 +33,6 @@ from tests.conftest import CLASSIC
 from tests.exact_geometry import check_path
 from tests.test_service import raw_get
 
-# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
-pytestmark = pytest.mark.xdist_group("test_properties")
-
 EXAMPLES = settings(max_examples=2000, deadline=None, database=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 CODES = {c.value for c in ErrorCode}

@@ -25,9 +25,6 @@ from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import load_map
 from planner_service.tools.trajectory_error import align, ate_rmse, rpe_per_metre
 
-# Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
-pytestmark = pytest.mark.xdist_group("test_slam")
-
 
 @pytest.fixture(scope="module")
 def building():

@@ -109,7 +109,7 @@ def run_replication_bench(runs: int, say) -> dict:
             results["restart"] = {"instances": len(back),
                                   "identical": sum((b.version, b.hash) == (info.version, info.hash) for b in back)}
             say("  replication: 2000 x 2000 uploads until every instance serves them ...")
-            results["big_map"] = big_map_uploads(client, len(instances))
+            results["big_map"] = big_map_uploads(client, len(instances), repeats=3 if runs >= 20 else 1)
     return results
 
 
