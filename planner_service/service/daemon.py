@@ -77,7 +77,11 @@ def serve(settings: ServeSettings) -> int:
     # A bad configuration fails now. Timestamps: each upload's version is one (map_replication.py).
     config = settings.session.config(max_message_bytes=MAX_UPLOAD_BYTES + TRANSPORT_SLACK, timestamping=True)
     archive = MapArchive(settings.store, settings.store_limit) if settings.store else None
-    with ExitStack() as cleanup:  # undone in reverse: ROS face, service, session, workers, maps
+    with ExitStack() as cleanup:  # undone in reverse: ROS face, service, session, maps, workers
+        # The workers first: their forkserver loads OMPL while this process loads the maps.
+        workers = settings.workers or os.cpu_count() or 1
+        pool = WorkerPool(workers, settings.queue if settings.queue is not None else 4 * workers)
+        cleanup.callback(pool.close)  # a no-op after service.stop() has closed it
         store = MapStore()
         cleanup.callback(store.close)
         startup, problems = load_maps_dir(maps_dir)
@@ -88,9 +92,6 @@ def serve(settings: ServeSettings) -> int:
         for m in startup.values():
             maps.add_startup(m)
         restored = maps.restore()
-        workers = settings.workers or os.cpu_count() or 1
-        pool = WorkerPool(workers, settings.queue if settings.queue is not None else 4 * workers)
-        cleanup.callback(pool.close)  # a no-op after service.stop() has closed it
         session = zenoh.open(config)
         cleanup.callback(session.close)
         service = PlannerService(session, maps, pool, settings.prefix)

@@ -83,6 +83,8 @@ def make_config(mode: str | None = "peer", listen: Iterable[str] = (), connect: 
         config.insert_json5("transport/link/rx/max_message_size", json.dumps(max_message_bytes))
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
+    if mode == "router" and not multicast_scouting:  # nothing to scout for: open now, not after 0.5 s
+        config.insert_json5("scouting/delay", "0")
     config.insert_json5("transport/shared_memory/enabled", "false")
     if timestamping:
         config.insert_json5("timestamping/enabled", json.dumps({"router": True, "peer": True, "client": True}))
