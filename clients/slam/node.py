@@ -12,7 +12,10 @@ seconds, as the mapper does; ``--save DIR`` also writes ``DIR/trajectory.jsonl``
 ``--ros2 bridge|rmw_zenoh`` takes ``/odom`` and ``/scan`` instead and publishes ``/map`` and the
 map -> odom correction on ``/tf`` (:mod:`.ros2_face`).
 
-``planner-slam replay LOG.jsonl --out DIR`` runs the same SLAM offline (:mod:`.sensor_replay`).
+``planner-slam replay LOG --out DIR`` runs the same SLAM offline (:mod:`.sensor_replay`) over a
+recorded log: a CARMEN log, a rosbag2 bag or JSON lines (:mod:`.logs`), and with ``--relations``
+scores it as the field does (:mod:`.relations`); ``planner-slam evaluate TRAJECTORY --relations
+FILE`` scores a trajectory it wrote.
 """
 
 from __future__ import annotations
@@ -23,8 +26,11 @@ import math
 import queue
 import sys
 import threading
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from clients.mapper import MapperNode, MapperSettings, add_map_flags, map_settings, run_node
 from planner_service.ros2.flags import add_ros2_flags
@@ -32,7 +38,9 @@ from planner_service.service.zenoh_flags import add_session_flags, renamed_flags
 from planner_service.tools.program import run_program
 
 from .graph_slam import GraphSlam, SlamSettings
-from .sensor_replay import read_log, replay, score, write_outputs, write_trajectory
+from .logs import counted, open_log
+from .relations import TOLERANCE, evaluate, read_relations, read_trajectory, score_lines
+from .sensor_replay import replay, score, write_outputs, write_trajectory
 
 
 @dataclass(frozen=True)
@@ -119,8 +127,8 @@ class SlamNode(MapperNode):
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-slam", description=__doc__.split("\n")[0],
-                                epilog="offline: planner-slam replay LOG.jsonl --out DIR "
-                                       "(see planner-slam replay --help)")
+                                epilog="offline: planner-slam replay LOG --out DIR, planner-slam evaluate "
+                                       "TRAJECTORY --relations FILE (see their --help)")
     add_map_flags(p)
     add_scanner_flags(p)
     add_ros2_flags(p)
@@ -128,11 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def add_scanner_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scanner-mount", nargs=3, type=_finite, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "YAW"),
+def add_scanner_flags(p: argparse.ArgumentParser, default: tuple | None = (0.0, 0.0, 0.0),
+                      default_help: str = "at the centre, as planner-sim's") -> None:
+    p.add_argument("--scanner-mount", nargs=3, type=_finite, default=default, metavar=("X", "Y", "YAW"),
                    help="the scanner's pose on the robot, base_footprint -> the scan's frame [m, m, rad] "
-                        "(a TurtleBot3 Burger's: -0.032 0 0, a Waffle's: -0.064 0 0; default: at the centre, "
-                        "as planner-sim's)")
+                        f"(a TurtleBot3 Burger's: -0.032 0 0, a Waffle's: -0.064 0 0; default: {default_help})")
 
 
 def _finite(text: str) -> float:
@@ -144,12 +152,32 @@ def _finite(text: str) -> float:
 
 def build_replay_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="planner-slam replay", description="run planner-slam offline over a sensor log")
-    p.add_argument("log", metavar="LOG.jsonl")
+    p.add_argument("log", metavar="LOG", help="a CARMEN log (.clf, .log), a rosbag2 folder or .mcap/.db3 file, or "
+                                             "planner-sim's JSON lines; plain, .gz or .xz")
     p.add_argument("--out", required=True, metavar="DIR", help="trajectory.jsonl, map.yaml + map.pgm, summary.json")
     p.add_argument("--truth", action="store_true", help="score the trajectory against the log's truth lines")
     p.add_argument("--truth-map", metavar="MAP", help="score the map against this map (name or YAML path)")
+    p.add_argument("--relations", metavar="FILE", help="score the trajectory on these relations (t1 t2 x y z roll "
+                                                       "pitch yaw lines: Kuemmerle et al. 2009's metric)")
+    p.add_argument("--scan-topic", metavar="TOPIC", help="a bag's LaserScan topic (default: its only one, else /scan)")
+    p.add_argument("--odom-topic", metavar="TOPIC", help="a bag's Odometry topic (default: /odom, else its only "
+                                                        "one, else odom -> base_footprint on /tf)")
     p.add_argument("--resolution", type=float, default=0.05, help="of the map [m]")
-    add_scanner_flags(p)
+    add_scanner_flags(p, None, "the log's (a CARMEN log's laser lines, a bag's /tf_static), else at the centre")
+    return p
+
+
+def build_evaluate_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="planner-slam evaluate",
+                                description="score a trajectory on relations (Kuemmerle et al. 2009's metric)")
+    p.add_argument("trajectory", metavar="TRAJECTORY", help="a replay's trajectory.jsonl ({t, x, y, yaw} lines)")
+    p.add_argument("--relations", required=True, metavar="FILE", help="t1 t2 x y z roll pitch yaw lines")
+    p.add_argument("--tolerance", type=_finite, default=TOLERANCE, metavar="S",
+                   help=f"match a relation's times to the nearest pose this close [s] (default {TOLERANCE})")
+    p.add_argument("--json", metavar="FILE", help="also write the figures here")
+    p.add_argument("--scanner-mount", nargs=3, type=_finite, metavar=("X", "Y", "YAW"),
+                   help="score the scanner's poses, the trajectory's composed with this mount [m, m, rad] "
+                        "(default: the trajectory's own poses, the robot's)")
     return p
 
 
@@ -158,6 +186,9 @@ def main(argv: list[str] | None = None) -> None:
     if argv[:1] == ["replay"]:
         args = build_replay_parser().parse_args(argv[1:])
         run_program("planner-slam replay", lambda: run_replay(args))
+    if argv[:1] == ["evaluate"]:
+        args = build_evaluate_parser().parse_args(argv[1:])
+        run_program("planner-slam evaluate", lambda: run_evaluate(args))
     args = build_parser().parse_args(renamed_flags(argv, "planner-slam"))
     run_program("planner-slam", lambda: run_slam_node(args))
 
@@ -168,17 +199,23 @@ def run_slam_node(args: argparse.Namespace) -> int:
 
 
 def run_replay(args) -> int:
-    if not Path(args.log).is_file():
-        print(f"planner-slam replay: no log file {args.log}", file=sys.stderr)
-        return 2
     say = lambda line: print(f"planner-slam: {line}", file=sys.stderr, flush=True)  # noqa: E731
     progress = lambda n: n % 500 == 0 and say(f"{n} scans ...")  # noqa: E731
-    settings = SlamSettings(resolution=args.resolution, scanner_mount=tuple(args.scanner_mount))
-    run = replay(read_log(args.log), settings, log=say, progress=progress)
+    relations = read_relations(args.relations) if getattr(args, "relations", None) else None
+    log = open_log(args.log, getattr(args, "scan_topic", None), getattr(args, "odom_topic", None), warn=say)
+    mount, mount_from = scanner_mount(args.scanner_mount, log)
+    settings = SlamSettings(resolution=args.resolution, scanner_mount=mount)
+    counts = Counter()
+    run = replay(counted(log.events(), counts), settings, log=say, progress=progress)
     if not run.slam.keyframes:
-        print("planner-slam replay: the log has no usable scan with odometry", file=sys.stderr)
+        print(f"planner-slam replay: the log has no usable scan with odometry ({counts['scan']} scans, "
+              f"{counts['odom']} odometry messages read)", file=sys.stderr)
         return 1
     summary = write_outputs(run, args.out)
+    summary["log"] = {"path": str(args.log), "format": log.format, "found": log.notes, "scans": counts["scan"],
+                      "scans_with_pose": summary["scans"], "odometry": counts["odom"],
+                      "problems": dict(log.problems)}
+    summary["scanner_mount"] = {"x": mount[0], "y": mount[1], "yaw": mount[2], "from": mount_from}
     if args.truth:
         try:
             summary["score"] = score(run)
@@ -186,8 +223,46 @@ def run_replay(args) -> int:
             say(f"not scored: {e}")
     if args.truth_map:
         summary["map"] = _map_score(Path(args.out) / "map.yaml", args.truth_map)
+    if relations is not None:
+        trajectory = read_trajectory(Path(args.out) / "trajectory.jsonl")
+        summary["relations"] = evaluate(trajectory, relations).as_dict()
+        summary["relations"]["file"] = str(args.relations)
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
     print_summary(summary, args.out)
+    return 0
+
+
+def scanner_mount(given, log) -> tuple[tuple[float, float, float], str]:
+    """The scanner's mount to replay with, and where it came from: the flag, the log, or neither."""
+    if given is not None:
+        mount = tuple(float(v) for v in given)
+        if log.scanner_mount is not None and not np.allclose(mount, log.scanner_mount, atol=1e-4):
+            return mount, f"--scanner-mount (the log says {_triple(log.scanner_mount)}: {log.mount_source})"
+        return mount, "--scanner-mount"
+    if log.scanner_mount is not None:
+        return tuple(float(v) for v in log.scanner_mount), f"from the log: {log.mount_source}"
+    return (0.0, 0.0, 0.0), f"at the robot's centre: no --scanner-mount, and {log.mount_source}"
+
+
+def _triple(values) -> str:
+    return " ".join(f"{float(v):g}" for v in values)
+
+
+def run_evaluate(args) -> int:
+    relations = read_relations(args.relations)
+    trajectory = read_trajectory(args.trajectory)
+    mount = None if args.scanner_mount is None else tuple(args.scanner_mount)
+    result = evaluate(trajectory, relations, tolerance=args.tolerance, scanner_mount=mount).as_dict()
+    result["file"] = str(args.relations)
+    print(f"  trajectory       {args.trajectory}: {len(trajectory)} poses, scored "
+          + ("as they are" if mount is None else f"at the scanner mounted at {_triple(mount)}"))
+    for line in score_lines(result):
+        print(f"  {line}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    if not result["scored"]:
+        print("planner-slam evaluate: no relation's times are in the trajectory (is it this log's?)", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -200,7 +275,18 @@ def _map_score(built_yaml: Path, truth_name: str) -> dict:
 
 
 def print_summary(s: dict, out: str) -> None:
-    print(f"  scans            {s['scans']} ({sum(s['skipped'].values())} skipped)")
+    if "log" in s:
+        log = s["log"]
+        problems = sum(log["problems"].values())
+        print(f"  log              {log['format']}: {'; '.join(log['found'])}"
+              + (f"; {problems} problems ({', '.join(f'{k} {n}' for k, n in log['problems'].items())})"
+                 if problems else ""))
+        print(f"  scans            {log['scans']} read, {log['scans_with_pose']} with a pose in the trajectory "
+              f"({log['scans_with_pose'] / max(log['scans'], 1):.1%}; {sum(s['skipped'].values())} skipped)")
+        m = s["scanner_mount"]
+        print(f"  scanner mount    {m['x']:g} {m['y']:g} {m['yaw']:g} ({m['from']})")
+    else:
+        print(f"  scans            {s['scans']} ({sum(s['skipped'].values())} skipped)")
     print(f"  keyframes        {s['keyframes']}")
     print(f"  loop closures    {s['loop_closures']}")
     if s["kidnaps"]:
@@ -217,6 +303,9 @@ def print_summary(s: dict, out: str) -> None:
         m = s["map"]
         print(f"  map agreement    {m['agreement']:.1%} of the cells both maps decide (occupied precision "
               f"{m['occupied_precision']:.1%}, free {m['free_agreement']:.1%})")
+    if "relations" in s:
+        for line in score_lines(s["relations"]):
+            print(f"  {line}")
     print(f"  wrote {out}/trajectory.jsonl, map.yaml, map.pgm, summary.json")
 
 
