@@ -282,7 +282,9 @@ def print_summary(s: dict, out: str) -> None:
               + (f"; {problems} problems ({', '.join(f'{k} {n}' for k, n in log['problems'].items())})"
                  if problems else ""))
         print(f"  scans            {log['scans']} read, {log['scans_with_pose']} with a pose in the trajectory "
-              f"({log['scans_with_pose'] / max(log['scans'], 1):.1%}; {sum(s['skipped'].values())} skipped)")
+              f"({log['scans_with_pose'] / max(log['scans'], 1):.1%})")
+        if s["skipped"]:  # the SLAM's counts: scans it skipped, and keyframes it left on odometry alone
+            print(f"  SLAM counted     {'; '.join(f'{why}: {n}' for why, n in s['skipped'].items())}")
         m = s["scanner_mount"]
         print(f"  scanner mount    {m['x']:g} {m['y']:g} {m['yaw']:g} ({m['from']})")
     else:
