@@ -90,7 +90,7 @@ class DriveResult:
     collision: tuple[float, float] | None = None
     outages: int = 0  # times the pose went quiet and came back
     outage_time: float = 0.0  # seconds the robot was held still, waiting for the pose or the service
-    stale_commands: int = 0  # commands other than zero sent while the pose was stale (never, by design)
+    held_commands: int = 0  # commands the stale-pose guard turned to zero (the pose aged while a tick worked)
 
     def summary(self) -> dict:
         return {"reached": self.reached, "reason": self.reason, "plan_time": round(self.plan_time, 4),
@@ -98,7 +98,7 @@ class DriveResult:
                 "max_cross_track": round(self.max_cross_track, 4),
                 "min_clearance": round(self.min_clearance, 4) if math.isfinite(self.min_clearance) else None,
                 "replans": self.replans, "outages": self.outages, "outage_time": round(self.outage_time, 3),
-                "stale_commands": self.stale_commands}
+                "held_commands": self.held_commands}
 
     def write_json(self, path: str) -> None:
         with open(path, "w") as f:
@@ -191,7 +191,7 @@ class Controller:
         self.log = open(settings.log, "w") if settings.log else None  # noqa: SIM115 - closed in close()
         self.goal = tuple(settings.goal) if settings.goal else None
         self._replan_after = 0.0  # a failed replan is not tried again before this
-        self.stale_commands = 0
+        self.held_commands = 0
 
     def _record_pose(self, pose: dict) -> None:
         self.recorder.log_pose(pose["x"], pose["y"], pose["yaw"])
@@ -206,11 +206,13 @@ class Controller:
         if self.log:
             self.log.close()
 
-    def send(self, v: float, w: float) -> tuple[float, float]:
-        """Command the robot; what was sent. While the pose is stale only zero goes out, whatever
-        is asked (the drive asks for zero then; ``stale_commands`` counts it if it ever did not)."""
-        if (v or w) and self.poses.get()[1] > POSE_STALE:
-            self.stale_commands += 1
+    def send(self, v: float, w: float) -> tuple[float, float, float]:
+        """Command the robot; what was sent and the pose's age when it was. While the pose is stale
+        only zero goes out, whatever is asked: a tick that began on a fresh pose may end on a stale
+        one (a query held up by the outage), and ``held_commands`` counts those."""
+        age = self.poses.get()[1]
+        if (v or w) and age > POSE_STALE:
+            self.held_commands += 1
             v = w = 0.0
         if self.ros is not None:
             self.ros.send(v, w)
@@ -218,7 +220,7 @@ class Controller:
             self.cmd.put(json.dumps({"v": v, "w": w}))
         if self.recorder:
             self.recorder.log_cmd(v, w)
-        return v, w
+        return v, w, age
 
     # ---------------------------------------------------------------- planning
 
@@ -355,14 +357,14 @@ class Controller:
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
                 break
             sent = self.send(command["v"], command["w"])
-            self._log_step(elapsed, x, y, theta, command, sent, age)
+            self._log_step(elapsed, x, y, theta, command, sent)
             if now - last_progress >= 1.0:
                 last_progress = now
                 print(f"  {elapsed:5.1f} s  left {command['left']:5.2f} m  v {command['v']:5.2f} m/s  "
                       f"cross-track {command['cross_track']:.3f} m", file=sys.stderr, flush=True)
             next_tick = self._tick(next_tick)
         result.drive_time = result.drive_time or (time.monotonic() - t0)
-        result.stale_commands = self.stale_commands
+        result.held_commands = self.held_commands
         return result
 
     @staticmethod
@@ -411,12 +413,13 @@ class Controller:
             print(f"  replanning failed ({e.code.value}); keeping the current path", file=sys.stderr, flush=True)
             return None
 
-    def _log_step(self, t, x, y, theta, command, sent: tuple[float, float], pose_age: float) -> None:
+    def _log_step(self, t, x, y, theta, command, sent: tuple[float, float, float]) -> None:
+        """One line per tick; ``pose_age`` is the pose's age when the command went out."""
         if self.log:
             self.log.write(json.dumps({"t": round(t, 3), "x": x, "y": y, "yaw": theta, "v": sent[0],
                                        "w": sent[1], "cross_track": command["cross_track"],
                                        "left": command["left"], "mode": self.settings.control,
-                                       "pose_age": round(pose_age, 3)}) + "\n")
+                                       "pose_age": round(sent[2], 3)}) + "\n")
 
 
 def plot_drive(path_png: str, occupancy_map, result: DriveResult, start, goal, radius: float, title: str) -> None:

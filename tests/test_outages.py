@@ -95,8 +95,8 @@ def outcome(proc: subprocess.Popen, said: Said, result, log, timeout: float = 90
     return proc.returncode, json.loads(result.read_text())["summary"], steps, said.text()
 
 
-def never_drove_blind(summary: dict, steps: list[dict]) -> None:
-    assert summary["stale_commands"] == 0
+def never_drove_blind(steps: list[dict]) -> None:
+    """Judged on what went out: no command but zero while the pose was stale when it was sent."""
     assert all(s["pose_age"] <= 1.0 for s in steps if s["v"] or s["w"]), "a command on a stale pose"
 
 
@@ -137,7 +137,7 @@ def test_a_drive_rides_through_a_router_restart(processes, tmp_path, down, ros):
     assert code == 0 and summary["reached"], err[-2000:]
     assert summary["outages"] >= 1 and down - 0.5 <= summary["outage_time"] <= down + 3.0, summary
     assert "waiting for the pose" in err and "the pose is back" in err
-    never_drove_blind(summary, steps)
+    never_drove_blind(steps)
     never_touched(truth)
 
 
@@ -167,7 +167,7 @@ def test_a_drive_rides_through_a_lossy_link(processes, tmp_path):
         dropped = to_sim.dropped + to_controller.dropped
     assert code == 0 and summary["reached"], err[-2000:]
     assert dropped > 100, "the links did drop"
-    never_drove_blind(summary, steps)
+    never_drove_blind(steps)
     never_touched(truth)
 
 
@@ -189,7 +189,7 @@ def test_an_outage_longer_than_the_grace_stops_the_robot_and_says_why(processes,
         moving.session.close()
     assert code == 1 and not summary["reached"]
     assert "longer than the 2 s outage grace: stopped" in summary["reason"]
-    never_drove_blind(summary, steps)
+    never_drove_blind(steps)
 
 
 def test_a_drive_goes_on_when_the_service_is_killed_and_a_first_plan_waits_for_one(processes, tmp_path):
@@ -214,7 +214,7 @@ def test_a_drive_goes_on_when_the_service_is_killed_and_a_first_plan_waits_for_o
         moving.session.close()
     assert code == 0 and summary["reached"], err[-2000:]
     assert "waiting for the planning service" in err
-    never_drove_blind(summary, steps)
+    never_drove_blind(steps)
 
 
 def test_every_robot_side_program_rejoins_a_restarted_router(processes, tmp_path):

@@ -108,7 +108,7 @@ def drive_under(scenario: Scenario) -> dict:
         summary = json.loads(result.read_text())["summary"]
         steps = [json.loads(line) for line in log.read_text().splitlines()]
         clearance = true_clearance(truth_log)
-    stale = sum(1 for s in steps if (s["v"] or s["w"]) and s["pose_age"] > STALE) + summary["stale_commands"]
+    stale = sum(1 for s in steps if (s["v"] or s["w"]) and s["pose_age"] > STALE)  # as sent, not as asked
     reached = bool(summary["reached"])
     stopped_with_reason = not reached and "outage grace" in summary["reason"]
     ok = (reached if scenario.expect_reached else stopped_with_reason) and stale == 0 and \
@@ -116,6 +116,7 @@ def drive_under(scenario: Scenario) -> dict:
     return {"scenario": scenario.name, "reached": reached, "reason": summary["reason"],
             "drive_time": summary["drive_time"], "outage_time": summary["outage_time"],
             "outages": summary["outages"], "replans": summary["replans"], "stale_commands": stale,
+            "held_commands": summary["held_commands"],
             "collision": "collided" in summary["reason"], "min_clearance": summary["min_clearance"],
             "true_min_clearance": clearance, "ok": ok}
 
