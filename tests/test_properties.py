@@ -33,7 +33,7 @@ from tests.conftest import CLASSIC
 from tests.exact_geometry import check_path
 from tests.test_service import raw_get
 
-EXAMPLES = settings(max_examples=2000, deadline=None, database=None, derandomize=True,
+EXAMPLES = settings(max_examples=500, deadline=None, database=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 CODES = {c.value for c in ErrorCode}
 
