@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo demo-explore demo-ros2 bench bench-suite bench-slam bench-chaos maps clean
+.PHONY: install docs test lint demo demo-explore demo-ros2 bench bench-suite bench-slam bench-slam-real bench-chaos maps clean
 
 install: $(STAMP)
 
@@ -23,6 +23,12 @@ test: install lint
 lint: install
 	$(BIN)/ruff check .
 
+# The site, with the benchmark tables written from docs/*.json first (tests/test_docs.py builds it
+# the same way, strictly, in make test).
+docs: install
+	$(BIN)/python docs/make_tables.py
+	$(BIN)/mkdocs build --strict
+
 demo: install
 	$(BIN)/planner-service demo
 
@@ -41,6 +47,9 @@ bench-suite: install
 
 bench-slam: install
 	$(BIN)/planner-service bench --slam --runs 20 --solvers --json slam-results.json --plot slam-plots
+
+bench-slam-real: install
+	$(BIN)/planner-service bench --slam --real --ablation --json docs/slam-real-results.json --plot docs
 
 bench-chaos: install
 	$(BIN)/planner-service bench --chaos --json chaos-results.json

@@ -2,6 +2,10 @@
 
 For each scan, the cells crossed by a beam are observed free and the cell at a beam's end (when it
 returned something) observed occupied; a cell is updated once per scan (occupied wins over free).
+A beam that returned nothing (at or beyond ``range_max``, or +inf as REP 117 has it) says only that
+the first few metres were free: it clears up to ``no_return_range`` (5 m, Cartographer's
+``missing_data_ray_length``), never out to a long-range scanner's limit (a SICK's 81.91 m no-return
+would erase every wall behind the beam). NaN, -inf and ranges below ``range_min`` say nothing.
 Log-odds are clamped, so a cell can change its mind when the world does. The grid converts to a
 nav_msgs/OccupancyGrid (row-major from the bottom-left cell, -1 for never observed) and saves as
 a map_server YAML + PGM that the planner's loader reads back.
@@ -21,6 +25,7 @@ from planner_service.planning.maps import cells_from_occupancy, map_saver_files
 
 L_FREE, L_OCCUPIED = -0.85, 1.2  # one observation: p = 0.30 free, 0.77 occupied
 L_MIN, L_MAX = -4.0, 4.0
+NO_RETURN_RANGE = 5.0  # [m] of free space a beam that returned nothing clears
 
 
 @dataclass
@@ -31,9 +36,24 @@ class GridSpec:
     origin: tuple[float, float]
 
 
+def beam_reach(scan: dict, no_return_range: float = NO_RETURN_RANGE) -> float:
+    """How far from the scanner a scan marks anything: its farthest return, or the free space a
+    beam that returned nothing clears; 0 for a scan that says nothing."""
+    try:
+        ranges = np.asarray(scan["ranges"], float)
+        low, high = float(scan["range_min"]), float(scan["range_max"])
+    except (KeyError, TypeError, ValueError):
+        return 0.0
+    with np.errstate(invalid="ignore"):
+        returned = ranges[np.isfinite(ranges) & (ranges >= low) & (ranges < high)]
+        nothing = bool(((ranges >= high) & ~np.isnan(ranges)).any())
+    return max(float(returned.max(initial=0.0)), min(high, no_return_range) if nothing else 0.0)
+
+
 class OccupancyGridMapper:
-    def __init__(self, spec: GridSpec):
+    def __init__(self, spec: GridSpec, no_return_range: float = NO_RETURN_RANGE):
         self.spec = spec
+        self.no_return_range = no_return_range
         self.log_odds = np.zeros((spec.height, spec.width), np.float32)  # row 0 at the bottom (y = origin)
         self.observed = np.zeros((spec.height, spec.width), bool)
         self._scratch = np.zeros(spec.height * spec.width, bool)
@@ -52,9 +72,11 @@ class OccupancyGridMapper:
         x, y, yaw = pose
         ranges = np.asarray(scan["ranges"], float)
         angles = yaw + scan["angle_min"] + np.arange(len(ranges)) * scan["angle_increment"]
-        valid = (ranges >= scan["range_min"]) & np.isfinite(ranges)
-        returned = valid & (ranges < scan["range_max"])
-        reach = np.where(returned, ranges, np.where(valid, scan["range_max"], 0.0))
+        with np.errstate(invalid="ignore"):
+            returned = np.isfinite(ranges) & (ranges >= scan["range_min"]) & (ranges < scan["range_max"])
+            nothing = (ranges >= scan["range_max"]) & ~np.isnan(ranges)  # +inf included
+        clear = min(float(scan["range_max"]), self.no_return_range)
+        reach = np.where(returned, ranges, np.where(nothing, clear, 0.0))
         # Nothing beyond the grid's far corner can be marked: a huge range_max (bad input, or a
         # long-range scanner on a small grid) must not make the beams long.
         s = self.spec

@@ -43,8 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the benchmark suite instead: every case of maps/suite.json x motion x planner")
     b.add_argument("--cases", help="with --suite: only these cases (comma-separated)")
     b.add_argument("--motions", default="dubins,holonomic", help="with --suite: motion models")
+    b.add_argument("--scans", type=int, metavar="N", help="with --slam --real: only each log's first N scans")
     b.add_argument("--ablation", action="store_true",
-                   help="with --suite: also each half of the default on its own")
+                   help="with --suite: also each half of the default on its own; with --slam --real: FR079 again "
+                        "with each part of the SLAM taken out in turn")
     b.add_argument("--plot", metavar="DIR", help="with --suite: length against time, and paths, per case")
     b.add_argument("--report", metavar="FILE.json", help="with --suite: print the tables of a saved run")
     b.add_argument("--update-references", action="store_true",
@@ -60,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "--plot DIR, --json FILE, --solvers)")
     b.add_argument("--solvers", action="store_true",
                    help="with --slam: also compare scipy and GTSAM on the loop graphs")
+    b.add_argument("--real", action="store_true",
+                   help="with --slam: real robots' laser logs instead (data/slam: FR079 scored on its relations, "
+                        "MIT CSAIL), each map as a picture with --plot DIR")
     b.add_argument("--scanners", nargs="+", metavar="NAME",
                    help="with --slam: simulated scanners (lds, the TurtleBot3's, by default; hokuyo, rplidar, "
                         "front180, sparse90)")
@@ -310,8 +315,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.slam:
         import subprocess  # robot-side code too
 
-        flags = ["--runs", str(args.runs)] + (["--json", args.json] if args.json else []) \
-            + (["--plot", args.plot] if args.plot else []) + (["--solvers"] if args.solvers else []) \
+        outputs = (["--json", args.json] if args.json else []) + (["--plot", args.plot] if args.plot else [])
+        if args.real:
+            return subprocess.call([sys.executable, "-m", "clients.slam.real_bench", *outputs,
+                                    *(["--ablation"] if args.ablation else []),
+                                    *(["--scans", str(args.scans)] if args.scans else [])])
+        flags = ["--runs", str(args.runs)] + outputs + (["--solvers"] if args.solvers else []) \
             + (["--scanners", *args.scanners] if args.scanners else [])
         return subprocess.call([sys.executable, "-m", "clients.slam.bench", *flags])
     if args.ros2:

@@ -107,6 +107,19 @@ def test_each_benchmark_runs_end_to_end_on_a_small_budget(tmp_path, flags, keys)
     assert keys <= set(json.loads(result.read_text()))
 
 
+def test_the_real_log_benchmark_replays_each_log_scores_fr079_and_draws_each_map(tmp_path):
+    result, pictures = tmp_path / "real.json", tmp_path / "maps"
+    out = cli("bench", "--slam", "--real", "--scans", "120", "--json", str(result), "--plot", str(pictures),
+              timeout=120)
+    assert out.returncode in (0, 1), out.stderr[-2000:]  # 1: on 120 scans most relations cannot be scored
+    logs = {r["log"]: r for r in json.loads(result.read_text())["logs"]}
+    assert set(logs) == {"fr079", "mit-csail"}
+    assert all(r["scans_with_pose"] == r["scans"] == 120 for r in logs.values())
+    assert logs["fr079"]["relations"]["scored"] > 10 and logs["fr079"]["relations"]["translation_m"]["mean"] < 0.1
+    assert "| fr079, over the 1685 relations |" in out.stdout and "GMapping" in out.stdout
+    assert {p.name for p in pictures.iterdir()} == {"slam_real_fr079.png", "slam_real_mit-csail.png"}
+
+
 def test_an_unexpected_error_exits_2_with_one_line_and_no_traceback(tmp_path):
     out = cli("plan", *CLASSIC, "--planner", "rrt", "--plot", str(tmp_path / "no-such-folder" / "plan.png"))
     assert out.returncode == 2

@@ -13,14 +13,15 @@ from hypothesis import strategies as st
 
 from clients.lidar import Lidar, LidarSettings
 from clients.mapping import GridSpec, OccupancyGridMapper
-from clients.slam.graph_slam import GraphSlam, SlamSettings, disagreement, fuse, release_loose_direction
-from clients.slam.matcher import LikelihoodField, SearchWindow, match_scan
+from clients.slam.graph_slam import GraphSlam, SlamSettings
+from clients.slam.matcher import LikelihoodField, Match, SearchWindow, match_scan
 from clients.slam.node import build_replay_parser, run_replay
 from clients.slam.pose_graph import PoseGraph
 from clients.slam.scan import BadScan, scan_points
 from clients.slam.se2 import between, compose, transform
 from clients.slam.sensor_replay import read_log, replay, score
 from clients.slam.simulated_run import ROUTES, SCANNERS, Scanner, field_of_view, simulate_run, write_log
+from clients.slam.tracking import TrackingRules, correct, release_loose_direction
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import load_map
 from planner_service.tools.trajectory_error import align, ate_rmse, rpe_per_metre
@@ -117,14 +118,20 @@ def test_a_loop_edge_pulls_a_drifted_square_back():
 
 
 def test_a_match_loose_along_a_corridor_keeps_the_odometry_along_it_and_gives_the_rest():
-    odometry, odometry_cov = np.array([0.30, 0.0, 0.0]), np.diag([0.03 ** 2, 0.03 ** 2, 0.03 ** 2])
-    matched, matched_cov = np.array([0.60, 0.02, 0.01]), np.diag([1.0 ** 2, 0.005 ** 2, 0.005 ** 2])
-    fused = fuse(odometry, odometry_cov, matched, matched_cov)
-    assert abs(fused[0] - 0.30) < 0.01  # along: the odometry
-    assert abs(fused[1] - 0.02) < 0.002 and abs(fused[2] - 0.01) < 0.001  # across and heading: the match
-    assert disagreement(odometry, odometry_cov, matched, matched_cov) < 16.3  # loose along: not ruled out
-    turned = matched + (0, 0, 0.3)  # a 17 degree heading jump the odometry did not see
-    assert disagreement(odometry, odometry_cov, turned, matched_cov) > 16.3
+    predicted, predicted_cov = np.array([0.30, 0.0, 0.0]), np.diag([0.03 ** 2, 0.03 ** 2, 0.03 ** 2])
+    corridor = np.diag([1.0 ** 2, 0.005 ** 2, 0.005 ** 2])  # loose along x
+    rules = TrackingRules()
+    tracked = correct(predicted, predicted_cov, Match(np.array([0.60, 0.02, 0.01]), 0.5, corridor), rules)
+    assert tracked.used == "match"
+    assert abs(tracked.pose[0] - 0.30) < 0.01  # along: the odometry
+    assert abs(tracked.pose[1] - 0.02) < 0.002 and abs(tracked.pose[2] - 0.01) < 0.001  # across and heading: the match
+    turned = Match(np.array([0.60, 0.02, 0.31]), 0.5, corridor)  # a 17 degree jump the odometry did not see
+    assert correct(predicted, predicted_cov, turned, rules).used == "ruled out"
+    clear = Match(np.array([0.60, 0.02, 0.31]), 0.9, corridor)  # ... unless the match is clear: a slip
+    slipped = correct(predicted, predicted_cov, clear, rules)
+    assert slipped.used == "match over odometry" and abs(slipped.pose[2] - 0.31) < 0.01
+    weak = Match(np.array([0.32, 0.0, 0.0]), 0.1, np.diag([1e-4] * 3))
+    assert correct(predicted, predicted_cov, weak, rules).used == "weak"
 
 
 def test_a_loop_match_is_trusted_only_across_the_direction_it_cannot_tell():
@@ -157,6 +164,33 @@ def test_a_drifted_loop_is_closed_by_slam_and_the_end_error_drops(tb3):
     assert closed.slam.graph.loop_count >= 1 and left_open.slam.graph.loop_count == 0
     drifted, fixed = score(left_open)["slam"]["end_error_m"], score(closed)["slam"]["end_error_m"]
     assert drifted > 0.5 and fixed < 0.15 and fixed < drifted / 4
+
+
+def test_a_false_loop_closure_is_refused_and_the_graph_is_left_as_it_was():
+    """A closure to a look-alike place 1.5 m off, as tight as a real match, after a true one: the
+    optimised graph's cost grows far beyond the chi-square bound, so it is refused and the poses
+    and edges are what they were; the true closure was taken."""
+    truth = [np.zeros(3)]
+    for step in range(40):  # a 5 m square
+        truth.append(compose(truth[-1], (0.5, 0.0, math.pi / 2 if step % 10 == 9 else 0.0)))
+    slam = GraphSlam()
+    graph = slam.graph
+    graph.add_pose(truth[0])
+    odometry_cov = np.diag([0.02 ** 2, 0.02 ** 2, 0.01 ** 2])
+    for k in range(1, len(truth)):
+        z = between(truth[k - 1], truth[k]) + (0.0, 0.0, 0.005)  # the heading drifts
+        graph.add_edge(k - 1, k, z, odometry_cov, "odometry")
+        graph.add_pose(compose(graph.poses[-1], z))
+    tight = np.diag([0.02 ** 2, 0.02 ** 2, 0.005 ** 2])
+    last = len(truth) - 1
+    assert slam.add_loop(0, last, between(truth[0], truth[last]), tight) == ""
+    assert graph.loop_count == 1
+    poses, edges = [p.copy() for p in graph.poses], len(graph.edges)
+    look_alike = between(truth[5], truth[25]) + (1.5, 0.0, 0.0)
+    why = slam.add_loop(5, 25, look_alike, tight)
+    assert "rejects it" in why or "breaks" in why
+    assert len(graph.edges) == edges and all(np.array_equal(a, b) for a, b in zip(poses, graph.poses))
+    assert slam.add_loop(5, 25, between(truth[5], truth[25]), tight) == ""  # the true one still fits
 
 
 def test_slam_beats_odometry_on_the_explore_drive(explore_log, tb3):

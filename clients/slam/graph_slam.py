@@ -2,25 +2,31 @@
 ``planner-slam replay``): the front end picks keyframes and matches them, the back end keeps the pose
 graph, closes loops and re-optimises, and the map is folded from the keyframes at their poses.
 
-Front end. A scan becomes a keyframe when the odometry says the robot moved ``keyframe_distance``
-or turned ``keyframe_angle`` since the last one (heading counts: a robot spinning on the spot
-still updates the map). Its points are matched against a likelihood field of the last
-``recent_keyframes`` keyframes, starting from the odometry's guess (:mod:`.matcher`). The new
-keyframe gets an odometry edge from the last one, and a scan-match edge with the match's
-covariance when the match is good (enough points, response >= ``min_match_response``, and not
-ruled out by the odometry: within ``match_gate``, a chi-square bound on their Mahalanobis
-distance); otherwise it stands on odometry alone. Its pose is the two edges' information-weighted
-mean (the graph's own optimum on a chain), so along a corridor, where the match is loose, the
-odometry holds it. Every other scan's pose is its keyframe's pose composed with the odometry since it.
+Front end. Every scan is tracked (:mod:`.tracking`): a Kalman filter on the robot's pose in the
+map, predicted by odometry, corrected by the scan's match to a likelihood field of the last
+``recent_keyframes`` keyframes (:mod:`.matcher`, a ``scan_window`` search around the prediction),
+so a real base's steadily drifting odometry is pinned to the map scan after scan instead of
+carrying the pose between keyframes. A scan becomes a keyframe when the odometry says the robot
+moved ``keyframe_distance`` or turned ``keyframe_angle`` since the last one (heading counts: a
+robot spinning on the spot still updates the map); its match searches the wider ``match_window``.
+The keyframe joins the graph at its tracked pose with an odometry edge from the last keyframe (its
+covariance scaled by :class:`OdometryTrust`, learnt from how far the odometry strays from the
+matches over ten keyframes) and, when its match was used, a match edge with the tracked
+uncertainty. The tracker's rules (a weak match unused, one that odometry rules out dropped unless
+it is clear enough to say the wheels slipped, a direction a corridor leaves loose not measured)
+are in :mod:`.tracking`. Every scan's pose is kept relative to its keyframe, so it moves with the
+keyframe when the graph is optimised.
 
 Back end. After each keyframe, older keyframes (at least ``loop_min_chain`` back in the graph)
 within ``loop_radius`` of it are loop candidates; the nearest one's neighbourhood is matched
-against the new scan with a wide window and no odometry prior, and the closure is accepted only
+against the new scan with a wide window and no odometry prior, and the closure is tried only
 when the response reaches ``loop_min_response`` and the match pins the position down to
 ``loop_max_sd`` in at least one direction; along a direction looser than that (a corridor or an
 aisle, whose look-alike places can fool a wide search by a metre) the loop edge constrains nothing.
-Then the whole graph is optimised (:mod:`.pose_graph`, Huber kernel) and the map rebuilt from
-every keyframe at its new pose.
+The graph is optimised with the closure (:mod:`.pose_graph`, Huber kernel), and the closure is kept
+only when the optimised graph agrees with it (``add_loop``: its cost grows by no more than a
+chi-square bound, and no earlier closure is broken); otherwise the graph is put back. Then the map
+is rebuilt from every keyframe at its new pose.
 
 Bad input never stops it: a scan it cannot use is skipped and counted (the first of each kind is
 logged), data out of time order is skipped, and odometry that jumps more than ``kidnap_distance``
@@ -37,14 +43,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from clients.mapping import GridSpec, OccupancyGridMapper
+from clients.mapping import GridSpec, OccupancyGridMapper, beam_reach
 
-from .matcher import LikelihoodField, Match, SearchWindow, match_scan
+from .matcher import LikelihoodField, SearchWindow, match_scan
 from .pose_graph import PoseGraph
 from .scan import BadScan, scan_points, thin_points
-from .se2 import between, compose, inverse, transform, wrap
+from .se2 import between, compose, inverse, transform
+from .tracking import (
+    SLIPPED,
+    Tracked,
+    TrackingRules,
+    correct,
+    difference,
+    predict,
+    relative_covariance,
+    release_loose_direction,
+    world_covariance,
+)
 
-FREE_VARIANCE = 1e4  # [m^2]: a measurement this loose constrains nothing
+KEYFRAME_NOTES = {"ruled out": "a keyframe match that odometry rules out (odometry only)",
+                  "match over odometry": "a keyframe match clear enough to overrule the odometry (the wheels slipped)"}
 
 
 @dataclass(frozen=True)
@@ -55,7 +73,7 @@ class SlamSettings:
     recent_keyframes: int = 10  # the matcher's reference
     match_window: SearchWindow = SearchWindow(xy=0.3, yaw=0.3)
     min_match_response: float = 0.3
-    match_gate: float = 16.3  # squared Mahalanobis distance from the odometry: chi-square, 3 dof, 99.9%
+    match_gate: float = 16.3  # squared Mahalanobis innovation: chi-square, 3 dof, 99.9%
     loop_radius: float = 3.0  # [m], between the estimates
     loop_min_chain: int = 20  # keyframes back in the graph
     loop_neighbours: int = 3  # keyframes each side of the candidate in its reference
@@ -63,11 +81,17 @@ class SlamSettings:
     loop_min_response: float = 0.6
     loop_max_sd: float = 0.2  # [m]: a closure's position looser than this along a direction is not trusted along it
     loop_cooldown: int = 5  # keyframes after a closure before the next try
+    loop_gate: float = 16.3  # a closure's squared Mahalanobis residual in the optimised graph: chi-square, 3 dof, 99.9%
     kidnap_distance: float = 1.0  # [m] of odometry in one step ...
     max_speed: float = 2.0  # [m/s] ... faster than this (a gap in the messages is not a kidnapping)
     resolution: float = 0.05  # of the map
     scanner_mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the scanner on the robot (base -> scan frame)
     keyframe_weight: float = 2.0  # a keyframe's scan counts as this many: one look decides a cell
+    match_every_scan: bool = True  # every scan tracked by its match to the recent keyframes, not odometry
+    scan_window: SearchWindow = SearchWindow(xy=0.15, yaw=0.15)  # for the scans between keyframes
+    loose_sd: float = 0.04  # [m]: a match looser than this along a direction says nothing along it
+    overrule_response: float = 0.6  # a match this good overrules odometry that disagrees with it
+    odometry_scale: float | None = None  # x the odometry edges' standard deviations; None: learnt (OdometryTrust)
 
 
 @dataclass
@@ -97,6 +121,7 @@ class GraphSlam:
         self.map = OccupancyGridMapper(map_spec) if map_spec else None
         self.skipped: Counter[str] = Counter()
         self.kidnaps = 0
+        self.refused_loops = 0  # closures the optimised graph rejected
         self.times = ScanTimes()
         self._anchor = np.zeros(3)  # re-anchored odometry = anchor o raw odometry
         self._raw_odom: np.ndarray | None = None
@@ -104,6 +129,12 @@ class GraphSlam:
         self._scan_t = -math.inf
         self._scans: list[tuple[float, int, np.ndarray]] = []  # t, keyframe, pose relative to it
         self._last_loop_try = -10 ** 9
+        self._field: LikelihoodField | None = None  # the recent keyframes', for the next scans
+        self.odometry_trust = OdometryTrust(fixed=settings.odometry_scale)
+        self.tracking: Counter[str] = Counter()  # how each scan was tracked
+        self._rules = TrackingRules(settings.min_match_response, settings.match_gate, settings.overrule_response,
+                                    settings.loose_sd)
+        self._last_scan: tuple[np.ndarray, Tracked] | None = None  # its odometry, and where it was tracked
 
     # -- input ---------------------------------------------------------------------------------
 
@@ -147,25 +178,29 @@ class GraphSlam:
         self._scan_t = t
         odom = compose(self._anchor, self._raw_odom)
         keyframe = self._keyframe_due(odom)
+        tracked = self._track(odom, points, keyframe)
         if keyframe:
-            self._add_keyframe(t, odom, points, scan)
+            self._add_keyframe(t, odom, points, scan, tracked)
+            tracked.pose = self.graph.poses[-1].copy()  # as the graph has it (a loop closure may have moved it)
         k = len(self.keyframes) - 1
-        self._scans.append((t, k, between(self.keyframes[k].odom, odom)))
+        rel = between(self.graph.poses[k], tracked.pose)
+        self._scans.append((t, k, rel))
+        self._last_scan = (odom, tracked)
         elapsed = (time.perf_counter() - start) * 1e3
         self.times.per_scan.append(elapsed)
         if keyframe:
             self.times.keyframe.append(elapsed)
-        return self.pose_at(k, odom)
+        return tracked.pose.copy()
 
     # -- output --------------------------------------------------------------------------------
 
-    def pose_at(self, k: int, odom: np.ndarray) -> np.ndarray:
-        return compose(self.graph.poses[k], between(self.keyframes[k].odom, odom))
-
     def current_pose(self) -> np.ndarray | None:
-        if not self.keyframes or self._raw_odom is None:
+        """The last scan's pose composed with the odometry since."""
+        if self._last_scan is None or self._raw_odom is None:
             return None
-        return self.pose_at(len(self.keyframes) - 1, compose(self._anchor, self._raw_odom))
+        last_odom, tracked = self._last_scan
+        _, k, rel = self._scans[-1]
+        return compose(compose(self.graph.poses[k], rel), between(last_odom, compose(self._anchor, self._raw_odom)))
 
     def map_to_odom(self) -> np.ndarray | None:
         """The correction T with estimate = T o raw odometry (ROS's map -> odom), or None yet."""
@@ -183,19 +218,22 @@ class GraphSlam:
         return mapper
 
     def map_spec(self) -> GridSpec:
-        """A grid covering every keyframe's reach."""
+        """A grid covering what the keyframes' beams mark (not a long-range scanner's limit: a
+        SICK's 81.91 m would be 80 m of unknown all round)."""
         res = self.settings.resolution
-        reach = max(float(k.scan["range_max"]) for k in self.keyframes)
+        reach = max((beam_reach(k.scan) for k in self.keyframes), default=0.0) + res
         xy = np.array([p[:2] for p in self.graph.poses])
         low = np.floor((xy.min(axis=0) - reach) / res) * res
         high = np.ceil((xy.max(axis=0) + reach) / res) * res
-        width, height = np.round((high - low) / res).astype(int)
+        width, height = np.maximum(np.round((high - low) / res).astype(int), 1)
         return GridSpec(int(width), int(height), res, (float(low[0]), float(low[1])))
 
     def summary(self) -> dict:
         t = self.times
         median = lambda v: round(float(np.median(v)), 2) if v else None  # noqa: E731
         return {"scans": len(self._scans), "keyframes": len(self.keyframes), "loop_closures": self.graph.loop_count,
+                "loops_refused": self.refused_loops,
+                "loops_rejected_by_final_graph": self.loops_rejected(),
                 "kidnaps": self.kidnaps, "skipped": dict(self.skipped),
                 "ms_per_scan_median": median(t.per_scan),
                 "ms_per_scan_p99": round(float(np.percentile(t.per_scan, 99)), 2) if t.per_scan else None,
@@ -210,45 +248,62 @@ class GraphSlam:
         d = between(self.keyframes[-1].odom, odom)
         return math.hypot(d[0], d[1]) >= self.settings.keyframe_distance or abs(d[2]) >= self.settings.keyframe_angle
 
-    def _add_keyframe(self, t: float, odom: np.ndarray, points: np.ndarray, scan: dict) -> None:
+    def _track(self, odom: np.ndarray, points: np.ndarray, keyframe: bool) -> Tracked:
+        """The scan's pose: the last scan's tracked forward by odometry, corrected by the scan's
+        match to the recent keyframes (every scan, or with ``match_every_scan`` off keyframes only)."""
         s = self.settings
+        if self._last_scan is None:
+            return Tracked(odom.copy(), np.zeros((3, 3)), "first")
+        last_odom, last = self._last_scan
+        step = between(last_odom, odom)
+        predicted, covariance = predict(last.pose, last.covariance, step,
+                                        odometry_covariance(step) * self.odometry_trust.scale ** 2)
+        if len(points) < s.min_points:
+            if keyframe:
+                self.skip("a keyframe scan with too few returns to match (odometry only)", quiet=True)
+            return Tracked(predicted, covariance, "odometry")
+        match = None
+        if self._field is not None and (keyframe or s.match_every_scan):
+            match = match_scan(points, predicted, self._field, s.match_window if keyframe else s.scan_window)
+        tracked = correct(predicted, covariance, match, self._rules)
+        self.tracking[tracked.used] += 1
+        if keyframe and tracked.used in KEYFRAME_NOTES:
+            self.skip(KEYFRAME_NOTES[tracked.used], quiet=True)
+        return tracked
+
+    def _add_keyframe(self, t: float, odom: np.ndarray, points: np.ndarray, scan: dict, tracked: Tracked) -> None:
+        """A keyframe at its tracked pose: an odometry edge from the last one and, when its match
+        was used, a match edge with the tracked uncertainty; then a loop closure is tried."""
         if not self.keyframes:
-            self.graph.add_pose(odom)
+            self.graph.add_pose(tracked.pose)
             self.keyframes.append(Keyframe(t, odom, points, scan))
-            self._fold(len(self.keyframes) - 1)
+            self._fold(0)
+            self._field = self._recent_field()
             return
         prev = len(self.keyframes) - 1
         motion = between(self.keyframes[prev].odom, odom)
-        guess = compose(self.graph.poses[prev], motion)
-        match = self._match_recent(points, guess) if len(points) >= s.min_points else None
-        if len(points) < s.min_points:
-            self.skip("a keyframe scan with too few returns to match (odometry only)", quiet=True)
-        motion_covariance = odometry_covariance(motion)
-        rel = motion
-        if match is not None:
-            matched = between(self.graph.poses[prev], match.pose)
-            matched_covariance = relative_covariance(self.graph.poses[prev], match.covariance)
-            if disagreement(motion, motion_covariance, matched, matched_covariance) > s.match_gate:
-                self.skip("a keyframe match that odometry rules out (odometry only)", quiet=True)
-                match = None
-            else:
-                rel = fuse(motion, motion_covariance, matched, matched_covariance)
-        k = self.graph.add_pose(compose(self.graph.poses[prev], rel))
+        matched = between(self.graph.poses[prev], tracked.pose)
+        if tracked.used.startswith("match"):
+            self.odometry_trust.observe(motion, matched)
+        motion_covariance = odometry_covariance(motion) * self.odometry_trust.scale ** 2
+        if tracked.used == "match over odometry":
+            motion_covariance = motion_covariance * SLIPPED
+        k = self.graph.add_pose(tracked.pose)
         self.keyframes.append(Keyframe(t, odom, points, scan))
         self.graph.add_edge(prev, k, motion, motion_covariance, "odometry")
-        if match is not None:
-            self.graph.add_edge(prev, k, matched, matched_covariance, "match")
+        if tracked.used.startswith("match"):
+            matched_covariance = relative_covariance(self.graph.poses[prev], tracked.covariance)
+            self.graph.add_edge(prev, k, matched, matched_covariance + np.diag([1e-8] * 3), "match")
         if not self._close_loop(k):
             self._fold(k)
+        self._field = self._recent_field()
 
-    def _match_recent(self, points: np.ndarray, guess: np.ndarray) -> Match | None:
+    def _recent_field(self) -> LikelihoodField | None:
+        """The likelihood field of the last ``recent_keyframes`` keyframes at their poses."""
         s = self.settings
         recent = range(max(0, len(self.keyframes) - s.recent_keyframes), len(self.keyframes))
         reference = self._reference(recent)
-        if len(reference) < s.min_points:
-            return None
-        match = match_scan(points, guess, LikelihoodField(reference, margin=s.match_window.xy), s.match_window)
-        return match if match.response >= s.min_match_response else None
+        return LikelihoodField(reference, margin=s.match_window.xy) if len(reference) >= s.min_points else None
 
     def _reference(self, keyframes) -> np.ndarray:
         clouds = [transform(self.graph.poses[k], self.keyframes[k].points) for k in keyframes]
@@ -276,15 +331,57 @@ class GraphSlam:
         if match.response < s.loop_min_response or covariance is None:
             self.times.loop.append((time.perf_counter() - start) * 1e3)
             return False
-        rel = between(self.graph.poses[j], match.pose)
-        self.graph.add_edge(j, k, rel, relative_covariance(self.graph.poses[j], covariance), "loop")
         moved = math.hypot(*(match.pose[:2] - self.graph.poses[k][:2]))
-        self.graph.optimize()
-        self.log(f"loop closed: keyframe {k} matched keyframe {j} (response {match.response:.2f}, "
-                 f"correction {moved:.2f} m)")
-        self._rebuild_map()
+        refused = self.add_loop(j, k, between(self.graph.poses[j], match.pose),
+                                            relative_covariance(self.graph.poses[j], covariance))
+        if refused:
+            self.refused_loops += 1
+            self.log(f"loop refused: keyframe {k} matched keyframe {j} (response {match.response:.2f}, "
+                     f"correction {moved:.2f} m) but {refused}")
+        else:
+            self.log(f"loop closed: keyframe {k} matched keyframe {j} (response {match.response:.2f}, "
+                     f"correction {moved:.2f} m)")
+            self._rebuild_map()
         self.times.loop.append((time.perf_counter() - start) * 1e3)
-        return True
+        return not refused
+
+    def add_loop(self, j: int, k: int, z: np.ndarray, covariance: np.ndarray) -> str:
+        """Add a loop edge and optimise, unless the optimised graph says it does not belong: its
+        cost (the sum of every edge's squared Mahalanobis residual) grew by more than
+        ``loop_gate``, the chi-square bound of one 3-dof measurement (the chain and the earlier
+        closures disagree with it: a look-alike place), or an earlier closure that agreed is pushed
+        beyond that bound (the two cannot both be right, and the earlier one had the graph's
+        agreement). Then the graph is put back as it was. Why it was refused, or "" when added."""
+        before = self.graph.snapshot()
+        cost = float(self.graph.chi2().sum())
+        gate = self.settings.loop_gate * self._overconfidence(cost)
+        agreed = self.graph.chi2("loop") <= gate
+        self.graph.add_edge(j, k, z, covariance, "loop")
+        self.graph.optimize()
+        grown = float(self.graph.chi2().sum()) - cost
+        broken = int(np.sum(agreed & (self.graph.chi2("loop")[:-1] > gate)))
+        why = ""
+        if grown > gate:
+            why = f"the optimised graph rejects it (its cost grew by {grown:.1f} > {gate:.1f}, chi-square)"
+        elif broken:
+            why = f"it breaks {broken} earlier closure{'s' if broken > 1 else ''}"
+        if why:
+            self.graph.restore(before)
+        return why
+
+    def loops_rejected(self) -> int:
+        """Accepted closures that the graph as it stands rejects (beyond the scaled gate)."""
+        gate = self.settings.loop_gate * self._overconfidence(float(self.graph.chi2().sum()))
+        return int(np.sum(self.graph.chi2("loop") > gate))
+
+    def _overconfidence(self, cost: float) -> float:
+        """How much the graph's own residuals exceed what its covariances promise: its cost per
+        degree of freedom (the a-posteriori variance factor), never below 1. A real log's edges are
+        more certain than they deserve (the matches' covariances most of all), so a bound for
+        calibrated ones would refuse true closures: on FR079 it refused one, and the error over
+        the relations rose from 0.047 to 0.057 m (measured)."""
+        dof = 3 * len(self.graph.edges) - 3 * (len(self.graph.poses) - 1)
+        return max(1.0, cost / dof) if dof > 0 else 1.0
 
     # -- map -----------------------------------------------------------------------------------
 
@@ -307,6 +404,45 @@ class GraphSlam:
         return False
 
 
+class OdometryTrust:
+    """How far to trust this robot's odometry, learnt from its scan matches.
+
+    ``odometry_covariance`` is a good base's (a simulated Burger's). A real base's odometry errs in
+    ways a per-step noise cannot say: FR079's heading drifts steadily, so step by step it looks
+    fine while over a few metres it is several of its own standard deviations off. So the chain of
+    the last ``span`` keyframes is compared, odometry against the matches, in units of the
+    chain's standard deviations (summed as if its errors were random): the scale that makes the
+    median of the last ``window`` such squared distances what it would be were the model right
+    (chi-square, 3 dof) multiplies every odometry standard deviation, never below 1 (a good base
+    keeps its model) nor above ``ceiling``. A median, so a few wrong matches do not move it.
+    """
+
+    CHI2_3_MEDIAN = 2.366
+
+    def __init__(self, span: int = 10, window: int = 50, ceiling: float = 30.0, fixed: float | None = None):
+        self.span, self.window, self.ceiling = span, window, ceiling
+        self.fixed = fixed
+        self._chain: list[tuple[np.ndarray, np.ndarray]] = []  # (odometry, matched) of the last keyframes
+        self._samples: list[float] = []
+        self.scale = 1.0 if fixed is None else fixed
+
+    def observe(self, motion: np.ndarray, matched: np.ndarray) -> None:
+        if self.fixed is not None:
+            return
+        self._chain = (self._chain + [(motion, matched)])[-self.span:]
+        if len(self._chain) < self.span:
+            return
+        by_odometry, by_matches, covariance = np.zeros(3), np.zeros(3), np.zeros((3, 3))
+        for odometry_step, matched_step in self._chain:
+            covariance += world_covariance(by_odometry, odometry_covariance(odometry_step))
+            by_odometry, by_matches = compose(by_odometry, odometry_step), compose(by_matches, matched_step)
+        d = difference(by_odometry, by_matches)
+        self._samples = (self._samples + [float(d @ np.linalg.solve(covariance, d))])[-self.window:]
+        if len(self._samples) >= self.span:
+            ratio = float(np.median(self._samples)) / self.CHI2_3_MEDIAN
+            self.scale = float(np.clip(math.sqrt(ratio), 1.0, self.ceiling))
+
+
 def odometry_covariance(motion: np.ndarray) -> np.ndarray:
     """Position: 10% of the distance plus 5 mm (the motion model's random part is 7% at its
     defaults, alpha3 = 0.005; the rest is room for the systematic part). Tight on the spot, so a
@@ -317,50 +453,6 @@ def odometry_covariance(motion: np.ndarray) -> np.ndarray:
     sxy = 0.005 + 0.1 * distance
     syaw = 0.02 + 0.05 * turn + 0.05 * distance
     return np.diag([sxy ** 2, sxy ** 2, syaw ** 2])
-
-
-def fuse(a: np.ndarray, covariance_a: np.ndarray, b: np.ndarray, covariance_b: np.ndarray) -> np.ndarray:
-    """The information-weighted mean of two measurements of one relative pose: what the graph's
-    optimum is on a chain, so a keyframe keeps the odometry where its match is loose (along a corridor)."""
-    gain = covariance_a @ np.linalg.inv(covariance_a + covariance_b)
-    fused = a + gain @ _difference(a, b)
-    fused[2] = wrap(fused[2])
-    return fused
-
-
-def disagreement(a: np.ndarray, covariance_a: np.ndarray, b: np.ndarray, covariance_b: np.ndarray) -> float:
-    """The squared Mahalanobis distance between two measurements of one relative pose."""
-    d = _difference(a, b)
-    return float(d @ np.linalg.solve(covariance_a + covariance_b, d))
-
-
-def _difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    d = np.asarray(b, float) - a
-    d[2] = wrap(d[2])
-    return d
-
-
-def release_loose_direction(covariance: np.ndarray, max_sd: float) -> np.ndarray | None:
-    """A loop match's covariance with its position left free along a direction looser than
-    ``max_sd`` (a corridor or an aisle that looks alike along it: the best of its look-alike
-    places may be the wrong one, but the match still fixes the position across it and the
-    heading), or None when the position is that loose both ways (no information to trust)."""
-    values, vectors = np.linalg.eigh(covariance[:2, :2])
-    if values[0] > max_sd ** 2:
-        return None
-    if values[1] <= max_sd ** 2:
-        return covariance
-    released = covariance.copy()
-    along = vectors[:, 1]
-    released[:2, :2] += FREE_VARIANCE * np.outer(along, along)
-    return released
-
-
-def relative_covariance(frame: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-    """A world-frame pose covariance expressed in ``frame`` (rotated; the frame itself taken as exact)."""
-    c, s = math.cos(frame[2]), math.sin(frame[2])
-    rotation = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-    return rotation @ covariance @ rotation.T
 
 
 def pose_or_none(pose) -> np.ndarray | None:

@@ -49,6 +49,25 @@ class PoseGraph:
     def add_edge(self, i: int, j: int, z, covariance: np.ndarray, kind: str) -> None:
         self.edges.append(Edge(i, j, np.asarray(z, float), sqrt_information(covariance), kind))
 
+    def chi2(self, kind: str | None = None) -> np.ndarray:
+        """Each edge's squared Mahalanobis residual at the current poses (of one ``kind``, or all):
+        what a consistency test compares with a chi-square bound."""
+        if not self.edges:
+            return np.zeros(0)
+        i, j, z, s = self._arrays()
+        whitened = self._residuals(np.concatenate(self.poses), i, j, z, s)[:-3].reshape(-1, 3)
+        chi2 = (whitened ** 2).sum(axis=1)
+        return chi2 if kind is None else chi2[[e.kind == kind for e in self.edges]]
+
+    def snapshot(self) -> tuple[int, list[np.ndarray]]:
+        return len(self.edges), [p.copy() for p in self.poses]
+
+    def restore(self, snapshot: tuple[int, list[np.ndarray]]) -> None:
+        """Back to a snapshot: the edges added since dropped, the poses as they were."""
+        edges, poses = snapshot
+        del self.edges[edges:]
+        self.poses[:len(poses)] = [p.copy() for p in poses]
+
     @property
     def loop_count(self) -> int:
         return sum(e.kind == "loop" for e in self.edges)

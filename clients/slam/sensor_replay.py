@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from clients.mapping import GridSpec
 from planner_service.tools.trajectory_error import ate_rmse, end_error, rpe_per_metre
 
 from .graph_slam import GraphSlam, SlamSettings, pose_or_none
@@ -119,32 +118,8 @@ def write_outputs(run: Replay, out: str | Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     write_trajectory(run.slam, out / "trajectory.jsonl")
     if run.slam.keyframes:
-        run.slam.build_map(map_spec(run.slam)).save(out, "map")
+        run.slam.build_map(run.slam.map_spec()).save(out, "map")
     return run.slam.summary()
-
-
-def map_spec(slam: GraphSlam) -> GridSpec:
-    """A grid covering what the keyframes' beams reach: their farthest return, or range_max where a
-    finite beam at or beyond it traces free space that far. (GraphSlam.map_spec pads by range_max,
-    which for a SICK that reports up to 81.91 m is 80 m of unknown all round.)"""
-    res = slam.settings.resolution
-    reach = 0.0
-    for k in slam.keyframes:
-        try:
-            ranges = np.asarray(k.scan["ranges"], float)
-            low, high = float(k.scan["range_min"]), float(k.scan["range_max"])
-        except (KeyError, TypeError, ValueError):
-            continue
-        with np.errstate(invalid="ignore"):
-            finite = ranges[np.isfinite(ranges) & (ranges >= low)]
-        returned = finite[finite < high]
-        reach = max(reach, float(returned.max(initial=0.0)), high if (finite >= high).any() else 0.0)
-    reach = min(reach, max(float(k.scan["range_max"]) for k in slam.keyframes)) + res
-    xy = np.array([p[:2] for p in slam.graph.poses])
-    low = np.floor((xy.min(axis=0) - reach) / res) * res
-    high = np.ceil((xy.max(axis=0) + reach) / res) * res
-    width, height = np.maximum(np.round((high - low) / res).astype(int), 1)
-    return GridSpec(int(width), int(height), res, (float(low[0]), float(low[1])))
 
 
 def write_trajectory(slam: GraphSlam, path: str | Path) -> None:
