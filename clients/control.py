@@ -127,6 +127,54 @@ class PathTracker:
         return {"v": u, "w": w, "done": False, "cross_track": cross_track, "left": left}
 
 
+class CuspTracker:
+    """Follows a path that may reverse (a Reeds-Shepp plan): split at its cusps into stretches
+    driven forwards or backwards, each followed by a :class:`PathTracker`, one after the other,
+    the robot stopping at each cusp. Backwards, the controlled point is ahead of the axle in the
+    direction of travel: the robot is tracked as a forward unicycle with heading theta + pi and the
+    command's speed negated (the turn rate is the same)."""
+
+    def __init__(self, path: np.ndarray, settings: TrackerSettings, direction=None):
+        path = np.asarray(path, float)
+        direction = np.asarray(direction if direction is not None else driving_direction(path), int)
+        cuts = [0, *(int(i) for i in np.flatnonzero(direction[1:-1] != direction[:-2]) + 1), len(path) - 1]
+        self.stretches = [(PathTracker(path[a:b + 1], settings), int(direction[a])) for a, b in zip(cuts, cuts[1:])
+                          if b > a] or [(PathTracker(path, settings), 1)]
+        self.current = 0
+
+    @property
+    def cusps(self) -> int:
+        return len(self.stretches) - 1
+
+    def rest(self) -> np.ndarray:
+        """The positions still to drive (for checking the path against a new map)."""
+        tracker = self.stretches[self.current][0]
+        later = [t.xy[:-1] for t, _ in self.stretches[self.current + 1:]]
+        return np.vstack([tracker.xy[tracker.index:-1], *later]) if later else tracker.xy[tracker.index:-1]
+
+    def command(self, x: float, y: float, theta: float) -> dict:
+        tracker, way = self.stretches[self.current]
+        command = tracker.command(x, y, theta if way > 0 else theta + math.pi)
+        if way < 0:
+            command["v"] = -command["v"]
+        if command["done"] and self.current < len(self.stretches) - 1:
+            self.current += 1  # at the cusp: stopped this tick, the next stretch from the next
+            command["done"] = False
+            command["left"] = self.stretches[self.current][0].end_s
+        command["direction"] = way
+        return command
+
+
+def driving_direction(path: np.ndarray) -> np.ndarray:
+    """+1 / -1 at each pose: whether the step to the next pose goes along its heading or against it."""
+    if len(path) < 2:
+        return np.ones(len(path), int)
+    step = np.diff(path[:, :2], axis=0)
+    along = step[:, 0] * np.cos(path[:-1, 2]) + step[:, 1] * np.sin(path[:-1, 2])
+    direction = np.where(along < 0, -1, 1)
+    return np.append(direction, direction[-1])
+
+
 @dataclass
 class FieldSettings:
     epsilon: float = 0.05

@@ -41,7 +41,7 @@ from planner_service.service.zenoh_flags import add_session_flags, renamed_flags
 from planner_service.tools.program import EXIT_FAILED, EXIT_OK, run_program
 from planner_service.tools.request_flags import add_planner_flag
 
-from .control import FieldController, FieldSettings, PathTracker, TrackerSettings
+from .control import CuspTracker, FieldController, FieldSettings, TrackerSettings
 from .geometry import ObstacleGeometry
 from .latest_pose import LatestPose
 from .sim import BURGER_RADIUS, BURGER_SPEED, BURGER_TURN_RATE
@@ -224,7 +224,7 @@ class Controller:
 
     # ---------------------------------------------------------------- planning
 
-    def plan_from(self, pose: dict, result: DriveResult, hold: bool = False) -> PathTracker:
+    def plan_from(self, pose: dict, result: DriveResult, hold: bool = False) -> CuspTracker:
         """A plan from ``pose`` to the goal. A map not on the service yet (a mapper builds it) is
         waited for up to ``map_timeout``; with ``hold``, no planning instance (or a busy one) is
         retried with backoff for up to ``outage_grace``, the robot held still meanwhile."""
@@ -260,7 +260,8 @@ class Controller:
             self.recorder.log_plan(reply.path)
         if self.ros is not None:
             self.ros.publish_plan(reply.path)
-        return PathTracker(reply.path, st.tracker)
+        direction = reply.waypoints.direction if reply.waypoints is not None else None
+        return CuspTracker(reply.path, st.tracker, direction)
 
     # ---------------------------------------------------------------- driving
 
@@ -384,24 +385,24 @@ class Controller:
     def _service_answers(self) -> bool:
         return self.client is not None and bool(self.client.instances())
 
-    def _clear_on_own_map(self, tracker: PathTracker) -> bool:
+    def _clear_on_own_map(self, tracker: CuspTracker) -> bool:
         """Is the rest of the path clear on the robot's own copy of the map (if it has one)?"""
         if self.geometry is None:
             return True
-        rest = tracker.xy[tracker.index:]
+        rest = tracker.rest()
         radius = self.settings.radius
         return all(self.geometry.clearance(x, y, up_to=radius + 0.01) > radius for x, y in rest[:, :2])
 
-    def _still_valid(self, tracker: PathTracker) -> bool | None:
+    def _still_valid(self, tracker: CuspTracker) -> bool | None:
         """Is the rest of the path clear on the service's newest map (None: no answer now)?"""
         st = self.settings
-        rest = tracker.xy[tracker.index:-1]
+        rest = tracker.rest()
         try:
             return self.client.validate(st.map, rest, st.radius, st.unknown_is_free).valid
         except PlannerError as e:
             return None if e.code in RETRIED else False
 
-    def _replan(self, pose: dict, result: DriveResult, why: str) -> PathTracker | None:
+    def _replan(self, pose: dict, result: DriveResult, why: str) -> CuspTracker | None:
         """A new plan from where the robot is, or None (the current path kept): a failed replan is
         tried again after RETRY_MAX, not at every tick."""
         result.replans += 1

@@ -190,6 +190,10 @@ def check_path(reply: dict, request: dict, map_yaml: str | Path, *, step: float 
     path = np.asarray(reply["path"], float)
     start, goal = request["start"], request["goal"]
     assert path.ndim == 2 and path.shape[1] == 3 and len(path) >= 1
+    obstacles = ExactObstacles(map_yaml, request.get("unknown_is_free", False))
+    if reply.get("waypoints") is not None:
+        check_driving_notes(reply, path, obstacles, request.get("robot_radius", 0.0525),
+                            request.get("motion", "dubins"), request.get("turning_radius", 0.2))
     if len(path) == 1:  # already at the goal: the start alone
         assert reply["length"] == 0.0 and math.dist(path[0, :2], goal[:2]) <= request.get("goal_tolerance", 0.1)
         path = np.vstack([path, path])
@@ -209,7 +213,6 @@ def check_path(reply: dict, request: dict, map_yaml: str | Path, *, step: float 
     else:
         points = curve_points(path, turning_radius, step, request.get("waypoint_spacing", 0.05),
                               forward_only=motion == "dubins")
-    obstacles = ExactObstacles(map_yaml, request.get("unknown_is_free", False))
     clear = obstacles.clearance(points, radius + step)
     worst = int(np.argmin(clear))
     assert clear[worst] >= radius, f"disc hits an obstacle at {points[worst]}: clearance {clear[worst]:.4f} < {radius}"
@@ -223,6 +226,35 @@ def check_path(reply: dict, request: dict, map_yaml: str | Path, *, step: float 
     else:
         longest = np.sum(2 * turning_radius * np.arcsin(np.minimum(1.0, steps / (2 * turning_radius))))
     assert reply["length"] <= longest + 1e-6, f"length {reply['length']} but the curve is at most {longest}"
+
+
+def check_driving_notes(reply: dict, path: np.ndarray, obstacles, radius: float, motion: str,
+                        turning_radius: float) -> None:
+    """The reply's waypoint notes: clearance within 1 mm of the exact one (measured here up to
+    0.5 m), curvature 1/r on arcs and 0 on lines (0 everywhere for holonomic paths), direction the
+    way each step goes against the pose's heading, cusps exactly where it flips."""
+    notes = reply["waypoints"]
+    clearance, curvature = np.asarray(notes["clearance"]), np.asarray(notes["curvature"])
+    direction = np.asarray(notes["direction"], int)
+    assert len(clearance) == len(curvature) == len(direction) == len(path)
+    judged = obstacles.clearance(path[:, :2], 0.5 + radius)
+    measured = judged < 0.5 + radius - 1e-9  # beyond that the judge says only "at least"
+    exact = judged - radius
+    assert np.all(np.abs(clearance[measured] - exact[measured]) <= 1e-3), "clearance off by more than 1 mm"
+    assert np.all(clearance[~measured] >= 0.5 - 1e-3)
+    if motion == "holonomic":
+        assert np.all(curvature == 0) and np.all(direction == 1)
+    else:
+        k = np.abs(curvature)
+        assert np.all((k < 1e-3) | (np.abs(k - 1 / turning_radius) < 1e-3 / turning_radius)), "curvature not 0 or 1/r"
+        step = np.diff(path[:, :2], axis=0)  # (a holonomic path's corners turn on the spot: no heading to go by)
+        moving = np.hypot(step[:, 0], step[:, 1]) > 1e-6
+        along = step[:, 0] * np.cos(path[:-1, 2]) + step[:, 1] * np.sin(path[:-1, 2])
+        assert np.all(np.sign(along[moving]) == direction[:-1][moving]), "direction disagrees with the steps"
+    flips = [i for i in range(1, len(path) - 1) if direction[i] != direction[i - 1]]
+    assert reply.get("cusps", []) == flips
+    if motion == "dubins":
+        assert not flips
 
 
 def check_curvature(path: np.ndarray, turning_radius: float, forward_only: bool) -> None:

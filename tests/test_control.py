@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from clients.control import (
+    CuspTracker,
     FieldController,
     FieldSettings,
     PathTracker,
@@ -17,6 +18,10 @@ from clients.control import (
 )
 from clients.geometry import ObstacleGeometry
 from clients.sim import SimRobot
+from planner_service.planning import plan
+from planner_service.protocol.requests import parse_plan_request
+from tests.conftest import MAPS
+from tests.exact_geometry import ExactObstacles
 
 
 def test_feedback_linearization_gives_the_point_the_wanted_velocity():
@@ -95,3 +100,25 @@ def test_without_the_rotation_the_cylinder_on_the_line_stalls_the_robot(bundled_
     robot = SimRobot(geometry, 1.0, 2.0, 0.0)
     drive(robot, FieldController(geometry, (5.0, 2.0), FieldSettings(rotation=0.0), 0.0525).command, 40.0)
     assert robot.x < 3.0 - 0.3 and abs(robot.y - 2.0) < 0.05, "stuck in front of the cylinder"
+
+
+def test_a_reeds_shepp_plan_with_a_cusp_is_driven_backwards_then_forwards_to_its_goal(bundled_maps):
+    """The robot faces away from a goal just behind it and to the side: the plan reverses 0.4 m,
+    stops at the cusp, and drives forwards; driven in closed loop, judged by the exact checker."""
+    world = bundled_maps["turtlebot3_world"]
+    request = parse_plan_request({"map": "turtlebot3_world", "start": [-1.5, -1.5, math.pi], "goal": [-1.1, -1.6, 0.0],
+                                  "planner": "rrtstar", "motion": "reeds_shepp", "robot_radius": 0.0825,
+                                  "time_limit": 2.0, "seed": 3})
+    reply = plan(request, {world.name: world}).reply
+    assert reply.cusps, "the plan reverses"
+    tracker = CuspTracker(reply.path, TrackerSettings(), reply.waypoints.direction)
+    assert tracker.cusps == len(reply.cusps)
+    robot = SimRobot(ObstacleGeometry(world), -1.5, -1.5, math.pi)
+    trajectory = drive(robot, tracker.command, 60.0)
+    assert trajectory[-1][3]["done"], "reaches the end"
+    assert math.dist((robot.x, robot.y), (-1.1, -1.6)) < 0.02
+    commands = [c for *_, c in trajectory]
+    assert min(c["v"] for c in commands) < -0.05 and max(c["v"] for c in commands) > 0.05  # backwards, then forwards
+    assert max(c["cross_track"] for c in commands) < 0.03
+    xy = np.array([(x, y) for x, y, *_ in trajectory])
+    assert ExactObstacles(MAPS / "turtlebot3_world.yaml").clearance(xy, 0.06).min() >= 0.0525  # the Burger's disc

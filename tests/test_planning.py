@@ -61,6 +61,17 @@ def test_a_goal_with_heading_is_reached_with_that_heading(tb3, motion):
     assert abs(math.remainder(reply["path"][-1][2] - math.pi / 2, 2 * math.pi)) <= 0.1 + 1e-9
 
 
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
+def test_a_robot_facing_west_plans_from_yaw_pi_to_a_goal_facing_west(tb3, motion):
+    """Yaw exactly pi (the start of an OccupancyGrid robot facing -x) is in the contract's
+    (-pi, pi]; OMPL's SO2 takes [-pi, pi) and once refused it as an invalid start and goal."""
+    request, result = run({tb3.name: tb3}, planner="rrt", motion=motion, start=[-1.5, -1.5, math.pi],
+                          goal=[1.5, 1.5, math.pi], time_limit=2.0)
+    reply = result.reply.wire()
+    check_path(reply, request, TB3_YAML)
+    assert abs(math.remainder(reply["path"][-1][2] - math.pi, 2 * math.pi)) <= 0.1 + 1e-9
+
+
 def test_holonomic_headings_follow_the_travel_and_the_goal_heading_is_a_turn_in_place(tb3):
     _, result = run({tb3.name: tb3}, planner="rrt", motion="holonomic", goal=[1.5, 1.5, 2.0], seed=2)
     path = np.array(result.reply.path.tolist())

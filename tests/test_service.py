@@ -34,6 +34,7 @@ from tests.exact_geometry import check_path
 # Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
 pytestmark = pytest.mark.xdist_group("test_service")
 
+SLOW = {"planner": "rrtstar", "converge": False}  # a plan that takes its whole time limit
 RRT = {**CLASSIC, "planner": "rrt"}
 
 
@@ -191,7 +192,7 @@ def test_busy_when_every_worker_and_the_queue_are_taken(processes):
     p = processes.add(service(port, "--workers", "1", "--queue", "0"))
     with PlannerClient(connect=[endpoint(port)], timeout=20) as client:
         client.wait_for_service()
-        slow = threading.Thread(target=lambda: client.plan(**CLASSIC, planner="rrtstar", time_limit=2.0))
+        slow = threading.Thread(target=lambda: client.plan(**CLASSIC, **SLOW, time_limit=2.0))
         slow.start()
         wait_until(lambda: client.health().busy == 1, what="the worker to be busy")
         with pytest.raises(PlannerError) as info:
@@ -257,7 +258,7 @@ def test_a_client_timeout_is_its_own_error(svc):
     with PlannerClient(connect=[endpoint(port)], timeout=0.3) as impatient:
         impatient.wait_for_service()
         with pytest.raises(PlannerTimeout) as info:
-            impatient.plan(**CLASSIC, planner="rrtstar", time_limit=1.5)
+            impatient.plan(**CLASSIC, **SLOW, time_limit=1.5)
     assert info.value.code == "timeout"
 
 
@@ -269,7 +270,7 @@ def test_a_request_fails_over_when_its_instance_dies_mid_request():
             client.wait_for_service(count=2)
             result = {}
             t = threading.Thread(target=lambda: result.update(
-                reply=client.plan(**CLASSIC, planner="rrtstar", motion="holonomic", time_limit=1.5)))
+                reply=client.plan(**CLASSIC, **SLOW, motion="holonomic", time_limit=1.5)))
             t.start()
             busy = wait_until(lambda: [i for i in by_id if client.health(i).busy], what="a busy instance")[0]
             by_id[busy].proc.kill()
@@ -318,7 +319,7 @@ def test_a_plan_running_during_an_upload_is_valid_on_the_map_it_started_on(svc, 
     _, client, _ = svc
     client.upload_map("atomic_door", MAPS / "door.yaml")
     moved = moved_door_map(tmp_path)
-    request = {"start": [1.0, 1.5, 0.0], "goal": [5.0, 1.5], "planner": "rrtstar", "motion": "holonomic"}
+    request = {"start": [1.0, 1.5, 0.0], "goal": [5.0, 1.5], **SLOW, "motion": "holonomic"}
     result = {}
     t = threading.Thread(target=lambda: result.update(reply=client.plan("atomic_door", **request, time_limit=1.5)))
     t.start()
@@ -366,7 +367,7 @@ def test_a_lost_worker_answers_its_query_once_with_internal_and_is_replaced(proc
             pids.append(busy_worker(client))
             os.kill(pids[0], signum)
 
-        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": time_limit},
+        oks, errs = answers_to_one_query(port, {**CLASSIC, **SLOW, "time_limit": time_limit},
                                          hit_the_worker)
         assert oks == [] and len(errs) == 1
         assert errs[0]["error"]["code"] == "internal" and words in errs[0]["error"]["message"]
@@ -384,7 +385,7 @@ def test_sigterm_answers_the_query_in_flight_once(processes):
             busy_worker(client)
             p.proc.send_signal(signal.SIGTERM)
 
-        oks, errs = answers_to_one_query(port, {**CLASSIC, "planner": "rrtstar", "time_limit": 20.0}, stop_the_service)
+        oks, errs = answers_to_one_query(port, {**CLASSIC, **SLOW, "time_limit": 20.0}, stop_the_service)
     assert oks == [] and len(errs) == 1
     assert errs[0]["error"]["code"] == "internal" and "shutting down" in errs[0]["error"]["message"]
     assert p.proc.wait(10) == 0 and "stopped" in p.output()
@@ -440,7 +441,7 @@ def test_a_lone_client_may_use_every_place_of_an_idle_service(svc):
         replies.append("ok" if reply.ok is not None else json.loads(reply.err.payload.to_bytes())["error"]["code"])
 
     with zenoh.open(make_config(mode="client", connect=[endpoint(port)])) as session:
-        payload = json.dumps({**CLASSIC, "planner": "rrtstar", "time_limit": 0.3}).encode()
+        payload = json.dumps({**CLASSIC, **SLOW, "time_limit": 0.3}).encode()
         for _ in range(8):  # no attachment: the anonymous client
             session.get("planner/plan", zenoh.handlers.Callback(on_reply, done.release), payload=payload, timeout=30)
         for _ in range(8):
@@ -460,7 +461,7 @@ def test_a_flooding_client_loses_places_to_another_which_is_served_in_turn(proce
 
         def ask(client, n, **fields):
             try:
-                outcome = client.plan(**{**CLASSIC, "planner": "rrtstar", "time_limit": 1.5, **fields}).status
+                outcome = client.plan(**{**CLASSIC, **SLOW, "time_limit": 1.5, **fields}).status
             except PlannerError as e:
                 outcome = e.code.value
             with lock:

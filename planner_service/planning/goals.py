@@ -19,7 +19,7 @@ import math
 
 from ompl import base as ob
 
-from planner_service.planning.motion import normalize_angle
+from planner_service.planning.motion import normalize_angle, ompl_angle
 
 HEADING_SAMPLES = 16
 
@@ -67,7 +67,7 @@ class PoseGoal(ob.GoalSampleableRegion):
         if self.model.has_heading:
             state.setX(x)
             state.setY(y)
-            state.setYaw(yaw)
+            state.setYaw(ompl_angle(yaw))
         else:
             state[0] = x
             state[1] = y

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from planner_service.planning.clearance import ClearanceField
+from planner_service.planning.exact_clearance import ExactClearance
 from planner_service.planning.image_header import read_image_header
 from planner_service.protocol.errors import invalid_map, short_value
 from planner_service.protocol.limits import (
@@ -90,6 +91,14 @@ class OccupancyMap:
             if unknown_is_free not in self._fields:
                 self._fields[unknown_is_free] = ClearanceField.from_map(self, unknown_is_free)
             return self._fields[unknown_is_free]
+
+    def exact_clearance(self, unknown_is_free: bool = False) -> ExactClearance:
+        """Exact clearance at a few points (a reply's waypoints), built once per setting."""
+        key = ("exact", unknown_is_free)
+        with self._lock:
+            if key not in self._fields:
+                self._fields[key] = ExactClearance(self.obstacles(unknown_is_free), self.resolution, self.bounds)
+            return self._fields[key]
 
     def has_clearance(self, unknown_is_free: bool) -> bool:
         """Whether that clearance field is built (or attached) already."""

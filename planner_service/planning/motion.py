@@ -28,6 +28,12 @@ def normalize_angle(a: float) -> float:
     return math.pi if a == -math.pi else a
 
 
+def ompl_angle(a: float) -> float:
+    """An angle in [-pi, pi), what OMPL's SO2 space takes (it refuses pi itself as out of bounds)."""
+    a = math.remainder(a, 2.0 * math.pi)
+    return -math.pi if a >= math.pi else a
+
+
 def check_motion_name(name: str) -> str:
     """Our name for a motion model (``reeds-shepp`` and ``ReedsShepp`` are ``reeds_shepp``)."""
     key = name.strip().lower().replace("-", "_")
@@ -56,6 +62,9 @@ def _bounds(xmin, ymin, xmax, ymax) -> ob.RealVectorBounds:
     return b
 
 
+PROBE = 1e-5  # [m] along the curve, where the steering at a pose is read
+
+
 class _SE2Model:
     """Shared by Dubins and Reeds-Shepp: SE(2) states, curves from OMPL's space."""
 
@@ -71,7 +80,7 @@ class _SE2Model:
         s = self.space.allocState()
         s.setX(float(x))
         s.setY(float(y))
-        s.setYaw(normalize_angle(float(yaw)))
+        s.setYaw(ompl_angle(float(yaw)))
         return s
 
     @staticmethod
@@ -87,15 +96,48 @@ class _SE2Model:
         self.space.interpolate(s1, s2, t, out)
         return out.getX(), out.getY()
 
+    def fractions(self, s1, s2, spacing: float) -> list[float]:
+        """Where ``sample`` takes its poses, as fractions of the motion's length."""
+        n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
+        return [i / n for i in range(n + 1)]
+
     def sample(self, s1, s2, spacing: float) -> np.ndarray:
         """Poses (N x 3) along the motion, at most ``spacing`` apart, both ends included."""
-        n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
         out = self._scratch
-        poses = np.empty((n + 1, 3))
-        for i in range(n + 1):
-            self.space.interpolate(s1, s2, i / n, out)
+        ts = self.fractions(s1, s2, spacing)
+        poses = np.empty((len(ts), 3))
+        for i, t in enumerate(ts):
+            self.space.interpolate(s1, s2, t, out)
             poses[i] = out.getX(), out.getY(), out.getYaw()
         return poses
+
+    def drive(self, s1, s2, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``sample``'s poses (by OMPL's interpolation), each with the signed curvature [1/m] and
+        direction (+1 forwards, -1 reverse) of the motion just after it (just before it, at the
+        end): probed a hundredth of a millimetre along the curve and set to the nearest of
+        -1/r, 0, 1/r (r the turning radius), the only curvatures of these curves."""
+        length = self.length(s1, s2)
+        ts = self.fractions(s1, s2, spacing)
+        poses, curvature, direction = np.empty((len(ts), 3)), np.zeros(len(ts)), np.ones(len(ts), int)
+        step = min(PROBE / length, 0.5) if length > 1e-9 else 0.0
+        out = self._scratch
+        for i, t in enumerate(ts):
+            self.space.interpolate(s1, s2, t, out)
+            poses[i] = out.getX(), out.getY(), out.getYaw()
+            if step == 0.0:
+                continue
+            a, b = (t, t + step) if t + step <= 1.0 else (t - step, t)
+            self.space.interpolate(s1, s2, a, out)
+            x, y, yaw = out.getX(), out.getY(), out.getYaw()
+            self.space.interpolate(s1, s2, b, out)
+            along = (out.getX() - x) * math.cos(yaw) + (out.getY() - y) * math.sin(yaw)
+            direction[i] = -1 if along < 0 else 1
+            curvature[i] = direction[i] * normalize_angle(out.getYaw() - yaw) / (step * length)
+        # Each segment is a line or an arc of the turning radius: a probe that straddles a switch
+        # (a pose within the probe of one) reads in between, and belongs to one or the other.
+        levels = np.array([-1.0, 0.0, 1.0]) / self.turning_radius
+        curvature = levels[np.abs(curvature[:, None] - levels[None, :]).argmin(axis=1)]
+        return poses, curvature, direction
 
 
 class DubinsModel(_SE2Model):
@@ -127,19 +169,15 @@ class ReedsSheppModel(_SE2Model):
         direction differs between consecutive probes (the ends and the middles of CUSP_PROBES
         intervals a motion at least, with no gap between them): two cusps closer together than a
         probe interval would cancel out and be missed (a maneuver on the spot has two)."""
-        n = max(1, math.ceil(self.length(s1, s2) / spacing - 1e-9))
-        ts = [i / n for i in range(n + 1)]
-        intervals = max(CUSP_PROBES, 8 * n)
+        return super().sample(s1, s2, spacing)
+
+    def fractions(self, s1, s2, spacing: float) -> list[float]:
+        ts = super().fractions(s1, s2, spacing)
+        intervals = max(CUSP_PROBES, 8 * (len(ts) - 1))
         probes = [1e-9] + [(i + 0.5) / intervals for i in range(intervals)] + [1.0 - 1e-9]
         forward = [self._direction(s1, s2, t) for t in probes]
         cusps = [self._cusp(s1, s2, lo, hi) for lo, hi, a, b in zip(probes, probes[1:], forward, forward[1:]) if a != b]
-        ts = sorted(ts + cusps)
-        out = self._scratch
-        poses = np.empty((len(ts), 3))
-        for i, t in enumerate(ts):
-            self.space.interpolate(s1, s2, t, out)
-            poses[i] = out.getX(), out.getY(), out.getYaw()
-        return poses
+        return sorted(ts + cusps)
 
     def _direction(self, s1, s2, t: float) -> bool:
         """True when the motion drives forwards at fraction t."""
@@ -187,6 +225,11 @@ class HolonomicModel:
     def point_at(s1, s2, t: float) -> tuple[float, float]:
         x1, y1 = s1[0], s1[1]
         return x1 + t * (s2[0] - x1), y1 + t * (s2[1] - y1)
+
+    def drive(self, s1, s2, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Straight segments, driven forwards: curvature 0 (a corner is a turn on the spot)."""
+        poses = self.sample(s1, s2, spacing)
+        return poses, np.zeros(len(poses)), np.ones(len(poses), int)
 
     def sample(self, s1, s2, spacing: float) -> np.ndarray:
         x1, y1, x2, y2 = s1[0], s1[1], s2[0], s2[1]

@@ -22,8 +22,9 @@ from planner_service.planning.motion import normalize_angle
 from planner_service.planning.postprocess import SIMPLIFY_MAX_TIME, PlanResult, finish
 from planner_service.planning.problem import Problem
 from planner_service.planning.staged_solve import StagedSolve
+from planner_service.planning.waypoint_notes import waypoint_notes
 from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.protocol.replies import PlanReply, PlanStats
+from planner_service.protocol.replies import PlanReply, PlanStats, Waypoints
 from planner_service.protocol.requests import PlanRequest
 
 __all__ = ["SIMPLIFY_MAX_TIME", "PlanResult", "Planning", "check_request", "plan"]
@@ -100,9 +101,13 @@ class Planning:
         """The start meets the goal: the path is the start alone (no maneuver on the spot, which
         a car-like model would otherwise make of a heading that differs by a hair)."""
         req, p = self.request, self.problem
-        reply = PlanReply(status="exact", path=[[req.start[0], req.start[1], normalize_angle(req.start[2])]],
-                          length=0.0, planning_time=0.0, planner=p.config.ompl_class, motion=p.model.name,
-                          map=p.map.name, seed=req.seed,
+        pose = np.array([[req.start[0], req.start[1], normalize_angle(req.start[2])]])
+        notes = waypoint_notes(pose, np.zeros(1), np.ones(1, int), p.map.exact_clearance(req.unknown_is_free),
+                               req.robot_radius)
+        reply = PlanReply(status="exact", path=pose, length=0.0, planning_time=0.0, planner=p.config.ompl_class,
+                          motion=p.model.name, map=p.map.name, seed=req.seed, cost=0.0, stopped="at_goal", cusps=[],
+                          waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature,
+                                              direction=notes.direction),
                           stats=PlanStats(validity_checks=1, motion_checks=0, tree_size=1, raw_length=0.0,
                                           simplify_time=0.0, compute_time=0.0))
         return PlanResult(reply, np.zeros((0, 2, 2)), 0.0 if req.target_length is not None else None)

@@ -65,6 +65,9 @@ GUIDABLE = {"RRT", "RRTstar", "InformedRRTstar"}
 # OMPL geometric planners that plan from a start to a goal on their own.
 OMPL_PLANNERS = ("RRT", "RRTConnect", "RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC",
                  "PRM", "PRMstar", "FMT", "BFMT", "KPIECE1", "BKPIECE1", "LBKPIECE1")
+# Optimisers whose best cost is read while they run (termination.Convergence): asked mid-run,
+# AORRTC's crashes OMPL 2.0.1's bindings (measured), and the others are not needed for the default.
+CONVERGES = {"RRTstar", "InformedRRTstar", "SORRTstar"}
 OPTIMIZING = {"RRTstar", "InformedRRTstar", "SORRTstar", "BITstar", "AORRTC", "PRMstar"}
 
 # Planner x motion pairs that cannot honour a request, found by running every pair in its own

@@ -14,8 +14,9 @@ from ompl import geometric as og
 from planner_service.planning.checks import check_waypoint_count
 from planner_service.planning.problem import Problem
 from planner_service.planning.staged_solve import Solved
+from planner_service.planning.waypoint_notes import waypoint_notes
 from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.protocol.replies import PlanReply, PlanStats
+from planner_service.protocol.replies import PlanReply, PlanStats, Waypoints
 
 SIMPLIFY_MAX_TIME = 0.5
 OMPL_REFUSALS = {ob.PlannerStatus.INVALID_START: (ErrorCode.START_INVALID, "start"),
@@ -65,10 +66,15 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
     path = min(candidates, key=p.length)
     length = p.length(path)
     check_waypoint_count(req, length, "the path found")
-    reply = PlanReply(status="exact" if exact else "approximate", path=p.waypoints(path), length=round(length, 6),
+    poses, curvature, direction = p.waypoints(path)
+    notes = waypoint_notes(poses, curvature, direction, p.map.exact_clearance(req.unknown_is_free), req.robot_radius)
+    reply = PlanReply(status="exact" if exact else "approximate", path=poses, length=round(length, 6),
                       planning_time=round(planning_time, 6), planner=p.config.ompl_class, motion=p.model.name,
                       map=p.map.name, stats=stats(p, solved, raw_length, simplify_time, started),
-                      goal_distance=None if goal_distance is None else round(goal_distance, 6), seed=req.seed)
+                      goal_distance=None if goal_distance is None else round(goal_distance, 6), seed=req.seed,
+                      cost=round(length, 6), stopped=solved.stopped, cusps=notes.cusps,
+                      waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature.round(4),
+                                          direction=notes.direction))
     return PlanResult(reply, tree(p) if want_tree else None, planning_time if reached_target else None,
                       solved.trace)
 

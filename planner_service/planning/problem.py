@@ -75,14 +75,26 @@ class Problem:
     def goal_distance(self, path) -> float:
         return self.goal.distanceGoal(path.getState(path.getStateCount() - 1))
 
-    def waypoints(self, path) -> np.ndarray:
-        """The path at most ``waypoint_spacing`` apart, yaw along it, start pose first."""
+    def waypoints(self, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The path at most ``waypoint_spacing`` apart, yaw along it, start pose first; with the
+        steering at each: signed curvature and direction (see waypoint_notes.py)."""
         req = self.request
         states = self.states(path)
-        pieces = [self.model.sample(a, b, req.waypoint_spacing)[1:] for a, b in zip(states, states[1:])]
-        start = np.array([[req.start[0], req.start[1], req.start[2]]])
-        poses = np.concatenate([start] + pieces) if pieces else start
+        poses, curvature, direction = [], [], []
+        for a, b in zip(states, states[1:]):
+            piece, bend, way = self.model.drive(a, b, req.waypoint_spacing)
+            if poses:  # its first pose ends the last piece; the steering from there on is this piece's
+                curvature[-1][-1], direction[-1][-1] = bend[0], way[0]
+                piece, bend, way = piece[1:], bend[1:], way[1:]
+            poses.append(piece)
+            curvature.append(bend)
+            direction.append(way)
+        if not poses:
+            start = np.array([[req.start[0], req.start[1], req.start[2]]])
+            return start, np.zeros(1), np.ones(1, int)
+        poses, curvature, direction = np.concatenate(poses), np.concatenate(curvature), np.concatenate(direction)
+        poses[0] = req.start
         if not self.model.has_heading and req.goal_yaw is not None and len(poses) > 1:
             poses[-1, 2] = req.goal_yaw
         poses[:, 2] = [normalize_angle(a) for a in poses[:, 2]]
-        return poses
+        return poses, curvature, direction

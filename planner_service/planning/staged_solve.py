@@ -12,8 +12,9 @@ import numpy as np
 from ompl import geometric as og
 
 from planner_service.planning.guidance import GuidedSampler, find_corridor
+from planner_service.planning.planners import CONVERGES
 from planner_service.planning.problem import Problem
-from planner_service.planning.termination import IterationWatch, StopRule, termination_condition
+from planner_service.planning.termination import Convergence, IterationWatch, StopRule, termination_condition
 
 # A guided planner draws from the goal with this probability, and of those draws this share are
 # guide samples (the rest are the goal's own states): about 40% of all samples follow the corridor.
@@ -24,6 +25,8 @@ GUIDE_SHARE = 0.9
 HAND_OVER_SPACING = 0.25
 HAND_OVER_POSES = 60
 HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
+# The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned).
+STOPPED = ("converged", "time_limit", "target_length", "max_iterations", "first_solution")
 
 
 @dataclass
@@ -36,6 +39,7 @@ class Solved:
     found: list[tuple[object, bool]]
     first_solution_time: float | None = None
     trace: list[tuple[float, float]] | None = field(default=None)  # (seconds, best raw length)
+    stopped: str = "time_limit"  # why: see STOPPED
 
 
 class StagedSolve:
@@ -45,6 +49,7 @@ class StagedSolve:
         self.problem, self.t0 = problem, t0
         self.trace = [] if trace else None
         self.rule = StopRule(problem.request.max_iterations)
+        self.watch: IterationWatch | None = None
 
     def run(self) -> Solved:
         p, req = self.problem, self.problem.request
@@ -60,9 +65,10 @@ class StagedSolve:
             length = p.length(found[0][0])
             if self.trace is not None:
                 self.trace.append((first_solution_time, length))
-            if (req.target_length is not None and length <= req.target_length) or \
-                    time.perf_counter() - self.t0 >= req.time_limit:
-                return Solved(status, first, found, first_solution_time, self.trace)
+            if req.target_length is not None and length <= req.target_length:
+                return Solved(status, first, found, first_solution_time, self.trace, "target_length")
+            if time.perf_counter() - self.t0 >= req.time_limit:
+                return Solved(status, first, found, first_solution_time, self.trace, "time_limit")
         planner = p.config.make(p.si, p.model.name)
         each_iteration = None
         if p.config.guided:
@@ -73,15 +79,32 @@ class StagedSolve:
             p.goal.guide = None  # the simplifier samples the goal: its own states only from here
         if first_solution_time is None and p.ss.haveExactSolutionPath() and self.trace:
             first_solution_time = self.trace[0][0]
-        return Solved(status, planner, found + self._take_paths(), first_solution_time, self.trace)
+        found += self._take_paths()
+        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found))
+
+    def _why_stopped(self, found: list) -> str:
+        p, req, watch = self.problem, self.problem.request, self.watch
+        if watch is not None and watch.converged:
+            return "converged"
+        if req.target_length is not None and any(exact and p.length(path) <= req.target_length
+                                                 for path, exact in found):
+            return "target_length"
+        if watch is not None and self.rule.should_stop(watch.iterations):
+            return "max_iterations"
+        if time.perf_counter() - self.t0 >= req.time_limit or not found:
+            return "time_limit"
+        return "first_solution"  # a planner that stops at its first path
 
     def _solve_with(self, planner, each_iteration=None):
         p = self.problem
         p.ss.setPlanner(planner)
         p.ss.setup()
-        watch = IterationWatch(self.rule, self.t0, planner, self.trace, each_iteration)
+        # An iteration budget makes a seeded run reproducible; a wall-clock rule would not.
+        converges = p.request.converge and p.request.max_iterations is None and type(planner).__name__ in CONVERGES
+        convergence = Convergence() if converges else None
+        self.watch = IterationWatch(self.rule, self.t0, planner, self.trace, each_iteration, convergence)
         seconds_left = p.request.time_limit - (time.perf_counter() - self.t0)
-        return p.ss.solve(termination_condition(seconds_left, watch)).getStatus()
+        return p.ss.solve(termination_condition(seconds_left, self.watch)).getStatus()
 
     def _take_paths(self) -> list:
         """The solution path (a copy) with its exactness; the problem is left with none."""

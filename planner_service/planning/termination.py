@@ -1,10 +1,18 @@
 """When a planner stops.
 
 The time limit is OMPL's own timed condition (C++, no Python call). Everything else is decided
-by :class:`StopRule`, a pure function of how far the run has got, and watched once per iteration
-by :class:`IterationWatch`, which also records the best length and calls the planner's
-per-iteration hook (the guided planner's hand-over): the watch carries the side effects, the rule
-decides.
+by :class:`StopRule` (an iteration budget) and :class:`Convergence` (the best cost stopped
+improving), pure functions of how far the run has got, and watched once per iteration by
+:class:`IterationWatch`, which also records the best length and calls the planner's
+per-iteration hook (the guided planner's hand-over): the watch carries the side effects, the
+rules decide.
+
+Convergence: an optimiser's best cost has converged when it improved by less than ``by`` (0.5%)
+over the last ``over`` share (two thirds) of the time since its first solution, and that stretch
+is at least ``min_seconds`` (0.1 s) long. A share, not a fixed stretch, so the rule means the same
+on a fast map and a slow one. Measured on the suite's solvable cases (8 runs each, Dubins and
+holonomic): with half and 50 ms, the forest's Dubins paths came out 25% longer than at the time
+limit (a plateau before a late improvement); with two thirds and 0.1 s, within 1-4% at the median.
 """
 
 from __future__ import annotations
@@ -12,7 +20,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from ompl import base as ob
 
@@ -32,18 +40,46 @@ class StopRule:
         return self.max_iterations is not None
 
 
+@dataclass
+class Convergence:
+    by: float = 0.005
+    over: float = 0.67
+    min_seconds: float = 0.1
+    history: list = field(default_factory=list)  # (seconds, best cost) when it changed
+
+    def observe(self, seconds: float, cost: float) -> bool:
+        """Take the best cost at ``seconds``; whether it has converged."""
+        if not math.isfinite(cost):
+            return False
+        if not self.history or cost < self.history[-1][1]:
+            self.history.append((seconds, cost))
+        first = self.history[0][0]
+        stretch = max(self.min_seconds, self.over * (seconds - first))
+        since = seconds - stretch
+        if since < first:
+            return False
+        then = next(c for t, c in reversed(self.history) if t <= since)
+        return then - cost < self.by * cost
+
+
+CHECK_EVERY = 0.002  # [s]: the best cost is read this often at most (a Python call into OMPL)
+
+
 class IterationWatch:
     """OMPL evaluates the termination condition once per iteration: count it, trace the planner's
     best cost when it improves, run ``each_iteration``, then ask the rule."""
 
     def __init__(self, rule: StopRule, t0: float, planner=None, trace: list | None = None,
-                 each_iteration: Callable[[], None] | None = None):
+                 each_iteration: Callable[[], None] | None = None, convergence: Convergence | None = None):
         self.rule, self.t0 = rule, t0
-        self.planner = planner if trace is not None and planner is not None and hasattr(planner, "bestCost") \
-            else None
+        optimises = planner is not None and hasattr(planner, "bestCost")
+        self.planner = planner if optimises and (trace is not None or convergence is not None) else None
         self.trace = trace
         self.each_iteration = each_iteration
+        self.convergence = convergence if optimises else None
         self.iterations = 0
+        self.converged = False
+        self._next_check = 0.0
 
     @property
     def needed(self) -> bool:
@@ -55,9 +91,16 @@ class IterationWatch:
         if self.each_iteration is not None:
             self.each_iteration()
         if self.planner is not None:
-            cost = self.planner.bestCost().value()
-            if math.isfinite(cost) and (not self.trace or cost < self.trace[-1][1] - 1e-9):
-                self.trace.append((time.perf_counter() - self.t0, cost))
+            now = time.perf_counter()
+            if self.trace is not None or now >= self._next_check:
+                self._next_check = now + CHECK_EVERY
+                cost = self.planner.bestCost().value()
+                if self.trace is not None and math.isfinite(cost) and \
+                        (not self.trace or cost < self.trace[-1][1] - 1e-9):
+                    self.trace.append((now - self.t0, cost))
+                if self.convergence is not None and self.convergence.observe(now - self.t0, cost):
+                    self.converged = True
+                    return True
         return self.rule.should_stop(self.iterations)
 
 

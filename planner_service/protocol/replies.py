@@ -62,6 +62,21 @@ class PlanStats(Reply):
     compute_time: float | None = None  # the whole request in the planning process, checks included
 
 
+def _numbers(value: Any) -> np.ndarray:
+    return np.asarray(value, float).reshape(-1)
+
+
+Numbers = Annotated[np.ndarray, BeforeValidator(_numbers), PlainSerializer(lambda a: a.tolist(), when_used="json")]
+
+
+class Waypoints(Reply):
+    """How to drive the path, one value per waypoint of ``path`` (planning/waypoint_notes.py)."""
+
+    clearance: Numbers  # [m] from the robot's disc to the nearest obstacle, exact
+    curvature: Numbers  # [1/m], signed, of the stretch to the next waypoint
+    direction: Numbers  # +1 forwards, -1 reverse, on the stretch to the next waypoint
+
+
 class PlanReply(Reply):
     status: Literal["exact", "approximate"]
     path: Poses  # (N, 3): x, y, yaw
@@ -73,6 +88,10 @@ class PlanReply(Reply):
     stats: PlanStats
     goal_distance: float | None = None  # with status "approximate": how far from the goal it ends
     seed: int | None = None
+    cost: float | None = None  # what the planner minimised (today the length)
+    stopped: str | None = None  # why the planner stopped: converged, time_limit, target_length, ...
+    waypoints: Waypoints | None = None
+    cusps: list[int] | None = None  # waypoint indices where the direction flips
     instance: str | None = Field(default=None, exclude=True)  # who answered (the client library sets it)
 
 

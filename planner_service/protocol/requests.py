@@ -47,6 +47,7 @@ class PlanRequest(BaseModel):
     seed: Annotated[int, Field(ge=0, le=2 ** 31 - 1)] | None = None
     max_iterations: Annotated[int, Field(gt=0, le=10 ** 9)] | None = None
     simplify: bool = True
+    converge: bool = True  # an optimiser stops once its cost has converged (False: it runs to time_limit)
     waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = DEFAULT_WAYPOINT_SPACING
     unknown_is_free: bool = False
     allow_approximate: bool = False

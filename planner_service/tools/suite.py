@@ -76,6 +76,7 @@ def one_run(request_dict: dict, occupancy_map, keep_path: bool) -> dict:
     if first is None:
         first = result.cost_trace[0][0] if result.cost_trace else reply.planning_time
     run = {"ok": True, "first": round(first, 5), "length": reply.length, "raw_length": stats.raw_length,
+           "answered": round(time.perf_counter() - started, 4), "stopped": reply.stopped,
            "trace": [[round(t, 4), round(c, 4)] for t, c in (result.cost_trace or [])]}
     if keep_path:
         run["path"] = [[round(x, 3), round(y, 3)] for x, y, _ in reply.path.tolist()]
@@ -97,6 +98,9 @@ def summarize(case: Case, motion: str, planner: str, runs: list[dict], reference
     if reference and ok:
         row["ratio_median"] = round(row["length_median"] / reference, 4)
         row["ratio_worst"] = round(row["length_worst"] / reference, 4)
+    if ok and "answered" in ok[0]:
+        row["answered_median"], row["answered_worst"] = med("answered"), worst("answered")
+        row["converged"] = sum(r.get("stopped") == "converged" for r in ok)
     return row
 
 
@@ -129,7 +133,9 @@ def run_suite(args) -> int:
     planners = [p.strip() for p in args.planners.split(",")] if args.planners else \
         list(PLANNERS) + (list(ABLATION) if args.ablation else [])
     motions = [m.strip() for m in args.motions.split(",")]
-    common = {"time_limit": args.time_limit}
+    # The planners' rows run to the time limit (what each reaches in it); the default runs once
+    # more as a client sends it, stopping when its cost has converged (PROTOCOL.md, "converge").
+    common = {"time_limit": args.time_limit, "converge": False}
     results = {"time_limit": args.time_limit, "runs": args.runs, "first_seed": args.first_seed, "cases": []}
     for case in cases:
         occupancy_map = resolve_map(case.map, args.maps)
@@ -150,6 +156,10 @@ def run_suite(args) -> int:
                     cut_off_row(case, motion, runs, args.time_limit)
                 entry["rows"].append(row)
                 entry["runs"][f"{motion}/{planner}"] = runs
+                if planner == DEFAULT and case.solvable:
+                    converging = run_many(f"{case.name} {motion} {planner}, converging", {**request, "converge": True},
+                                          occupancy_map, args)
+                    entry["rows"].append(summarize(case, motion, CONVERGING, converging, reference))
         results["cases"].append(entry)
     print()
     print(report(results))
@@ -165,6 +175,8 @@ def run_suite(args) -> int:
 
 
 REFERENCE_PLANNERS = (DEFAULT, "informed_rrtstar_unguided")
+CONVERGING = f"{DEFAULT}, converging"  # the default as a client sends it (not a planner name)
+ANSWER_TARGETS = {"maze": 0.3, "maze_narrow": 0.3, "warehouse": 0.5}  # issue 19's; 0.1 s for the others
 
 
 def update_references(cases: list[Case], args) -> int:
@@ -226,8 +238,12 @@ def report(results: dict) -> str:
              "| case | motion | planner | solved | first solution (median / worst) | length (median / worst) "
              "| reference | ratio (median / worst) |", "|---|---|---|---|---|---|---|---|"]
     unsolvable = []
+    converging = []
     for case in results["cases"]:
         for r in case["rows"]:
+            if r["planner"] == CONVERGING:
+                converging.append(r)
+                continue
             if "success" not in r:
                 unsolvable.append(r)
                 continue
@@ -243,6 +259,15 @@ def report(results: dict) -> str:
             lines.append(f"| {r['case']} | {r['motion']} | {r['no_solution']}/{r['runs']} | {r['in_time']}/{r['runs']} "
                          f"| {r['says_cut_off']}/{r['runs']} | {fmt(r['elapsed_median'], 3)} / "
                          f"{fmt(r['elapsed_worst'], 3)} |")
+    if converging:
+        lines += ["", "The default as a client sends it, stopping when its cost has converged (answered in: the "
+                  "whole request in the planning process):", "",
+                  "| case | motion | solved | converged | answered in (median / worst) | ratio (median / worst) |",
+                  "|---|---|---|---|---|---|"]
+        for r in converging:
+            lines.append(f"| {r['case']} | {r['motion']} | {r['success']}/{r['runs']} | {r.get('converged', 0)}/"
+                         f"{r['success']} | {fmt(r.get('answered_median'), 3)} / {fmt(r.get('answered_worst'), 3)} | "
+                         f"{fmt(r.get('ratio_median'), 3)} / {fmt(r.get('ratio_worst'), 3)} |")
     lines += ["", "Targets:"] + [f"- {line}" for line in targets(results)]
     return "\n".join(lines)
 
@@ -272,6 +297,12 @@ def targets(results: dict) -> list[str]:
                 ok = ratio <= 2.0 and (case["name"] != "warehouse" or default["first_median"] <= 0.05)
                 out.append(f"{mark(ok)} {where}: first solution {ratio:.2f} x RRT-Connect's median "
                            f"(target <= 2{extra})")
+            fast = rows.get((motion, CONVERGING))
+            if fast and fast.get("answered_median") is not None:
+                limit = ANSWER_TARGETS.get(case["name"], 0.1)
+                ok = fast["answered_median"] <= limit and (fast.get("ratio_median") or 0.0) <= 1.05
+                out.append(f"{mark(ok)} {where}: converging, answered in {fast['answered_median']:.3f} s median at "
+                           f"{fmt(fast.get('ratio_median'), 3)} x the reference (target <= {limit:g} s at <= 1.05)")
             if default.get("ratio_median") is not None:
                 bound = 1.02 if motion == "holonomic" else 1.05
                 out.append(f"{mark(default['ratio_median'] <= bound)} {where}: length {default['ratio_median']:.3f} x "
