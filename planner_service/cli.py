@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--requests", type=int, default=200, help="with --service: requests per throughput run")
     b.add_argument("--clients", type=int, default=8, help="with --service: concurrent clients")
     b.add_argument("--repeats", type=int, default=7, help="with --service: throughput runs per service")
+    b.add_argument("--big-map-side", type=int, default=2000, metavar="N",
+                   help="with --service: the big map's side in cells (the figures are for 2000; less: a quick run)")
     b.add_argument("--first-seed", type=int, default=0)
     b.add_argument("--maps")
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")

@@ -60,7 +60,7 @@ def plans_ok(session: zenoh.Session, instance: str, names: list[str]) -> list[bo
     return ok
 
 
-def run_replication_bench(runs: int, say) -> dict:
+def run_replication_bench(runs: int, say, big_map_side: int = 2000) -> dict:
     results: dict = {}
     with tempfile.TemporaryDirectory() as tmp, Processes() as group:
         stores = [Path(tmp) / f"store{i}" for i in range(4)]
@@ -108,8 +108,9 @@ def run_replication_bench(runs: int, say) -> dict:
             back = [client.map_info("bench_kept", instance_of(p)) for p in instances]
             results["restart"] = {"instances": len(back),
                                   "identical": sum((b.version, b.hash) == (info.version, info.hash) for b in back)}
-            say("  replication: 2000 x 2000 uploads until every instance serves them ...")
-            results["big_map"] = big_map_uploads(client, len(instances), repeats=3 if runs >= 20 else 1)
+            say(f"  replication: {big_map_side} x {big_map_side} uploads until every instance serves them ...")
+            results["big_map"] = big_map_uploads(client, len(instances), repeats=3 if runs >= 20 else 1,
+                                                 side=big_map_side)
     return results
 
 
@@ -118,12 +119,27 @@ def _catch_up_time(process: Process) -> float | None:
     return float(line.split(" in ", 1)[1].split(" s", 1)[0]) if line else None
 
 
-def big_map_uploads(client: PlannerClient, instances: int, repeats: int = 3) -> dict:
-    warehouse = Path(default_maps_dir()) / "warehouse.yaml"
-    world = load_map(warehouse)
+def big_map_uploads(client: PlannerClient, instances: int, repeats: int = 3, side: int = 2000) -> dict:
+    """Uploads of the warehouse (2000 x 2000) or, for a quick run, of its top-left corner of
+    ``side`` x ``side`` cells, as YAML + image and as an OccupancyGrid."""
+    with tempfile.TemporaryDirectory(prefix="bench-corner-") as corner:
+        warehouse = Path(default_maps_dir()) / "warehouse.yaml"
+        if side < 2000:
+            import cv2
+
+            image = cv2.imread(str(warehouse.with_name("warehouse.png")), cv2.IMREAD_GRAYSCALE)
+            cv2.imwrite(str(Path(corner) / "corner.png"), image[:side, :side])
+            resolution = load_map(warehouse).resolution
+            warehouse = Path(corner) / "corner.yaml"
+            warehouse.write_text(f"image: corner.png\nresolution: {resolution}\norigin: [0, 0, 0]\n")
+        return _uploads(client, warehouse, instances, repeats)
+
+
+def _uploads(client: PlannerClient, map_yaml: Path, instances: int, repeats: int) -> dict:
+    world = load_map(map_yaml)
     grid = occupancy_grid(world.occupancy, world.resolution, world.origin)
     out = {}
-    for form, upload in (("yaml_png", lambda name: client.upload_map(name, warehouse, wait=30)),
+    for form, upload in (("yaml_png", lambda name: client.upload_map(name, map_yaml, wait=30)),
                          ("occupancy_grid", lambda name: client.upload_map(name, occupancy_grid=grid, wait=30))):
         times = []
         for i in range(repeats):
@@ -133,6 +149,11 @@ def big_map_uploads(client: PlannerClient, instances: int, repeats: int = 3) -> 
         out[form] = {"median_s": round(float(np.median(times)), 3), "worst_s": round(max(times), 3),
                      "instances": instances, "cells": world.width * world.height}
     return out
+
+
+def _side(big: dict) -> str:
+    side = round(big["yaml_png"]["cells"] ** 0.5)
+    return f"{side} x {side}"
 
 
 def report(r: dict) -> list[str]:
@@ -146,10 +167,11 @@ def report(r: dict) -> list[str]:
         f"{late['start_to_ready_s']:.2f} s{catch_up}) | <= 1 s |",
         f"| every instance SIGKILLed after an upload, restarted on its store: same hash and version | "
         f"{restart['identical']}/{restart['instances']} | all |",
-        f"| a 2000 x 2000 upload on every one of {big['yaml_png']['instances']} instances, YAML + PNG: "
+        f"| a {_side(big)} upload on every one of {big['yaml_png']['instances']} instances, YAML + PNG: "
         "median / worst | "
         f"{big['yaml_png']['median_s']:.2f} / {big['yaml_png']['worst_s']:.2f} s | <= 3 s |",
-        f"| the same as an OccupancyGrid (4 M values of JSON): median / worst | "
+        f"| the same as an OccupancyGrid ({big['occupancy_grid']['cells'] / 1e6:.1f} M values of JSON): "
+        "median / worst | "
         f"{big['occupancy_grid']['median_s']:.2f} / {big['occupancy_grid']['worst_s']:.2f} s | <= 3 s |",
     ]
 

@@ -159,10 +159,11 @@ def run_service_bench(args) -> int:
                     "per_second": round(float(np.median(rates)), 1), "per_second_runs": rates,
                     "ok": sum(r["ok"] for r in runs[workers]), "errors": sum(r["errors"] for r in runs[workers])}
             results["memory_bundled_maps"] = tree_memory(two.proc.pid)
-            big_map_upload(c2)
+            big_map_upload(c2, args.big_map_side)
+            far = args.big_map_side * 0.05 - 2.0
             for _ in range(4):  # let both workers plan on it, so they map it
                 try:
-                    c2.plan("big", start=(2.0, 2.0, 0.0), goal=(98.0, 98.0), planner="rrt", motion="holonomic",
+                    c2.plan("big", start=(2.0, 2.0, 0.0), goal=(far, far), planner="rrt", motion="holonomic",
                             time_limit=2.0)
                 except PlannerError:
                     pass
@@ -183,7 +184,7 @@ def run_service_bench(args) -> int:
             scale["smallest_share"] = round(min(served.values()) / max(1, sum(served.values())), 3)
             results["two_instances"] = scale
 
-    results["replication"] = run_replication_bench(args.runs, say)
+    results["replication"] = run_replication_bench(args.runs, say, args.big_map_side)
 
     print(report(results))
     if args.json:
