@@ -138,9 +138,16 @@ class CuspTracker:
         path = np.asarray(path, float)
         direction = np.asarray(direction if direction is not None else driving_direction(path), int)
         cuts = [0, *(int(i) for i in np.flatnonzero(direction[1:-1] != direction[:-2]) + 1), len(path) - 1]
-        self.stretches = [(PathTracker(path[a:b + 1], settings), int(direction[a])) for a, b in zip(cuts, cuts[1:])
-                          if b > a] or [(PathTracker(path, settings), 1)]
+        pieces = [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a] or [(0, len(path) - 1)]
+        self.stretches = [(PathTracker(path[a:b + 1], settings), int(direction[a])) for a, b in pieces]
+        self.starts = [a for a, _ in pieces]
+        self.path = path
         self.current = 0
+
+    def rest_poses(self) -> np.ndarray:
+        """The poses still ahead (x, y, yaw): what a replan sends as its previous path."""
+        tracker = self.stretches[self.current][0]
+        return self.path[self.starts[self.current] + tracker.index + 1:]
 
     @property
     def cusps(self) -> int:

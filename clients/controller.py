@@ -224,7 +224,8 @@ class Controller:
 
     # ---------------------------------------------------------------- planning
 
-    def plan_from(self, pose: dict, result: DriveResult, hold: bool = False) -> CuspTracker:
+    def plan_from(self, pose: dict, result: DriveResult, hold: bool = False,
+                  previous: np.ndarray | None = None) -> CuspTracker:
         """A plan from ``pose`` to the goal. A map not on the service yet (a mapper builds it) is
         waited for up to ``map_timeout``; with ``hold``, no planning instance (or a busy one) is
         retried with backoff for up to ``outage_grace``, the robot held still meanwhile."""
@@ -232,6 +233,8 @@ class Controller:
         request = st.plan_request()
         if st.seed is not None:
             request["seed"] = st.seed + result.replans
+        if previous is not None and len(previous):  # where still valid, the service starts from it
+            request["previous_path"] = np.round(previous, 4).tolist()
         start = (pose["x"], pose["y"], pose["yaw"])
         now = time.monotonic()
         map_end, service_end, backoff = now + st.map_timeout, now + st.outage_grace, RETRY_FIRST
@@ -314,8 +317,8 @@ class Controller:
                 if tracker is not None:
                     self.map_changed.set()  # against the service's newest map, when it answers
                     if not self._clear_on_own_map(tracker):
-                        tracker = self._replan(pose, result, "the path is no longer clear on the robot's map") \
-                            or tracker
+                        why = "the path is no longer clear on the robot's map"
+                        tracker = self._replan(pose, result, why, tracker) or tracker
             if self.client is not None:  # the service back after being gone: it may have a newer map
                 seen = bool(self.client.instances())
                 if seen and not service_seen:
@@ -343,11 +346,11 @@ class Controller:
                 if valid is None:
                     self.map_changed.set()  # not answered: asked again at a later tick
                 elif not valid:
-                    tracker = self._replan(pose, result, "the new map blocks the path") or tracker
+                    tracker = self._replan(pose, result, "the new map blocks the path", tracker) or tracker
             command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
-                tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path") or tracker
+                tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path", tracker) or tracker
                 command = tracker.command(x, y, theta)
             if command["done"]:
                 self.send(0.0, 0.0)
@@ -402,13 +405,14 @@ class Controller:
         except PlannerError as e:
             return None if e.code in RETRIED else False
 
-    def _replan(self, pose: dict, result: DriveResult, why: str) -> CuspTracker | None:
-        """A new plan from where the robot is, or None (the current path kept): a failed replan is
-        tried again after RETRY_MAX, not at every tick."""
+    def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker) -> CuspTracker | None:
+        """A new plan from where the robot is, sending the rest of the current path as its
+        previous path, or None (the current path kept): a failed replan is tried again after
+        RETRY_MAX, not at every tick."""
         result.replans += 1
         print(f"  replanning: {why}", file=sys.stderr, flush=True)
         try:
-            return self.plan_from(pose, result)
+            return self.plan_from(pose, result, previous=tracker.rest_poses())
         except PlannerError as e:
             self._replan_after = time.monotonic() + RETRY_MAX
             print(f"  replanning failed ({e.code.value}); keeping the current path", file=sys.stderr, flush=True)

@@ -207,3 +207,26 @@ def test_a_start_that_meets_the_goal_is_answered_with_the_start_alone(tb3, motio
     assert result.reply.path.tolist() == [start]
     _, moving = run({tb3.name: tb3}, planner="rrt", motion=motion, start=start, goal=[-1.47, -1.5, 1.5])
     assert len(moving.reply.path.tolist()) > 1, "a goal heading it does not meet still needs a path"
+
+
+def test_a_replan_with_a_still_valid_previous_path_answers_with_it_and_a_blocked_one_is_replanned(tb3):
+    """The rest of the path the robot drives, sent back as previous_path: still valid, it is the
+    answer at once (stopped: previous_path); one that runs through a wall is planned anew."""
+    first = run({tb3.name: tb3}, planner="rrt", time_limit=2.0)[1].reply
+    rest = first.path[20:]
+    request, result = run({tb3.name: tb3}, start=rest[0].tolist(), previous_path=rest[1:].tolist())
+    reply = result.reply.wire()
+    check_path(reply, request, TB3_YAML)
+    assert reply["stopped"] == "previous_path" and reply["length"] <= first.length
+    blocked = (rest + (0.0, 0.6, 0.0)).tolist()  # the same shape 0.6 m north: through the pillars
+    request, result = run({tb3.name: tb3}, start=rest[0].tolist(), previous_path=blocked)
+    reply = result.reply.wire()
+    check_path(reply, request, TB3_YAML)
+    assert reply["stopped"] != "previous_path"
+
+
+@pytest.mark.parametrize("previous_path", [[[0, 0]], [[0, 0, "x"]], [], [[0.0, 0.0, float("nan")]]])
+def test_a_malformed_previous_path_is_an_invalid_request(previous_path):
+    with pytest.raises(PlanningError) as e:
+        parse_plan_request({**CLASSIC, "previous_path": previous_path})
+    assert e.value.code is ErrorCode.INVALID_REQUEST and "previous_path" in e.value.message

@@ -75,7 +75,8 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
                       cost=round(length, 6), stopped=solved.stopped, cusps=notes.cusps,
                       waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature.round(4),
                                           direction=notes.direction))
-    return PlanResult(reply, tree(p) if want_tree else None, planning_time if reached_target else None,
+    return PlanResult(reply, tree(p) if want_tree and solved.planner is not None else None,
+                      planning_time if reached_target else None,
                       solved.trace)
 
 
@@ -91,7 +92,7 @@ def simplify(problem: Problem, candidates: list) -> float:
 def stats(problem: Problem, solved: Solved, raw_length: float, simplify_time: float, started: float) -> PlanStats:
     planner = solved.planner
     tree_size = None
-    if problem.config.ompl_class not in PLANNER_DATA_LEAKS:
+    if planner is not None and problem.config.ompl_class not in PLANNER_DATA_LEAKS:
         data = ob.PlannerData(problem.si)
         problem.ss.getPlannerData(data)
         tree_size = data.numVertices()

@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from ompl import base as ob
 from ompl import geometric as og
 
 from planner_service.planning.guidance import GuidedSampler, find_corridor
@@ -25,7 +26,10 @@ GUIDE_SHARE = 0.9
 HAND_OVER_SPACING = 0.25
 HAND_OVER_POSES = 60
 HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
-# The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned).
+JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
+JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
+# The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
+# request's previous path is still valid to the goal, and is the answer).
 STOPPED = ("converged", "time_limit", "target_length", "max_iterations", "first_solution")
 
 
@@ -50,11 +54,17 @@ class StagedSolve:
         self.trace = [] if trace else None
         self.rule = StopRule(problem.request.max_iterations)
         self.watch: IterationWatch | None = None
+        self.still_valid = None  # the previous path's valid part, for the optimiser to grow along
 
     def run(self) -> Solved:
         p, req = self.problem, self.problem.request
         found = []
         first_solution_time = None
+        previous = self._previous_path() if req.previous_path else None
+        if previous is not None and previous[1]:  # still valid to the goal: the answer, at once
+            return Solved(ob.PlannerStatus.EXACT_SOLUTION, None, [(previous[0], True)],
+                          time.perf_counter() - self.t0, self.trace, "previous_path")
+        self.still_valid = previous[0] if previous is not None else None
         if p.config.first_solution:
             first = getattr(og, p.config.first_solution)(p.si)
             status = self._solve_with(first)
@@ -72,7 +82,8 @@ class StagedSolve:
         planner = p.config.make(p.si, p.model.name)
         each_iteration = None
         if p.config.guided:
-            handed_over = self._hand_over(found[0][0]) if found else None
+            first = found[0][0] if found else self.still_valid
+            handed_over = self._hand_over(first) if first is not None else None
             each_iteration = self._guide(planner, handed_over)
         status = self._solve_with(planner, each_iteration)
         if p.config.guided:
@@ -94,6 +105,42 @@ class StagedSolve:
         if time.perf_counter() - self.t0 >= req.time_limit or not found:
             return "time_limit"
         return "first_solution"  # a planner that stops at its first path
+
+    def _previous_path(self) -> tuple[object, bool] | None:
+        """The request's previous path from the start, as far as it is still valid (a path of at
+        least two states), and whether it reaches the goal; None when not even its first motion is."""
+        p, req = self.problem, self.problem.request
+        start = p.model.state(*req.start)
+        poses = [p.model.state(*pose) for pose in req.previous_path]
+        join = self._join(start, poses)
+        if join is None:
+            return None
+        states = [start] + poses[join:]
+        path = og.PathGeometric(p.si)
+        path.append(states[0])
+        for a, b in zip(states, states[1:]):
+            if not (p.si.isValid(b) and p.validator.checkMotion(a, b)):
+                break
+            path.append(b)
+        if path.getStateCount() < 2:
+            return None
+        return path, path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1])
+
+    def _join(self, start, poses: list) -> int | None:
+        """Where the robot rejoins the previous path: the first of its poses (from the nearest
+        one on, within JOIN_REACH of the start) that a motion of at most JOIN_DETOUR times the
+        straight distance reaches: a robot a little off its path goes back onto it smoothly, not
+        by a loop (a Dubins curve to a pose just beside it is one)."""
+        model = self.problem.model
+        xy = np.array([model.xy(s) for s in poses])
+        distance = np.hypot(*(xy - np.array(model.xy(start))).T)
+        nearest = int(np.argmin(distance))
+        for j in range(nearest, len(poses)):
+            if distance[j] > JOIN_REACH:
+                break
+            if model.length(start, poses[j]) <= JOIN_DETOUR * distance[j] + 0.01:
+                return j
+        return None
 
     def _solve_with(self, planner, each_iteration=None):
         p = self.problem

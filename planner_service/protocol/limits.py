@@ -24,6 +24,7 @@ MAX_VALIDATE_BYTES = 16 * 1024 * 1024  # validate requests
 MAX_JSON_DEPTH = 1024  # nesting of any JSON payload (orjson's own limit)
 MAX_WAYPOINTS = 200_000  # waypoints of one plan reply (length / waypoint_spacing)
 MAX_VALIDATE_WAYPOINTS = 100_000  # waypoints of one validate request
+MAX_PREVIOUS_PATH = 20_000  # waypoints of a plan request's previous_path (a 1 km path at 5 cm)
 MAX_VALIDATE_CHECKS = 20_000_000  # points a validate request may make the service check
 MAX_UPLOADS_PER_SECOND = 5  # per map name (a mapper uploads about once a second)
 GOAL_TOLERANCE_MAP_FRACTION = 0.1  # goal_tolerance <= this x the map's diagonal

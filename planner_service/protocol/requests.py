@@ -14,7 +14,7 @@ import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from planner_service.protocol.errors import invalid_request, short_value
-from planner_service.protocol.limits import MAX_JSON_DEPTH, MAX_REQUEST_BYTES, MIN_TURNING_RADIUS
+from planner_service.protocol.limits import MAX_JSON_DEPTH, MAX_PREVIOUS_PATH, MAX_REQUEST_BYTES, MIN_TURNING_RADIUS
 
 # The request's defaults, defined here once (the flags of every program use them).
 DEFAULT_PLANNER = "informed_rrtstar"
@@ -48,6 +48,9 @@ class PlanRequest(BaseModel):
     max_iterations: Annotated[int, Field(gt=0, le=10 ** 9)] | None = None
     simplify: bool = True
     converge: bool = True  # an optimiser stops once its cost has converged (False: it runs to time_limit)
+    # the rest of the path the robot is driving, [x, y, yaw] each: where still valid, the first path
+    previous_path: Annotated[list[Annotated[list[Coordinate], Field(min_length=3, max_length=3)]],
+                             Field(min_length=1, max_length=MAX_PREVIOUS_PATH)] | None = None
     waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = DEFAULT_WAYPOINT_SPACING
     unknown_is_free: bool = False
     allow_approximate: bool = False
