@@ -42,6 +42,8 @@ CURVED = {"range_fraction": 1 / 3, "setFocusSearch": True}
 
 INFORMED_SETTINGS = {"dubins": CURVED, "reeds_shepp": CURVED}
 
+LATTICE = "lattice"  # first_solution: Hybrid-A*, then RRT-Connect if it finds nothing
+
 REGISTRY: dict[str, PlannerConfig] = {
     "rrt": PlannerConfig("rrt", "RRT", optimizing=False),
     "rrtstar": PlannerConfig("rrtstar", "RRTstar", optimizing=True),
@@ -57,6 +59,9 @@ REGISTRY: dict[str, PlannerConfig] = {
     "informed_rrtstar_connect": PlannerConfig("informed_rrtstar_connect", "InformedRRTstar", optimizing=True,
                                               settings=INFORMED_SETTINGS, first_solution="RRTConnect"),
     "rrt_corridor": PlannerConfig("rrt_corridor", "RRT", optimizing=False, guided=True),
+    # The default with a Hybrid-A* first path (planning/lattice.py) for car-like motion, RRT-Connect's otherwise
+    "informed_rrtstar_lattice": PlannerConfig("informed_rrtstar_lattice", "InformedRRTstar", optimizing=True,
+                                              settings=INFORMED_SETTINGS, first_solution=LATTICE, guided=True),
 }
 # Planners the guide may feed: they draw from the goal only to grow toward it, and judge the goal
 # by distanceGoal (RRT-Connect, by contrast, roots its goal tree at what sampleGoal returns).

@@ -13,7 +13,8 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from planner_service.planning.guidance import GuidedSampler, find_corridor
-from planner_service.planning.planners import CONVERGES
+from planner_service.planning.lattice import hybrid_astar
+from planner_service.planning.planners import CONVERGES, LATTICE
 from planner_service.planning.problem import Problem
 from planner_service.planning.termination import Convergence, IterationWatch, StopRule, termination_condition
 
@@ -26,6 +27,7 @@ GUIDE_SHARE = 0.9
 HAND_OVER_SPACING = 0.25
 HAND_OVER_POSES = 60
 HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
+LATTICE_SHARE = 0.3  # of the time limit, for Hybrid-A*'s first path at most (then RRT-Connect)
 JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 # The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
@@ -65,13 +67,18 @@ class StagedSolve:
             return Solved(ob.PlannerStatus.EXACT_SOLUTION, None, [(previous[0], True)],
                           time.perf_counter() - self.t0, self.trace, "previous_path")
         self.still_valid = previous[0] if previous is not None else None
-        if p.config.first_solution:
-            first = getattr(og, p.config.first_solution)(p.si)
+        lattice = self._lattice_path() if p.config.first_solution == LATTICE else None
+        if lattice is not None:
+            first_solution_time = time.perf_counter() - self.t0
+            found, status, first = [(lattice, True)], ob.PlannerStatus.EXACT_SOLUTION, None
+        elif p.config.first_solution:
+            first = getattr(og, p.config.first_solution if p.config.first_solution != LATTICE else "RRTConnect")(p.si)
             status = self._solve_with(first)
             if not p.ss.haveExactSolutionPath():
                 return Solved(status, first, self._take_paths(), None, self.trace)
             first_solution_time = time.perf_counter() - self.t0
             found = self._take_paths()
+        if found:
             length = p.length(found[0][0])
             if self.trace is not None:
                 self.trace.append((first_solution_time, length))
@@ -125,6 +132,25 @@ class StagedSolve:
         if path.getStateCount() < 2:
             return None
         return path, path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1])
+
+    def _lattice_path(self):
+        """Hybrid-A*'s path as an OMPL path, when it finds one within LATTICE_SHARE of the time
+        limit and every motion of it passes the exact validator; else None (RRT-Connect then)."""
+        p, req = self.problem, self.problem.request
+        if not p.model.has_heading:
+            return None
+        poses = hybrid_astar(p.field, req.robot_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
+                             req.goal_tolerance, LATTICE_SHARE * req.time_limit)
+        if poses is None:
+            return None
+        states = [p.model.state(*pose) for pose in poses]
+        path = og.PathGeometric(p.si)
+        path.append(states[0])
+        for a, b in zip(states, states[1:]):
+            if not (p.si.isValid(b) and p.validator.checkMotion(a, b)):
+                return None
+            path.append(b)
+        return path if p.goal.isSatisfied(states[-1]) else None
 
     def _join(self, start, poses: list) -> int | None:
         """Where the robot rejoins the previous path: the first of its poses (from the nearest

@@ -1,0 +1,133 @@
+"""A first path for car-like motion from a grid search over (x, y, heading): Hybrid-A*, as Nav2's
+Smac planner does it (Dolgov et al. 2008), made to start OMPL's optimiser near an answer.
+
+Each expansion drives the motion model's own primitives from a node's exact pose: an arc of the
+turning radius to the left, a straight, an arc to the right, each turning the heading by one of
+``HEADINGS`` bins (so its length is the turning radius times the bin), and for Reeds-Shepp the
+same three backwards, costing ``REVERSE_PENALTY`` times their length (as Smac's default). A node
+is kept per (cell, heading bin); its cost is the length driven. The heuristic is the larger of
+the grid's cost-to-go (one Dijkstra from the goal over the coarse grid of ``guidance.py``, which
+knows the walls) and the motion model's distance on an empty map (which knows the turning
+radius). Every few expansions, and whenever the grid says the goal is near, the motion model's
+own curve to the goal is tried (an analytic expansion); when it is clear the search is done.
+
+The path is checked coarsely (the clearance field at the primitives' points): it is a first path
+to hand over, and the staged solve checks it motion by motion with the exact validator before it
+counts as a solution.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from planner_service.planning.guidance import GRIDS
+
+HEADINGS = 16
+REVERSE_PENALTY = 2.0
+SHOT_EVERY = 8  # expansions between analytic expansions
+SHOT_NEAR = 2.0  # [m] of grid cost-to-go within which every expansion tries one
+
+
+def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float,
+                 time_budget: float) -> np.ndarray | None:
+    """Poses (N, 3) from start to goal, or None (no path found within ``time_budget`` seconds)."""
+    t_end = time.perf_counter() + time_budget
+    grid = GRIDS.get(field, radius)
+    goal_cell = grid.nearest_free(*goal_xy)
+    if goal_cell is None:
+        return None
+    rows, cols = grid.free.shape
+    cost_to_go = dijkstra(grid.graph, directed=False, indices=goal_cell[0] * cols + goal_cell[1]).reshape(rows, cols)
+    cost_to_go *= grid.cell
+    r = model.turning_radius
+    bin_angle = 2 * math.pi / HEADINGS
+    step = r * bin_angle
+    reverse = model.name == "reeds_shepp"
+    primitives = [(turn, way) for way in ((1, -1) if reverse else (1,)) for turn in (-1, 0, 1)]
+    cell = max(step * 0.7, grid.cell)
+
+    def key(x, y, yaw):
+        return int(math.floor(x / cell)), int(math.floor(y / cell)), int(round(yaw / bin_angle)) % HEADINGS
+
+    def grid_h(x, y) -> float:
+        row, col = grid.cell_of(x, y)
+        return float(cost_to_go[row, col])
+
+    gyaw = goal_yaw
+    goal_state = None
+
+    def shot(pose) -> np.ndarray | None:
+        nonlocal goal_state
+        yaw = gyaw if gyaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
+        a, b = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
+        poses = model.sample(a, b, 0.5 * field.resolution * 4)
+        if (field.at_many(poses[:, 0], poses[:, 1]) > radius).all():
+            return poses
+        return None
+
+    def h(x, y, yaw) -> float:
+        g = grid_h(x, y)
+        return g if math.isfinite(g) else math.inf
+
+    start = tuple(float(v) for v in start)
+    if not math.isfinite(h(*start)):
+        return None
+    nodes = [(start, -1)]  # pose, parent index
+    best = {key(*start): 0.0}
+    frontier = [(h(*start), 0.0, 0)]
+    expansions = 0
+    while frontier and time.perf_counter() < t_end:
+        _, g, i = heapq.heappop(frontier)
+        x, y, yaw = nodes[i][0]
+        if best.get(key(x, y, yaw), math.inf) < g - 1e-9:
+            continue
+        expansions += 1
+        if math.hypot(x - goal_xy[0], y - goal_xy[1]) <= goal_tolerance and goal_yaw is None:
+            return _chain(nodes, i, None)
+        if expansions % SHOT_EVERY == 0 or grid_h(x, y) < SHOT_NEAR:
+            tail = shot((x, y, yaw))
+            if tail is not None:
+                return _chain(nodes, i, tail)
+        for turn, way in primitives:
+            pose, points = _drive(x, y, yaw, turn, way, r, step)
+            if not (field.at_many(points[:, 0], points[:, 1]) > radius).all():
+                continue
+            k = key(*pose)
+            cost = g + step * (REVERSE_PENALTY if way < 0 else 1.0)
+            if cost >= best.get(k, math.inf) - 1e-9:
+                continue
+            hv = h(*pose)
+            if not math.isfinite(hv):
+                continue
+            best[k] = cost
+            nodes.append((pose, i))
+            heapq.heappush(frontier, (cost + hv, cost, len(nodes) - 1))
+    return None
+
+
+def _drive(x, y, yaw, turn: int, way: int, r: float, step: float):
+    """The pose after one primitive, and points along it (a third, two thirds, the end)."""
+    s = np.array([step / 3, 2 * step / 3, step]) * way
+    if turn == 0:
+        xs, ys, yaws = x + s * math.cos(yaw), y + s * math.sin(yaw), np.full(3, yaw)
+    else:
+        k = turn / r
+        yaws = yaw + k * s
+        xs = x + (np.sin(yaws) - math.sin(yaw)) / k
+        ys = y - (np.cos(yaws) - math.cos(yaw)) / k
+    end = (float(xs[-1]), float(ys[-1]), float(math.remainder(yaws[-1], 2 * math.pi)))
+    return end, np.column_stack((xs, ys))
+
+
+def _chain(nodes, i: int, tail: np.ndarray | None) -> np.ndarray:
+    poses = []
+    while i >= 0:
+        poses.append(nodes[i][0])
+        i = nodes[i][1]
+    poses = np.array(poses[::-1])
+    return np.vstack((poses, tail[1:])) if tail is not None and len(tail) > 1 else poses

@@ -1,0 +1,52 @@
+"""Hybrid-A* (planning/lattice.py): a first path through a tight maze for car-like motion."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from planner_service.planning.lattice import hybrid_astar
+from planner_service.planning.maps import load_map
+from planner_service.planning.motion import make_motion_model
+from planner_service.planning.pipeline import plan
+from planner_service.protocol.requests import parse_plan_request
+from tests.conftest import MAPS
+from tests.exact_geometry import check_path
+
+NARROW = {"map": "maze_narrow", "start": [0.35, 0.35, 1.5708], "goal": [2.75, 0.4]}
+
+
+@pytest.fixture(scope="module")
+def maze():
+    return load_map(MAPS / "maze_narrow.yaml")
+
+
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
+def test_the_search_drives_the_narrow_maze_with_the_turning_radius(maze, motion):
+    field = maze.clearance()
+    model = make_motion_model(motion, 0.2, field.free_bounds)
+    poses = hybrid_astar(field, 0.0525, model, NARROW["start"], NARROW["goal"], None, 0.1, time_budget=10.0)
+    assert poses is not None
+    assert np.allclose(poses[0], NARROW["start"]) and math.dist(poses[-1][:2], NARROW["goal"]) <= 0.1 + 1e-9
+    assert (field.at_many(poses[:, 0], poses[:, 1]) > 0.0525).all()
+    turns = np.abs(np.remainder(np.diff(poses[:, 2]) + np.pi, 2 * np.pi) - np.pi)
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    moving = steps > 1e-6
+    # no sharper than the turning radius: a chord c of an arc of radius r turns 2 asin(c / 2r)
+    assert np.all(turns[moving] <= 2 * np.arcsin(np.minimum(1.0, steps[moving] / 0.4)) + 1e-6)
+
+
+def test_no_path_to_a_sealed_goal():
+    sealed = load_map(MAPS / "sealed.yaml")
+    field = sealed.clearance()
+    model = make_motion_model("dubins", 0.2, field.free_bounds)
+    assert hybrid_astar(field, 0.0525, model, [1.5, 1.5, 0.0], [13.5, 13.5], None, 0.1, time_budget=5.0) is None
+
+
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
+def test_the_lattice_planner_solves_the_narrow_maze_with_a_valid_path(maze, motion):
+    request = {**NARROW, "planner": "informed_rrtstar_lattice", "motion": motion, "time_limit": 3.0}
+    reply = plan(parse_plan_request(request), {maze.name: maze}).reply.wire()
+    check_path(reply, request, MAPS / "maze_narrow.yaml")
