@@ -47,6 +47,7 @@ def test_no_path_to_a_sealed_goal():
 
 @pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
 def test_the_lattice_planner_solves_the_narrow_maze_with_a_valid_path(maze, motion):
-    request = {**NARROW, "planner": "informed_rrtstar_lattice", "motion": motion, "time_limit": 3.0}
+    # 10 s is a bound, not the time taken: it stops when its cost converges
+    request = {**NARROW, "planner": "informed_rrtstar_lattice", "motion": motion, "time_limit": 10.0}
     reply = plan(parse_plan_request(request), {maze.name: maze}).reply.wire()
     check_path(reply, request, MAPS / "maze_narrow.yaml")

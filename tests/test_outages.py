@@ -153,7 +153,7 @@ def test_a_drive_rides_through_a_lossy_link(processes, tmp_path):
     moving = driving(connect)
     with LossyUdpLink(udp, seed=1) as to_sim, LossyUdpLink(udp, seed=2) as to_controller:
         truth = tmp_path / "sensors.jsonl"
-        sim(processes, to_sim.endpoint, "--record-log", str(truth))
+        simulator = sim(processes, to_sim.endpoint, "--record-log", str(truth))
         result, log = tmp_path / "drive.json", tmp_path / "drive.jsonl"
         proc = start_controller(to_controller.endpoint, result, log)
         said = Said(proc)
@@ -164,6 +164,8 @@ def test_a_drive_rides_through_a_lossy_link(processes, tmp_path):
         finally:
             proc.kill()
             moving.session.close()
+            to_sim.loss = 0.0
+            processes.stop(simulator)  # while its link is there: its goodbyes cross it
         dropped = to_sim.dropped + to_controller.dropped
     assert code == 0 and summary["reached"], err[-2000:]
     assert dropped > 100, "the links did drop"

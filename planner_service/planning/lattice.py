@@ -5,11 +5,13 @@ Each expansion drives the motion model's own primitives from a node's exact pose
 turning radius to the left, a straight, an arc to the right, each turning the heading by one of
 ``HEADINGS`` bins (so its length is the turning radius times the bin), and for Reeds-Shepp the
 same three backwards, costing ``REVERSE_PENALTY`` times their length (as Smac's default). A node
-is kept per (cell, heading bin); its cost is the length driven. The heuristic is the larger of
-the grid's cost-to-go (one Dijkstra from the goal over the coarse grid of ``guidance.py``, which
-knows the walls) and the motion model's distance on an empty map (which knows the turning
-radius). Every few expansions, and whenever the grid says the goal is near, the motion model's
-own curve to the goal is tried (an analytic expansion); when it is clear the search is done.
+is kept per (cell, heading bin); its cost is the length driven. The heuristic is the grid's
+cost-to-go (one Dijkstra from the goal over the coarse grid of ``guidance.py``, which knows the
+walls; its steps cost more beside them, so it overestimates a little and the search is greedy,
+which a first path may be). Smac also takes the larger of that and the motion model's distance
+on an empty map; not done here. Every few expansions, and whenever the grid says the goal is
+near, the motion model's own curve to the goal is tried (an analytic expansion); when it is clear
+the search is done.
 
 The path is checked coarsely (the clearance field at the primitives' points): it is a first path
 to hand over, and the staged solve checks it motion by motion with the exact validator before it
@@ -31,6 +33,7 @@ HEADINGS = 16
 REVERSE_PENALTY = 2.0
 SHOT_EVERY = 8  # expansions between analytic expansions
 SHOT_NEAR = 2.0  # [m] of grid cost-to-go within which every expansion tries one
+SHOT_SPACING = 0.025  # [m] between the points of a shot that the field checks
 
 
 def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float,
@@ -54,25 +57,16 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
     def key(x, y, yaw):
         return int(math.floor(x / cell)), int(math.floor(y / cell)), int(round(yaw / bin_angle)) % HEADINGS
 
-    def grid_h(x, y) -> float:
+    def h(x, y, _yaw=None) -> float:
+        """The grid's cost-to-go (inf where the grid cannot reach the goal)."""
         row, col = grid.cell_of(x, y)
         return float(cost_to_go[row, col])
 
-    gyaw = goal_yaw
-    goal_state = None
-
     def shot(pose) -> np.ndarray | None:
-        nonlocal goal_state
-        yaw = gyaw if gyaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
-        a, b = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
-        poses = model.sample(a, b, 0.5 * field.resolution * 4)
-        if (field.at_many(poses[:, 0], poses[:, 1]) > radius).all():
-            return poses
-        return None
-
-    def h(x, y, yaw) -> float:
-        g = grid_h(x, y)
-        return g if math.isfinite(g) else math.inf
+        """The motion model's own curve from ``pose`` to the goal, when the field says it is clear."""
+        yaw = goal_yaw if goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
+        poses = model.sample(model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw), SHOT_SPACING)
+        return poses if (field.at_many(poses[:, 0], poses[:, 1]) > radius).all() else None
 
     start = tuple(float(v) for v in start)
     if not math.isfinite(h(*start)):
@@ -89,7 +83,7 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
         expansions += 1
         if math.hypot(x - goal_xy[0], y - goal_xy[1]) <= goal_tolerance and goal_yaw is None:
             return _chain(nodes, i, None)
-        if expansions % SHOT_EVERY == 0 or grid_h(x, y) < SHOT_NEAR:
+        if expansions % SHOT_EVERY == 0 or h(x, y) < SHOT_NEAR:
             tail = shot((x, y, yaw))
             if tail is not None:
                 return _chain(nodes, i, tail)
