@@ -248,7 +248,9 @@ def check_driving_notes(reply: dict, path: np.ndarray, obstacles, radius: float,
         k = np.abs(curvature)
         assert np.all((k < 1e-3) | (np.abs(k - 1 / turning_radius) < 1e-3 / turning_radius)), "curvature not 0 or 1/r"
         step = np.diff(path[:, :2], axis=0)  # (a holonomic path's corners turn on the spot: no heading to go by)
-        moving = np.hypot(step[:, 0], step[:, 1]) > 1e-6
+        # A cusp is located to a few micrometres (and the direction probed 10 um along): steps
+        # shorter than a tenth of a millimetre say nothing about the direction.
+        moving = np.hypot(step[:, 0], step[:, 1]) > 1e-4
         along = step[:, 0] * np.cos(path[:-1, 2]) + step[:, 1] * np.sin(path[:-1, 2])
         assert np.all(np.sign(along[moving]) == direction[:-1][moving]), "direction disagrees with the steps"
     flips = [i for i in range(1, len(path) - 1) if direction[i] != direction[i - 1]]

@@ -4,16 +4,20 @@ page, and nothing the docs show points at a file that is not there.
 
 A fence is preceded by a marker when it needs one: ``<!-- docs-test: run -->`` (a shell block to
 run), ``<!-- docs-test: with-service -->`` (run with ``serve`` on tcp/127.0.0.1:7447, the
-address the snippet uses, started first), ``<!-- docs-test: skip (why) -->`` (a Python block that
-is a fragment, not a program). An unmarked shell block is shown, not run.
+address the snippet uses, started first; a shell block's own ``serve &`` is that service),
+``<!-- docs-test: background -->`` (a shell block whose ``... &`` lines are started as written,
+each waited for until it says it is ready, then the rest run), ``<!-- docs-test: skip (why) -->``
+(a Python block that is a fragment, not a program). An unmarked shell block is shown, not run.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -26,6 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"(?:<!-- docs-test: ([\w-]+)[^>]*-->\s*\n)?^```(\w*)\n(.*?)^```", re.S | re.M)
 SERVICE = "tcp/127.0.0.1:7447"
+# As a reader runs them: in the venv (the docs' bare program names, planner-sim and so on, found there)
+VENV_ON_PATH = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
 
 
 def fences():
@@ -38,7 +44,7 @@ def fences():
 
 PYTHON = [(where, marker, code) for where, marker, lang, code in fences() if lang == "python" and marker != "skip"]
 SHELL = [(where, marker, code) for where, marker, lang, code in fences()
-         if lang == "sh" and marker in ("run", "with-service")]
+         if lang == "sh" and marker in ("run", "with-service", "background")]
 
 
 def commands(code: str) -> list[str]:
@@ -79,15 +85,42 @@ def test_each_python_snippet_runs(where, marker, code, workspace):
 @pytest.mark.parametrize("where, marker, code", SHELL, ids=[s[0] for s in SHELL])
 def test_each_marked_command_runs_as_written(where, marker, code, workspace):
     service = service_if(marker)
+    background = []
     try:
         for command in commands(code):
             if command.endswith("&"):
-                continue  # the service the marker started
-            out = subprocess.run(shlex.split(command), cwd=workspace, capture_output=True, text=True, timeout=120)
+                if marker == "background":
+                    background.append(start_ready(command[:-1], workspace))
+                continue  # with-service: the service the marker started
+            out = subprocess.run(shlex.split(command), cwd=workspace, capture_output=True, text=True, timeout=120,
+                                 env=VENV_ON_PATH)
             assert out.returncode == 0, f"{where}: {command}\n{out.stderr[-2000:]}"
     finally:
+        for proc in reversed(background):
+            proc.terminate()
+            proc.wait(10)
         if service:
             service.stop()
+
+
+def start_ready(command: str, cwd: Path, timeout: float = 30.0) -> subprocess.Popen:
+    """Start a command as written (its program from the workspace's .venv/bin); return once it
+    prints its ready line (every program of ours does), or fail saying what it printed."""
+    proc = subprocess.Popen(shlex.split(command), cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=VENV_ON_PATH)
+    lines, ready = [], threading.Event()
+
+    def read():
+        for line in proc.stdout:
+            lines.append(line)
+            if " ready" in line:
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    if not ready.wait(timeout):
+        proc.kill()
+        pytest.fail(f"{command}: not ready in {timeout:g} s:\n{''.join(lines)[-2000:]}")
+    return proc
 
 
 def test_there_are_snippets_to_run():
