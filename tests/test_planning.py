@@ -127,8 +127,10 @@ def test_planning_on_a_map_of_our_own_through_a_door(bundled_maps):
     ("forest", [0.5, 2.0, 0.0], [5.5, 2.0]),
 ])
 def test_harder_maps(bundled_maps, name, start, goal):
+    # RRT stops at its first path: the limit is a bound (about 3 s in the maze alone, more under the
+    # suite's load), not the time taken
     request, result = run(bundled_maps, map=name, start=start, goal=goal, motion="reeds_shepp",
-                          planner="rrt", time_limit=5.0)
+                          planner="rrt", time_limit=15.0)
     check_path(result.reply.wire(), request, MAPS / f"{name}.yaml")
 
 
