@@ -27,7 +27,8 @@ GUIDE_SHARE = 0.9
 HAND_OVER_SPACING = 0.25
 HAND_OVER_POSES = 60
 HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
-LATTICE_SHARE = 0.3  # of the time limit, for Hybrid-A*'s first path at most (then RRT-Connect)
+LATTICE_SHARE = 0.3  # of the time limit, for Hybrid-A*'s first path at most ...
+LATTICE_FALLBACK = "RRTConnect"  # ... then this planner's
 JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 # The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
@@ -72,7 +73,8 @@ class StagedSolve:
             first_solution_time = time.perf_counter() - self.t0
             found, status, first = [(lattice, True)], ob.PlannerStatus.EXACT_SOLUTION, None
         elif p.config.first_solution:
-            first = getattr(og, p.config.first_solution if p.config.first_solution != LATTICE else "RRTConnect")(p.si)
+            name = LATTICE_FALLBACK if p.config.first_solution == LATTICE else p.config.first_solution
+            first = getattr(og, name)(p.si)
             status = self._solve_with(first)
             if not p.ss.haveExactSolutionPath():
                 return Solved(status, first, self._take_paths(), None, self.trace)
@@ -123,15 +125,22 @@ class StagedSolve:
         if join is None:
             return None
         states = [start] + poses[join:]
+        path = self._valid_prefix(states)
+        if path.getStateCount() < 2:
+            return None
+        return path, path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1])
+
+    def _valid_prefix(self, states: list):
+        """The states as an OMPL path, up to the first that is invalid or whose motion from the
+        one before the exact validator refuses."""
+        p = self.problem
         path = og.PathGeometric(p.si)
         path.append(states[0])
         for a, b in zip(states, states[1:]):
             if not (p.si.isValid(b) and p.validator.checkMotion(a, b)):
                 break
             path.append(b)
-        if path.getStateCount() < 2:
-            return None
-        return path, path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1])
+        return path
 
     def _lattice_path(self):
         """Hybrid-A*'s path as an OMPL path, when it finds one within LATTICE_SHARE of the time
@@ -144,13 +153,8 @@ class StagedSolve:
         if poses is None:
             return None
         states = [p.model.state(*pose) for pose in poses]
-        path = og.PathGeometric(p.si)
-        path.append(states[0])
-        for a, b in zip(states, states[1:]):
-            if not (p.si.isValid(b) and p.validator.checkMotion(a, b)):
-                return None
-            path.append(b)
-        return path if p.goal.isSatisfied(states[-1]) else None
+        path = self._valid_prefix(states)
+        return path if path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1]) else None
 
     def _join(self, start, poses: list) -> int | None:
         """Where the robot rejoins the previous path: the first of its poses (from the nearest
