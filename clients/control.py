@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner_service.planning.waypoint_notes import cusp_indices
+
 
 def feedback_linearization(xp_dot: float, yp_dot: float, theta: float, epsilon: float) -> tuple[float, float]:
     c, s = math.cos(theta), math.sin(theta)
@@ -137,7 +139,7 @@ class CuspTracker:
     def __init__(self, path: np.ndarray, settings: TrackerSettings, direction=None):
         path = np.asarray(path, float)
         direction = np.asarray(direction if direction is not None else driving_direction(path), int)
-        cuts = [0, *(int(i) for i in np.flatnonzero(direction[1:-1] != direction[:-2]) + 1), len(path) - 1]
+        cuts = [0, *cusp_indices(direction), len(path) - 1]
         pieces = [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a] or [(0, len(path) - 1)]
         self.stretches = [(PathTracker(path[a:b + 1], settings), int(direction[a])) for a, b in pieces]
         self.starts = [a for a, _ in pieces]

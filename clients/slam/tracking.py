@@ -97,13 +97,17 @@ def difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def world_covariance(frame: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     """A covariance given in ``frame`` expressed in the world frame."""
-    c, s = math.cos(frame[2]), math.sin(frame[2])
-    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rotation = _rotation(frame[2])
     return rotation @ covariance @ rotation.T
 
 
 def relative_covariance(frame: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     """A world-frame covariance expressed in ``frame`` (rotated; the frame itself taken as exact)."""
-    c, s = math.cos(frame[2]), math.sin(frame[2])
-    rotation = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    rotation = _rotation(frame[2]).T
     return rotation @ covariance @ rotation.T
+
+
+def _rotation(yaw: float) -> np.ndarray:
+    """The 3 x 3 rotation of (x, y, yaw) by ``yaw`` (the heading unchanged)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

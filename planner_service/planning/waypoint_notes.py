@@ -33,5 +33,11 @@ class WaypointNotes:
 def waypoint_notes(poses: np.ndarray, curvature: np.ndarray, direction: np.ndarray, exact: ExactClearance,
                    robot_radius: float) -> WaypointNotes:
     clearance = exact.at(poses[:, :2]) - robot_radius
-    cusps = [int(i) for i in np.flatnonzero(direction[1:-1] != direction[:-2]) + 1] if len(poses) > 2 else []
-    return WaypointNotes(clearance, curvature, direction, cusps)
+    return WaypointNotes(clearance, curvature, direction, cusp_indices(direction))
+
+
+def cusp_indices(direction) -> list[int]:
+    """The waypoints where the direction of travel flips (a stretch's direction is its first
+    waypoint's; the last waypoint only repeats the one before it)."""
+    direction = np.asarray(direction)
+    return [int(i) for i in np.flatnonzero(direction[1:-1] != direction[:-2]) + 1] if len(direction) > 2 else []
