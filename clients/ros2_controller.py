@@ -17,20 +17,13 @@ import numpy as np
 
 from planner_service.ros2.messages import path_message, planar_pose, scan_fields, twist, twist_stamped, yaw_of
 from planner_service.ros2.node import Node
+from planner_service.ros2.tf import compose
 from planner_service.ros2.wire import Wire
 
 from .geometry import nearest_per_sector
 from .latest_pose import LatestPose
 
 GOAL_FRAMES = ("map", "")
-
-
-def compose(parent: tuple[float, float, float], child: tuple[float, float, float]) -> tuple[float, float, float]:
-    """The pose ``child`` (given in the frame whose pose is ``parent``) in ``parent``'s frame."""
-    px, py, pyaw = parent
-    x, y, yaw = child
-    c, s = math.cos(pyaw), math.sin(pyaw)
-    return px + c * x - s * y, py + s * x + c * y, math.remainder(pyaw + yaw, 2 * math.pi)
 
 
 class RosRobot(LatestPose):

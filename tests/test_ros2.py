@@ -99,6 +99,7 @@ def rmw():
 
 
 def get_plan_client(sdk, port: int):
+    sdk.load_message_type("nav_msgs/msg/Path")  # the SDK's service client does not load nested types itself
     request, response = DEFINITIONS["nav_msgs/srv/GetPlan.srv"].split("---\n")
     return sdk.ROS2ServiceClient("/planner/get_plan", GET_PLAN, request_definition=request,
                                  response_definition=response, router_port=port, timeout=20)
@@ -456,7 +457,7 @@ def test_a_new_goal_pose_replaces_the_running_one_and_a_goal_in_another_frame_is
 
 
 def test_compose_puts_an_odometry_pose_in_the_map_frame():
-    from clients.ros2_controller import compose
+    from planner_service.ros2.tf import compose
 
     x, y, yaw = compose((1.0, 2.0, math.pi / 2), (1.0, 0.0, 0.0))
     assert (x, y) == pytest.approx((1.0, 3.0)) and yaw == pytest.approx(math.pi / 2)

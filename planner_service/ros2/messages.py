@@ -2,9 +2,9 @@
 
 Payloads are CDR little-endian with the 4-byte encapsulation header, as ROS 2 sends them over
 both zenoh-bridge-ros2dds and rmw_zenoh (../shared/ROS2.md). rosbags bundles the message types;
-it has no service types, so nav_msgs/srv/GetPlan's request, response and event messages are
-registered here from their definitions, and the service itself as the message REP 2011 hashes
-(its request, response and event messages as fields).
+it has no service or action types, so those we speak are registered here from their definitions
+(interfaces.py: a service's request, response and event messages, an action's goal, result,
+feedback and the services and messages rosidl makes of them).
 """
 
 from __future__ import annotations
@@ -13,34 +13,27 @@ import math
 import time
 
 import numpy as np
+from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from planner_service.planning.maps import OccupancyMap, map_from_occupancy_values
 from planner_service.protocol.errors import invalid_map
+from planner_service.ros2.interfaces import all_definitions
 
 GET_PLAN = "nav_msgs/srv/GetPlan"
-GET_PLAN_DEFINITIONS = {
-    "nav_msgs/srv/GetPlan_Request": "geometry_msgs/PoseStamped start\ngeometry_msgs/PoseStamped goal\n"
-                                    "float32 tolerance\n",
-    "nav_msgs/srv/GetPlan_Response": "nav_msgs/Path plan\n",
-    "nav_msgs/srv/GetPlan_Event": "service_msgs/ServiceEventInfo info\nnav_msgs/srv/GetPlan_Request[<=1] request\n"
-                                  "nav_msgs/srv/GetPlan_Response[<=1] response\n",
-    GET_PLAN: "nav_msgs/srv/GetPlan_Request request_message\nnav_msgs/srv/GetPlan_Response response_message\n"
-              "nav_msgs/srv/GetPlan_Event event_message\n",
-}
 
 
 def _typestore():
     store = get_typestore(Stores.ROS2_JAZZY)
-    for name, text in GET_PLAN_DEFINITIONS.items():
+    for name, text in all_definitions().items():
         store.register({service_name(k): _renamed(v) for k, v in get_types_from_msg(text, name).items()})
     return store
 
 
 def service_name(name: str) -> str:
-    """rosbags files a service's messages as ``pkg/srv/msg/Name``; REP 2011 (and the hash) says
-    ``pkg/srv/Name``."""
-    return name.replace("/srv/msg/", "/srv/")
+    """rosbags files a service's or an action's messages as ``pkg/srv/msg/Name``; REP 2011 (and
+    the hash) says ``pkg/srv/Name`` (``pkg/action/Name``)."""
+    return name.replace("/srv/msg/", "/srv/").replace("/action/msg/", "/action/")
 
 
 def _renamed(definition):
@@ -89,6 +82,29 @@ def _char_as_uint8(definition):
 
 
 _HASHING = _hashing_typestore()
+
+
+_DTYPES = {"bool": np.bool_, "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8,
+           "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32, "int64": np.int64,
+           "uint64": np.uint64, "float32": np.float32, "float64": np.float64}
+
+
+def default_message(typename: str):
+    """A message with every field at its zero value (what a C++ node sends for an empty result)."""
+    _, fields = TYPES.fielddefs[typename]
+    return T[typename](**{name: _default_value(kind, spec) for name, (kind, spec) in fields})
+
+
+def _default_value(kind, spec):
+    if kind == Nodetype.BASE:
+        base = spec[0]
+        return "" if base in ("string", "wstring") else (False if base == "bool" else _DTYPES[base](0).item())
+    if kind == Nodetype.NAME:
+        return default_message(spec)
+    (inner_kind, inner), length = spec
+    if inner_kind == Nodetype.BASE and inner[0] in _DTYPES:
+        return np.zeros(length if kind == Nodetype.ARRAY else 0, _DTYPES[inner[0]])
+    return [_default_value(inner_kind, inner) for _ in range(length if kind == Nodetype.ARRAY else 0)]
 
 
 def stamp(seconds: float | None = None):

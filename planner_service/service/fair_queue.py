@@ -74,6 +74,17 @@ class FairQueue(Generic[J]):
             self._turn.remove(client)
         return job
 
+    def remove(self, job: J) -> bool:
+        """Take ``job`` out of the queue (a cancel); False if it is not waiting."""
+        queue = self._queues.get(job.client)
+        if queue is None or job not in queue:
+            return False
+        queue.remove(job)
+        if not queue:
+            del self._queues[job.client]
+            self._turn.remove(job.client)
+        return True
+
     def drain(self) -> list[J]:
         jobs = [job for q in self._queues.values() for job in q]
         self._queues.clear()

@@ -1,5 +1,6 @@
 """The service's ROS 2 face (``serve --ros2``, ../shared/ROS2.md): ``/map`` in, the
-``/planner/get_plan`` service, ``/plan`` out. The JSON keys keep serving beside it.
+``/planner/get_plan`` service, Nav2's planner server interface (nav2_planner.py), ``/plan`` out.
+The JSON keys keep serving beside it.
 
 An OccupancyGrid on /map installs as the map named ``map_name``, exactly like an upload. A GetPlan
 plans on that map with the request's defaults (the goal's orientation as its heading unless it is
@@ -20,10 +21,10 @@ from planner_service.protocol.requests import parse_plan_request
 from planner_service.ros2.messages import GET_PLAN, T, occupancy_grid_to_map, path_message, yaw_of
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Wire
+from planner_service.service.nav2_planner import ROS_CLIENT, Nav2Planner
 
 log = logging.getLogger("planner_service.ros2")
 FRAME = "map"
-ROS_CLIENT = "ros2"  # the client name every ROS caller shares (fair_queue.py)
 
 
 @dataclass(frozen=True)
@@ -63,8 +64,10 @@ class RosFace:
         self.plan_publisher = self.node.publisher("/plan", "nav_msgs/msg/Path")
         self.node.subscribe("/map", "nav_msgs/msg/OccupancyGrid", self.on_map, transient_local=True)
         self.node.serve("/planner/get_plan", GET_PLAN, self.on_get_plan)
+        self.nav2 = Nav2Planner(self)
         log.info("ROS 2 face up (%s, domain %d, namespace %r): /map -> map %r, service /planner/get_plan, "
-                 "/plan", self.wire.mode, self.wire.domain, self.wire.namespace or "/", self.map_name)
+                 "Nav2's /compute_path_to_pose, /compute_path_through_poses and /is_path_valid, /plan",
+                 self.wire.mode, self.wire.domain, self.wire.namespace or "/", self.map_name)
 
     def stop(self) -> None:
         if self.node is not None:

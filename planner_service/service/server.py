@@ -138,9 +138,10 @@ class PlannerService:
 
         self.submit_plan(request, client, done)
 
-    def submit_plan(self, request, client: str, done) -> None:
+    def submit_plan(self, request, client: str, done) -> Job:
         """Check a parsed request and hand it to the pool; ``done(reply JSON bytes or PlanningError)``
-        is called once, from the pool's thread. Raises PlanningError for a request refused at once."""
+        is called once, from the pool's thread. Raises PlanningError for a request refused at once.
+        The job returned can be given to ``cancel``."""
         if self._closing:
             raise PlanningError(ErrorCode.BUSY, "the service is shutting down")
         handle, shared = self.store.acquire(request.map, request.unknown_is_free)
@@ -160,10 +161,16 @@ class PlannerService:
 
         try:
             check_request(request, shared)
-            self.pool.submit(Job(request, handle, finished, client))
+            job = Job(request, handle, finished, client)
+            self.pool.submit(job)
         except BaseException:
             self.store.release(handle)
             raise
+        return job
+
+    def cancel(self, job: Job) -> bool:
+        """Stop a plan submitted here (its ``done`` gets ``internal: canceled``); False if it had ended."""
+        return self.pool.cancel(job)
 
     # ---------------------------------------------------------------- maps and health
 

@@ -10,7 +10,9 @@ the reply's JSON bytes, or a ``PlanningError``:
   newest queued job;
 - a worker overruns its job's deadline, crashes or is killed: ``internal`` with what happened,
   and a fresh worker takes its place;
-- the pool closes with jobs still pending or running: ``internal`` ("shutting down").
+- the pool closes with jobs still pending or running: ``internal`` ("shutting down");
+- the job is canceled (``cancel``): ``internal`` ("canceled"), at once; a worker running it is
+  killed and replaced, so the place is free again without waiting for the solve to end.
 
 Seeds: OMPL takes a seed only in a process that has not planned yet, so a seeded job goes to a
 worker that has never planned; when none is idle, an idle used one is replaced by a fresh one.
@@ -166,6 +168,19 @@ class WorkerPool:
         if refused is not None:
             self._finish(*refused)
         self._wake()
+
+    def cancel(self, job: Job) -> bool:
+        """Stop a job waiting or running; False if it had already ended."""
+        with self._lock:
+            running = next((w for w in self._workers if w.job is job), None)
+            if running is not None:
+                running.job = None
+                self._replace(running, kill=True)
+            elif not self._pending.remove(job):
+                return False
+        self._finish(job, PlanningError(ErrorCode.INTERNAL, "canceled"))
+        self._wake()
+        return True
 
     def stats(self) -> dict:
         with self._lock:

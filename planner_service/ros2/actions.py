@@ -1,0 +1,218 @@
+"""ROS 2 action servers over a Node: the five endpoints an action is on the wire (ROS2.md).
+
+An action ``/<name>`` of type ``pkg/action/T`` is the services ``/<name>/_action/send_goal``
+(``T_SendGoal``), ``/<name>/_action/get_result`` (``T_GetResult``) and
+``/<name>/_action/cancel_goal`` (``action_msgs/srv/CancelGoal``), and the topics
+``/<name>/_action/feedback`` (``T_FeedbackMessage``) and ``/<name>/_action/status``
+(``action_msgs/msg/GoalStatusArray``, transient local). What each answers follows rcl_action and
+rclcpp's server: a result request for a goal still running is answered when the goal ends; one
+for an unknown goal id gets status UNKNOWN (0) at once; a cancel request with a zero goal id
+cancels every goal accepted up to its stamp (every goal, with a zero stamp). Ended goals keep
+their results for ``RESULT_TIMEOUT`` (rcl_action's default, 15 minutes), at most ``KEPT_GOALS``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner_service.ros2.messages import T, default_message, stamp
+from planner_service.ros2.node import Node
+
+log = logging.getLogger("planner_service.ros2")
+
+UNKNOWN, ACCEPTED, EXECUTING, CANCELING, SUCCEEDED, CANCELED, ABORTED = range(7)  # action_msgs/GoalStatus
+TERMINAL = {SUCCEEDED, CANCELED, ABORTED}
+CANCEL_NONE, CANCEL_REJECTED, CANCEL_UNKNOWN_GOAL, CANCEL_GOAL_TERMINATED = range(4)  # CancelGoal's codes
+RESULT_TIMEOUT = 900.0  # [s]
+KEPT_GOALS = 1000
+ZERO_ID = bytes(16)
+
+
+@dataclass
+class Goal:
+    """One accepted goal: what the action's executor reads and ends."""
+
+    goal_id: bytes
+    request: object  # the action's T_Goal message
+    accepted_at: float
+    server: ActionServer
+    status: int = ACCEPTED
+    result: object = None
+    ended_at: float | None = None
+    on_cancel: Callable[[], None] | None = None  # set by the executor: stop the work now
+    _waiting: list = field(default_factory=list)  # get_result replies held until the goal ends
+
+    @property
+    def active(self) -> bool:
+        return self.status not in TERMINAL
+
+    @property
+    def cancel_requested(self) -> bool:
+        return self.status == CANCELING
+
+    def execute(self) -> None:
+        self.server._set_status(self, EXECUTING)
+
+    def publish_feedback(self, feedback) -> None:
+        self.server._feedback(self, feedback)
+
+    def succeed(self, result) -> None:
+        self.server._end(self, SUCCEEDED, result)
+
+    def abort(self, result) -> None:
+        self.server._end(self, ABORTED, result)
+
+    def canceled(self, result) -> None:
+        self.server._end(self, CANCELED, result)
+
+
+class ActionServer:
+    """``accept(goal_message)`` returns None to accept or a reason to reject (logged);
+    ``execute(goal)`` starts the work of an accepted goal and returns at once; the work ends it
+    with ``goal.succeed / abort / canceled(result)``, from any thread."""
+
+    def __init__(self, node: Node, name: str, action_type: str, execute: Callable[[Goal], None],
+                 accept: Callable[[object], str | None] | None = None):
+        self.node, self.name, self.action_type = node, name, action_type
+        self.execute = execute
+        self.accept = accept or (lambda _goal: None)
+        self._goals: dict[bytes, Goal] = {}
+        self._lock = threading.RLock()
+        prefix = f"{name}/_action"
+        self._status = node.publisher(f"{prefix}/status", "action_msgs/msg/GoalStatusArray", transient_local=True)
+        self._feedback_pub = node.publisher(f"{prefix}/feedback", f"{action_type}_FeedbackMessage")
+        node.serve(f"{prefix}/send_goal", f"{action_type}_SendGoal", self._on_send_goal)
+        node.serve(f"{prefix}/get_result", f"{action_type}_GetResult", self._on_get_result)
+        node.serve(f"{prefix}/cancel_goal", "action_msgs/srv/CancelGoal", self._on_cancel_goal)
+
+    def goals(self) -> list[Goal]:
+        with self._lock:
+            return list(self._goals.values())
+
+    def empty_result(self):
+        """The action's result message with every field at its default (as rclcpp sends for an
+        unknown goal)."""
+        return default_message(f"{self.action_type}_Result")
+
+    # ---------------------------------------------------------------- the three services
+
+    def _on_send_goal(self, request, reply) -> None:
+        goal_id = _uuid_bytes(request.goal_id)
+        reason = self.accept(request.goal)
+        now = time.time()
+        goal = Goal(goal_id, request.goal, now, self)
+        with self._lock:  # known before the client hears it was accepted: its get_result may come at once
+            self._expire()
+            if goal_id in self._goals:
+                reason = f"goal id {goal_id.hex()} is already in use"
+            elif reason is None:
+                self._goals[goal_id] = goal
+        reply(T[f"{self.action_type}_SendGoal_Response"](accepted=reason is None, stamp=stamp(now)))
+        if reason is not None:
+            log.info("%s: goal %s rejected: %s", self.node.wire.name(self.name), goal_id.hex()[:8], reason)
+            return
+        self._publish_status()
+        try:
+            self.execute(goal)
+        except Exception:  # noqa: BLE001 - an executor's bug ends its goal, not the server
+            log.exception("%s: executing goal %s failed", self.name, goal_id.hex()[:8])
+            goal.abort(self.empty_result())
+
+    def _on_get_result(self, request, reply) -> None:
+        goal_id = _uuid_bytes(request.goal_id)
+        response_type = T[f"{self.action_type}_GetResult_Response"]
+        with self._lock:
+            goal = self._goals.get(goal_id)
+            if goal is not None and goal.active:
+                goal._waiting.append(reply)
+                return
+        if goal is None:
+            reply(response_type(status=UNKNOWN, result=self.empty_result()))
+        else:
+            reply(response_type(status=goal.status, result=goal.result))
+
+    def _on_cancel_goal(self, request, reply) -> None:
+        goal_id = _uuid_bytes(request.goal_info.goal_id)
+        before = request.goal_info.stamp.sec + request.goal_info.stamp.nanosec * 1e-9
+        with self._lock:
+            chosen = [g for g in self._goals.values() if g.goal_id == goal_id or
+                      (goal_id == ZERO_ID and before == 0) or (before > 0 and g.accepted_at <= before)]
+            canceling = [g for g in chosen if g.active]
+            for g in canceling:
+                g.status = CANCELING
+        if canceling or (goal_id == ZERO_ID and not chosen):
+            code = CANCEL_NONE  # (nothing to cancel at all: rcl_action answers ERROR_NONE with no goals)
+        elif goal_id != ZERO_ID and not chosen:
+            code = CANCEL_UNKNOWN_GOAL
+        else:
+            code = CANCEL_GOAL_TERMINATED
+        reply(T["action_msgs/srv/CancelGoal_Response"](
+            return_code=code, goals_canceling=[_goal_info(g) for g in canceling]))
+        if canceling:
+            self._publish_status()
+        for g in canceling:
+            if g.on_cancel is not None:
+                try:
+                    g.on_cancel()
+                except Exception:  # noqa: BLE001 - one executor's failure must not stop the others
+                    log.exception("%s: canceling goal %s failed", self.name, g.goal_id.hex()[:8])
+
+    # ---------------------------------------------------------------- goal state
+
+    def _set_status(self, goal: Goal, status: int) -> None:
+        with self._lock:
+            if not goal.active or goal.status == status:
+                return
+            if goal.status == CANCELING and status == EXECUTING:
+                return
+            goal.status = status
+        self._publish_status()
+
+    def _feedback(self, goal: Goal, feedback) -> None:
+        message = T[f"{self.action_type}_FeedbackMessage"](goal_id=_uuid(goal.goal_id), feedback=feedback)
+        self._feedback_pub.publish(message)
+
+    def _end(self, goal: Goal, status: int, result) -> None:
+        with self._lock:
+            if not goal.active:
+                return
+            goal.status, goal.result, goal.ended_at = status, result, time.monotonic()
+            waiting, goal._waiting = goal._waiting, []
+        self._publish_status()
+        response = T[f"{self.action_type}_GetResult_Response"](status=status, result=result)
+        for reply in waiting:
+            reply(response)
+
+    def _publish_status(self) -> None:
+        with self._lock:
+            self._expire()
+            statuses = [T["action_msgs/msg/GoalStatus"](goal_info=_goal_info(g), status=g.status)
+                        for g in self._goals.values()]
+        self._status.publish(T["action_msgs/msg/GoalStatusArray"](status_list=statuses))
+
+    def _expire(self) -> None:
+        """Forget ended goals older than RESULT_TIMEOUT, and the oldest ended ones beyond
+        KEPT_GOALS (called with the lock held)."""
+        now = time.monotonic()
+        ended = sorted((g for g in self._goals.values() if g.ended_at is not None), key=lambda g: g.ended_at)
+        for i, g in enumerate(ended):
+            if now - g.ended_at > RESULT_TIMEOUT or len(ended) - i > KEPT_GOALS:
+                del self._goals[g.goal_id]
+
+
+def _uuid_bytes(message) -> bytes:
+    return bytes(np.asarray(message.uuid, np.uint8))
+
+
+def _uuid(goal_id: bytes):
+    return T["unique_identifier_msgs/msg/UUID"](uuid=np.frombuffer(goal_id, np.uint8).copy())
+
+
+def _goal_info(goal: Goal):
+    return T["action_msgs/msg/GoalInfo"](goal_id=_uuid(goal.goal_id), stamp=stamp(goal.accepted_at))

@@ -1,0 +1,247 @@
+"""Nav2's planner server interface on the ROS 2 face (ROS2.md, PROTOCOL.md's "Nav2" table).
+
+- action ``/compute_path_to_pose`` (nav2_msgs/action/ComputePathToPose): a path from ``start``
+  (with ``use_start``) or from the robot's pose in ``/tf`` (``map -> base_footprint``, as Nav2's
+  planner server does) to ``goal``; ``planner_id`` is one of our planner names, ``""`` or
+  ``"GridBased"`` (Nav2's default id) meaning the service default;
+- action ``/compute_path_through_poses``: one path through ``goals`` in order, leg by leg;
+- service ``/is_path_valid``: is each pose of a path clear for the robot's disc?
+
+Every goal is accepted, as Nav2's server accepts them, and a goal it cannot serve is aborted with
+Nav2's error code and our contract's message in ``error_msg``. A cancel stops the goal's planning
+job at once (its worker is replaced, so it serves the next job without waiting for the solve).
+Poses in another frame than ``map`` are transformed with ``/tf`` when the transform is known, and
+are a TF_ERROR otherwise.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.replies import PlanReply
+from planner_service.protocol.requests import DEFAULT_ROBOT_RADIUS, parse_plan_request
+from planner_service.ros2.actions import ActionServer, Goal
+from planner_service.ros2.messages import T, path_message, planar_pose, yaw_of
+from planner_service.ros2.tf import TransformBuffer
+
+log = logging.getLogger("planner_service.ros2")
+
+TO_POSE = "nav2_msgs/action/ComputePathToPose"
+THROUGH_POSES = "nav2_msgs/action/ComputePathThroughPoses"
+IS_PATH_VALID = "nav2_msgs/srv/IsPathValid"
+FRAME, ROBOT_FRAME = "map", "base_footprint"
+ROS_CLIENT = "ros2"  # the client name every ROS caller shares (fair_queue.py)
+DEFAULT_PLANNER_IDS = ("", "GridBased")
+
+# Nav2's costmap scale for is_path_valid's max_cost: 254 on an obstacle, 253 within the robot's
+# radius of one, then the inflation layer's decay 252 exp(-k (d - r)) out to the inflation radius
+# (TurtleBot3's nav2_params.yaml: k = 3.0, 0.55 m). A pose at 253 or more is in collision for a
+# round robot, so it is invalid whatever max_cost says.
+LETHAL, INSCRIBED = 254, 253
+COST_SCALING_FACTOR, INFLATION_RADIUS = 3.0, 0.55
+
+
+@dataclass(frozen=True)
+class Codes:
+    """An action's error codes (its result's constants)."""
+
+    unknown: int
+    invalid_planner: int
+    tf_error: int
+    start_outside_map: int
+    goal_outside_map: int
+    start_occupied: int
+    goal_occupied: int
+    timeout: int
+    no_valid_path: int
+    no_viapoints_given: int | None = None
+
+
+TO_POSE_CODES = Codes(*range(200, 209))
+THROUGH_POSES_CODES = Codes(*range(300, 310))
+
+
+class Refusal(Exception):
+    """A goal that cannot be served: its Nav2 error code and message."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code, self.message = code, message
+
+
+def nav2_code(error: PlanningError, codes: Codes, start_inside: bool, goal_inside: bool) -> int:
+    """Nav2's error code for one of our contract's errors."""
+    if error.code == ErrorCode.START_INVALID:
+        return codes.start_occupied if start_inside else codes.start_outside_map
+    if error.code == ErrorCode.GOAL_INVALID:
+        return codes.goal_occupied if goal_inside else codes.goal_outside_map
+    if error.code == ErrorCode.UNKNOWN_PLANNER:
+        return codes.invalid_planner
+    if error.code == ErrorCode.NO_SOLUTION:
+        # "no path: ..." is a proof that the goal is cut off; any other no_solution ran out of time
+        return codes.no_valid_path if error.message.startswith("no path:") else codes.timeout
+    if error.code == ErrorCode.TIMEOUT:
+        return codes.timeout
+    return codes.unknown
+
+
+def nav2_cost(distance: np.ndarray, robot_radius: float) -> np.ndarray:
+    """Nav2's costmap cost of a robot centred ``distance`` from the nearest obstacle."""
+    decay = np.floor(252 * np.exp(-COST_SCALING_FACTOR * (distance - robot_radius)))
+    cost = np.where(distance <= INFLATION_RADIUS, decay, 0)
+    cost = np.where(distance <= robot_radius, INSCRIBED, cost)
+    return np.where(distance <= 0, LETHAL, cost).astype(np.int64)
+
+
+class Nav2Planner:
+    def __init__(self, face):
+        self.face, self.service = face, face.service
+        self.tf = TransformBuffer(face.node)
+        self.to_pose = ActionServer(face.node, "/compute_path_to_pose", TO_POSE, self._to_pose)
+        self.through_poses = ActionServer(face.node, "/compute_path_through_poses", THROUGH_POSES,
+                                          self._through_poses)
+        face.node.serve("/is_path_valid", IS_PATH_VALID, self._is_path_valid)
+
+    # ---------------------------------------------------------------- the two actions
+
+    def _to_pose(self, goal: Goal) -> None:
+        self._plan_legs(goal, TO_POSE, TO_POSE_CODES, [goal.request.goal])
+
+    def _through_poses(self, goal: Goal) -> None:
+        if len(goal.request.goals) == 0:
+            return self._abort(goal, THROUGH_POSES, THROUGH_POSES_CODES.no_viapoints_given,
+                               "goals is empty: give at least one pose to pass through")
+        self._plan_legs(goal, THROUGH_POSES, THROUGH_POSES_CODES, list(goal.request.goals))
+
+    def _plan_legs(self, goal: Goal, action: str, codes: Codes, targets: list) -> None:
+        """Plan start -> targets[0] -> targets[1] ..., one job at a time; the goal ends with the
+        joined path, or with the first leg's failure."""
+        t0 = time.perf_counter()
+        goal.execute()
+        try:
+            start = self._start(goal.request, codes)
+            names = [f"goals[{i}]" for i in range(len(targets))] if len(targets) > 1 else ["goal"]
+            points = [self._in_map(t, name, codes, codes.goal_outside_map) for t, name in zip(targets, names)]
+        except Refusal as e:
+            return self._abort(goal, action, e.code, e.message)
+        planner = self._planner(goal.request.planner_id)
+        path: list[list[float]] = []
+
+        def failed(body: dict, error: PlanningError) -> None:
+            code = nav2_code(error, codes, self._inside(body["start"]), self._inside(body["goal"]))
+            self._abort(goal, action, code, f"{error.code.value}: {error.message}")
+
+        def leg(i: int, leg_start) -> None:
+            x, y, yaw = points[i]
+            body = {**self.face.request_fields, "map": self.face.map_name, "start": list(leg_start),
+                    "goal": [x, y] if yaw is None else [x, y, yaw]}
+            if planner is not None:
+                body["planner"] = planner
+            try:
+                job = self.service.submit_plan(parse_plan_request(body), ROS_CLIENT,
+                                               lambda result: finished(i, body, result))
+            except PlanningError as e:
+                return failed(body, e)
+            goal.on_cancel = lambda: self.service.cancel(job)
+
+        def finished(i: int, body: dict, result) -> None:
+            if goal.cancel_requested:
+                return goal.canceled(self._result(action))
+            if isinstance(result, PlanningError):
+                return failed(body, result)
+            waypoints = PlanReply.from_json(result).path.tolist()
+            path.extend(waypoints[1:] if path else waypoints)
+            if i + 1 < len(points):
+                return leg(i + 1, path[-1])
+            message = path_message(path, FRAME)
+            goal.succeed(self._result(action, message, time.perf_counter() - t0))
+            self.face.plan_publisher.publish(message)
+
+        if goal.cancel_requested:
+            return goal.canceled(self._result(action))
+        leg(0, start)
+
+    def _start(self, request, codes: Codes) -> tuple[float, float, float]:
+        if request.use_start:
+            x, y, yaw = self._in_map(request.start, "start", codes, codes.start_outside_map)
+            return x, y, 0.0 if yaw is None else yaw
+        pose = self.tf.lookup(FRAME, ROBOT_FRAME)
+        if pose is None:
+            raise Refusal(codes.tf_error, f"use_start is false and there is no fresh transform {FRAME} -> "
+                                          f"{ROBOT_FRAME} on /tf to start from")
+        return pose
+
+    def _in_map(self, stamped, what: str, codes: Codes, bad_pose_code: int) -> tuple[float, float, float | None]:
+        """(x, y, yaw or None) of a PoseStamped in the map frame."""
+        p = stamped.pose
+        yaw = yaw_of(p.orientation)
+        values = planar_pose(p.position, p.orientation) if yaw is not None else \
+            planar_pose(p.position, T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+        if values is None:
+            raise Refusal(bad_pose_code, f"{what} is not a finite pose")
+        frame = stamped.header.frame_id
+        moved = self.tf.transform(values, frame, FRAME)
+        if moved is None:
+            raise Refusal(codes.tf_error, f"{what} is in frame {frame!r} and there is no transform {FRAME} -> "
+                                          f"{frame!r} on /tf")
+        return moved[0], moved[1], (moved[2] if yaw is not None else None)
+
+    def _planner(self, planner_id: str) -> str | None:
+        return None if planner_id in DEFAULT_PLANNER_IDS else planner_id
+
+    def _inside(self, point) -> bool:
+        try:
+            xmin, ymin, xmax, ymax = self.service.maps.info(self.face.map_name).bounds
+        except PlanningError:
+            return False
+        return xmin <= point[0] <= xmax and ymin <= point[1] <= ymax
+
+    def _result(self, action: str, path=None, seconds: float = 0.0, code: int = 0, message: str = ""):
+        whole = math.floor(seconds)
+        return T[f"{action}_Result"](
+            path=path if path is not None else path_message([], FRAME),
+            planning_time=T["builtin_interfaces/msg/Duration"](sec=whole, nanosec=int((seconds - whole) * 1e9)),
+            error_code=code, error_msg=message)
+
+    def _abort(self, goal: Goal, action: str, code: int, message: str) -> None:
+        log.info("%s -> aborted, error %d: %s", action.rsplit("/", 1)[-1], code, message)
+        goal.abort(self._result(action, code=code, message=message))
+
+    # ---------------------------------------------------------------- is_path_valid
+
+    def _is_path_valid(self, request, reply) -> None:
+        poses = [self._in_map_or_none(p) for p in request.path.poses]
+        response = T[f"{IS_PATH_VALID}_Response"]
+        if not poses:
+            return reply(response(is_valid=False, invalid_pose_indices=np.zeros(0, np.int32)))
+        unknown_is_free = not request.consider_unknown_as_obstacle
+        radius = float(self.face.request_fields.get("robot_radius", DEFAULT_ROBOT_RADIUS))
+        try:
+            handle, shared = self.service.store.acquire(self.face.map_name, unknown_is_free)
+        except PlanningError as e:
+            log.info("is_path_valid -> not valid: %s", e.message)
+            return reply(response(is_valid=False, invalid_pose_indices=np.arange(len(poses), dtype=np.int32)))
+        try:
+            field = shared.clearance(unknown_is_free)
+            known = np.array([p is not None for p in poses])
+            xy = np.array([p[:2] if p is not None else (math.nan, math.nan) for p in poses])
+            distance = np.full(len(poses), -1.0)
+            inside = known & np.array([p is not None and field.is_inside(p[0], p[1]) for p in poses])
+            distance[inside] = field.at_many(xy[inside, 0], xy[inside, 1])
+        finally:
+            self.service.store.release(handle)
+        cost = nav2_cost(distance, radius)
+        invalid = np.flatnonzero((cost >= INSCRIBED) | (cost >= int(request.max_cost)))
+        reply(response(is_valid=invalid.size == 0, invalid_pose_indices=invalid.astype(np.int32)))
+
+    def _in_map_or_none(self, stamped):
+        try:
+            return self._in_map(stamped, "pose", TO_POSE_CODES, TO_POSE_CODES.unknown)
+        except Refusal:
+            return None

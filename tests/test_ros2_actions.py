@@ -1,0 +1,229 @@
+"""Nav2's planner server interface on the service's ROS 2 face, in both conventions, checked by a
+client written from the wire (tests/ros2_action_client.py) with rosidl's own type hashes.
+
+The service plans with ``converge`` off and a 5 s limit for the default planner (so a cancel has a
+running solve to stop) and one worker (so a goal after a cancel shows the place was freed);
+goals that must succeed ask for ``planner_id: rrt``, which answers at its first path."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.ros2.messages import T, encode, path_message, pose_stamped, tf_message, transform, type_hash
+from planner_service.service.nav2_planner import THROUGH_POSES_CODES, TO_POSE_CODES, nav2_code, nav2_cost
+from planner_service.service.zenoh_config import make_config
+from planner_service.tools.processes import Processes, endpoint, free_port, wait_until
+from tests.conftest import TB3_YAML
+from tests.exact_geometry import check_path
+from tests.ros2_action_client import ROSIDL_HASHES, ActionClient, Attachment, wire_key
+from tests.test_ros2 import path_as_reply
+
+pytestmark = pytest.mark.xdist_group("test_ros2_actions")
+
+TO_POSE, THROUGH = "nav2_msgs/action/ComputePathToPose", "nav2_msgs/action/ComputePathThroughPoses"
+SUCCEEDED, CANCELED, ABORTED, UNKNOWN = 4, 5, 6, 0
+START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5, 0.0)
+TF_HASH = "e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"  # ROS2.md's table
+SLOW = {"converge": False, "time_limit": 5.0}
+
+
+@pytest.fixture(scope="module", params=["bridge", "rmw_zenoh"])
+def face(request):
+    """(mode, a zenoh session on the router, the serve process) for one mode."""
+    with Processes() as group:
+        connect = endpoint(free_port())
+        group.start("router", "--listen", connect)
+        server = group.start("serve", "--mode", "client", "--connect", connect, "--workers", "1", "--ros2",
+                             request.param, "--ros-map-name", "turtlebot3_world", "--ros-request", json.dumps(SLOW),
+                             "--log-level", "info")
+        with zenoh.open(make_config(mode="client", connect=[connect])) as session:
+            yield request.param, session, server
+
+
+@pytest.fixture
+def to_pose(face):
+    mode, session, _ = face
+    client = ActionClient(session, mode, "/compute_path_to_pose", TO_POSE)
+    wait_until(lambda: client.status.messages or _ping(client), 20, "the action server up")
+    yield client
+    client.close()
+
+
+def _ping(client: ActionClient) -> bool:
+    """A result request for a goal nobody sent: answered (status UNKNOWN) once the server is up."""
+    try:
+        return client.get_result(bytes(16), timeout=1.0)[0] == UNKNOWN
+    except AssertionError:
+        return False
+
+
+def goal_message(goal=GOAL, start=START, planner_id="rrt", use_start=True, frame="map"):
+    return T[f"{TO_POSE}_Goal"](goal=pose_stamped(*goal, frame=frame), start=pose_stamped(*start),
+                                planner_id=planner_id, use_start=use_start)
+
+
+def plan(client: ActionClient, **kw):
+    goal_id, accepted = client.send_goal(goal_message(**kw))
+    assert accepted
+    return goal_id, *client.get_result(goal_id)
+
+
+def publish_tf(face, *transforms) -> None:
+    mode, session, _ = face
+    key = wire_key(mode, "/tf", "tf2_msgs/msg/TFMessage", TF_HASH)
+    attachment = Attachment().next() if mode == "rmw_zenoh" else None
+    session.put(key, encode(tf_message(*transforms), "tf2_msgs/msg/TFMessage"), attachment=attachment)
+
+
+def test_our_action_type_hashes_are_the_ones_rosidl_generates():
+    for typename, rosidl in ROSIDL_HASHES.items():
+        assert type_hash(typename) == f"RIHS01_{rosidl}", typename
+
+
+def test_a_goal_is_accepted_and_its_result_is_a_valid_path_with_status_updates(to_pose):
+    goal_id, status, result = plan(to_pose)
+    assert status == SUCCEEDED and result.error_code == 0 and result.error_msg == ""
+    request = {"start": list(START), "goal": list(GOAL), "motion": "dubins", "goal_tolerance": 0.1}
+    check_path(path_as_reply(result.path), request, TB3_YAML)
+    assert result.path.header.frame_id == "map"
+    assert 0 < result.planning_time.sec + result.planning_time.nanosec * 1e-9 < 5
+    wait_until(lambda: to_pose.statuses_of(goal_id)[-1:] == [SUCCEEDED] or None, 5, "succeeded on the status")
+    assert to_pose.statuses_of(goal_id)[0] in (1, 2)  # accepted or executing first
+    again = to_pose.get_result(goal_id)  # a late get_result: the result is kept
+    assert again[0] == SUCCEEDED and len(again[1].path.poses) == len(result.path.poses)
+
+
+def test_two_goals_at_once_both_succeed(to_pose):
+    first, ok1 = to_pose.send_goal(goal_message())
+    second, ok2 = to_pose.send_goal(goal_message(goal=(0.5, -1.5, 0.0)))
+    assert ok1 and ok2
+    (s1, r1), (s2, r2) = to_pose.get_result(first), to_pose.get_result(second)
+    assert s1 == s2 == SUCCEEDED
+    end = r2.path.poses[-1].pose.position
+    assert math.dist((end.x, end.y), (0.5, -1.5)) <= 0.1 and len(r1.path.poses) != len(r2.path.poses)
+
+
+@pytest.mark.parametrize("kw, code, words", [
+    ({"start": (-1.1, -1.1, 0.0)}, TO_POSE_CODES.start_occupied, "start_invalid"),
+    ({"start": (50.0, 50.0, 0.0)}, TO_POSE_CODES.start_outside_map, "start_invalid"),
+    ({"goal": (-1.1, -1.1, 0.0)}, TO_POSE_CODES.goal_occupied, "goal_invalid"),
+    ({"goal": (-50.0, 3.0, 0.0)}, TO_POSE_CODES.goal_outside_map, "goal_invalid"),
+    ({"goal": (math.nan, 0.0, 0.0)}, TO_POSE_CODES.goal_outside_map, "not a finite pose"),
+    ({"planner_id": "astar"}, TO_POSE_CODES.invalid_planner, "unknown_planner"),
+    ({"use_start": False}, TO_POSE_CODES.tf_error, "map -> base_footprint"),
+    ({"frame": "camera_link"}, TO_POSE_CODES.tf_error, "frame 'camera_link'"),
+], ids=["start-occupied", "start-outside", "goal-occupied", "goal-outside", "nan", "planner", "no-tf", "frame"])
+def test_each_refusal_aborts_with_nav2s_error_code_and_our_message(to_pose, kw, code, words):
+    _, status, result = plan(to_pose, **kw)
+    assert status == ABORTED and result.error_code == code and words in result.error_msg
+    assert len(result.path.poses) == 0
+
+
+def test_nav2_codes_for_the_causes_the_service_finds_late():
+    cut_off = PlanningError(ErrorCode.NO_SOLUTION, "no path: the goal is in another piece of free space")
+    ran_out = PlanningError(ErrorCode.NO_SOLUTION, "no path found in 1 s (rrt, dubins motion, robot radius 0.05 m)")
+    assert nav2_code(cut_off, TO_POSE_CODES, True, True) == 208
+    assert nav2_code(ran_out, TO_POSE_CODES, True, True) == 207
+    assert nav2_code(ran_out, THROUGH_POSES_CODES, True, True) == 307
+    assert nav2_code(PlanningError(ErrorCode.BUSY, "all busy"), TO_POSE_CODES, True, True) == 200
+
+
+def test_without_use_start_the_path_starts_where_tf_puts_the_robot_and_odom_goals_are_transformed(face, to_pose):
+    def plan_from_tf():
+        publish_tf(face, transform(0.5, 0.0, 0.0, "map", "odom"), transform(-2.0, -1.5, 0.0, "odom", "base_footprint"))
+        _, status, result = plan(to_pose, goal=(0.0, -1.5, 0.0), use_start=False, frame="odom")
+        return (status, result) if result.error_code != TO_POSE_CODES.tf_error else None
+
+    status, result = wait_until(plan_from_tf, 10, "the transforms on /tf taken")
+    assert status == SUCCEEDED, result.error_msg
+    first, last = result.path.poses[0].pose.position, result.path.poses[-1].pose.position
+    assert math.dist((first.x, first.y), (-1.5, -1.5)) <= 1e-6, "the robot's pose: map -> odom -> base_footprint"
+    assert math.dist((last.x, last.y), (0.5, -1.5)) <= 0.1, "the goal moved from odom into map"
+
+
+def test_cancel_stops_a_running_goal_at_once_and_its_worker_serves_the_next(face, to_pose):
+    goal_id, accepted = to_pose.send_goal(goal_message(planner_id=""))  # the default: a 5 s solve
+    assert accepted
+    wait_until(lambda: 2 in to_pose.statuses_of(goal_id) or None, 5, "executing")
+    t0 = time.monotonic()
+    response = to_pose.cancel(goal_id)
+    assert response.return_code == 0 and bytes(response.goals_canceling[0].goal_id.uuid) == goal_id
+    status, result = to_pose.get_result(goal_id)
+    assert status == CANCELED and time.monotonic() - t0 < 4.0, "canceled before the solve's 5 s"
+    wait_until(lambda: to_pose.statuses_of(goal_id)[-2:] == [3, CANCELED] or None, 5,
+               "canceling, then canceled, on the status topic")
+    _, status, _ = plan(to_pose)  # the one worker serves again
+    assert status == SUCCEEDED
+    assert to_pose.cancel(goal_id).return_code == 3, "a goal that has ended: ERROR_GOAL_TERMINATED"
+    assert to_pose.cancel(bytes(range(16))).return_code == 2, "ERROR_UNKNOWN_GOAL_ID"
+    assert to_pose.get_result(bytes(range(16)))[0] == UNKNOWN
+
+
+def test_bad_cdr_and_a_reused_goal_id_are_refused_and_the_server_goes_on(face, to_pose):
+    mode, session, server = face
+    key = wire_key(mode, "/compute_path_to_pose/_action/send_goal", f"{TO_POSE}_SendGoal")
+    attachment = Attachment().next() if mode == "rmw_zenoh" else None
+    replies = list(session.get(key, payload=b"\x00\x01\x00\x00\x07", attachment=attachment, timeout=5))
+    assert replies and replies[0].err is not None and b"not a CDR" in replies[0].err.payload.to_bytes()
+    goal_id, status, _ = plan(to_pose)
+    assert status == SUCCEEDED
+    assert to_pose.send_goal(goal_message(), goal_id=goal_id)[1] is False, "a goal id in use is rejected"
+    wait_until(lambda: "already in use" in server.output() or None, 5, "the rejection logged")
+
+
+def test_a_path_through_poses_passes_each_in_order_and_no_poses_is_refused(face):
+    mode, session, _ = face
+    client = ActionClient(session, mode, "/compute_path_through_poses", THROUGH)
+    try:
+        via = [(0.5, -1.5, 0.0), (1.5, 0.5, math.pi / 2)]
+        goal = T[f"{THROUGH}_Goal"](goals=[pose_stamped(*p) for p in via], start=pose_stamped(*START),
+                                    planner_id="rrt", use_start=True)
+        goal_id, accepted = client.send_goal(goal)
+        status, result = client.get_result(goal_id)
+        assert accepted and status == SUCCEEDED, result.error_msg
+        xy = np.array([(p.pose.position.x, p.pose.position.y) for p in result.path.poses])
+        nearest = [int(np.argmin(np.hypot(*(xy - p[:2]).T))) for p in via]
+        assert np.hypot(*(xy[nearest[0]] - via[0][:2])) <= 0.1 and nearest[0] < nearest[1] == len(xy) - 1
+        empty = T[f"{THROUGH}_Goal"](goals=[], start=pose_stamped(*START), planner_id="rrt", use_start=True)
+        goal_id, _ = client.send_goal(empty)
+        status, result = client.get_result(goal_id)
+        assert status == ABORTED and result.error_code == THROUGH_POSES_CODES.no_viapoints_given
+    finally:
+        client.close()
+
+
+def test_is_path_valid_on_a_planned_path_and_on_one_through_a_wall(face, to_pose):
+    mode, session, _ = face
+    _, status, result = plan(to_pose)
+    assert status == SUCCEEDED
+
+    def is_path_valid(path, max_cost=254):
+        key = wire_key(mode, "/is_path_valid", "nav2_msgs/srv/IsPathValid")
+        request = T["nav2_msgs/srv/IsPathValid_Request"](path=path, max_cost=max_cost,
+                                                         consider_unknown_as_obstacle=False)
+        attachment = Attachment().next() if mode == "rmw_zenoh" else None
+        reply = list(session.get(key, payload=encode(request, "nav2_msgs/srv/IsPathValid_Request"),
+                                 attachment=attachment, timeout=10))[0]
+        from planner_service.ros2.messages import decode
+
+        return decode(reply.ok.payload.to_bytes(), "nav2_msgs/srv/IsPathValid_Response")
+
+    valid = is_path_valid(result.path)
+    assert valid.is_valid and len(valid.invalid_pose_indices) == 0
+    through_wall = path_message([(-1.5, -1.5, 0.0), (-1.3, -1.3, 0.8), (-1.1, -1.1, 0.8), (-0.9, -0.9, 0.8)])
+    response = is_path_valid(through_wall)
+    assert not response.is_valid and list(response.invalid_pose_indices) == [2]
+    strict = is_path_valid(result.path, max_cost=1)  # any inflation cost at all: a path near walls fails
+    assert not strict.is_valid and len(strict.invalid_pose_indices) > 0
+
+
+def test_nav2_cost_follows_the_inflation_layer():
+    cost = nav2_cost(np.array([0.0, 0.05, 0.0525, 0.1, 0.3, 0.56]), 0.0525)
+    assert list(cost[:3]) == [254, 253, 253] and 0 < cost[4] < cost[3] < 253 and cost[5] == 0
