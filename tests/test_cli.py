@@ -93,7 +93,7 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
 
 
 @pytest.mark.parametrize("flags, keys", [
-    (["--ros2", "--runs", "5"], {"map_install", "get_plan"}),
+    (["--ros2", "--runs", "5"], {"map_install", "get_plan", "compute_path_to_pose", "cancel"}),
     (["--service", "--runs", "10", "--requests", "20", "--repeats", "1", "--clients", "2", "--big-map-side", "400"],
      {"overhead", "throughput_ratio", "two_instances", "memory_bundled_maps"}),
     (["--mapping", "--runs", "2"], {"scans", "uploads"}),

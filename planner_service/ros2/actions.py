@@ -19,9 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from planner_service.ros2.messages import T, default_message, stamp
+from planner_service.ros2.messages import T, default_message, stamp, uuid_bytes, uuid_message
 from planner_service.ros2.node import Node
 
 log = logging.getLogger("planner_service.ros2")
@@ -42,11 +40,18 @@ class Goal:
     request: object  # the action's T_Goal message
     accepted_at: float
     server: ActionServer
-    status: int = ACCEPTED
+    status: int = EXECUTING  # accepted and executed at once (rclcpp's ACCEPT_AND_EXECUTE, as Nav2's servers)
     result: object = None
     ended_at: float | None = None
     on_cancel: Callable[[], None] | None = None  # set by the executor: stop the work now
     _waiting: list = field(default_factory=list)  # get_result replies held until the goal ends
+    _shown: object = None
+
+    def status_message(self):
+        """This goal's GoalStatus (built once per status: a status array repeats every kept goal)."""
+        if self._shown is None or self._shown.status != self.status:
+            self._shown = T["action_msgs/msg/GoalStatus"](goal_info=_goal_info(self), status=self.status)
+        return self._shown
 
     @property
     def active(self) -> bool:
@@ -55,9 +60,6 @@ class Goal:
     @property
     def cancel_requested(self) -> bool:
         return self.status == CANCELING
-
-    def execute(self) -> None:
-        self.server._set_status(self, EXECUTING)
 
     def publish_feedback(self, feedback) -> None:
         self.server._feedback(self, feedback)
@@ -103,7 +105,7 @@ class ActionServer:
     # ---------------------------------------------------------------- the three services
 
     def _on_send_goal(self, request, reply) -> None:
-        goal_id = _uuid_bytes(request.goal_id)
+        goal_id = uuid_bytes(request.goal_id)
         reason = self.accept(request.goal)
         now = time.time()
         goal = Goal(goal_id, request.goal, now, self)
@@ -117,15 +119,15 @@ class ActionServer:
         if reason is not None:
             log.info("%s: goal %s rejected: %s", self.node.wire.name(self.name), goal_id.hex()[:8], reason)
             return
-        self._publish_status()
         try:
             self.execute(goal)
         except Exception:  # noqa: BLE001 - an executor's bug ends its goal, not the server
             log.exception("%s: executing goal %s failed", self.name, goal_id.hex()[:8])
             goal.abort(self.empty_result())
+        self._publish_status()
 
     def _on_get_result(self, request, reply) -> None:
-        goal_id = _uuid_bytes(request.goal_id)
+        goal_id = uuid_bytes(request.goal_id)
         response_type = T[f"{self.action_type}_GetResult_Response"]
         with self._lock:
             goal = self._goals.get(goal_id)
@@ -138,7 +140,7 @@ class ActionServer:
             reply(response_type(status=goal.status, result=goal.result))
 
     def _on_cancel_goal(self, request, reply) -> None:
-        goal_id = _uuid_bytes(request.goal_info.goal_id)
+        goal_id = uuid_bytes(request.goal_info.goal_id)
         before = request.goal_info.stamp.sec + request.goal_info.stamp.nanosec * 1e-9
         with self._lock:
             chosen = [g for g in self._goals.values() if g.goal_id == goal_id or
@@ -165,17 +167,8 @@ class ActionServer:
 
     # ---------------------------------------------------------------- goal state
 
-    def _set_status(self, goal: Goal, status: int) -> None:
-        with self._lock:
-            if not goal.active or goal.status == status:
-                return
-            if goal.status == CANCELING and status == EXECUTING:
-                return
-            goal.status = status
-        self._publish_status()
-
     def _feedback(self, goal: Goal, feedback) -> None:
-        message = T[f"{self.action_type}_FeedbackMessage"](goal_id=_uuid(goal.goal_id), feedback=feedback)
+        message = T[f"{self.action_type}_FeedbackMessage"](goal_id=uuid_message(goal.goal_id), feedback=feedback)
         self._feedback_pub.publish(message)
 
     def _end(self, goal: Goal, status: int, result) -> None:
@@ -184,16 +177,15 @@ class ActionServer:
                 return
             goal.status, goal.result, goal.ended_at = status, result, time.monotonic()
             waiting, goal._waiting = goal._waiting, []
-        self._publish_status()
         response = T[f"{self.action_type}_GetResult_Response"](status=status, result=result)
-        for reply in waiting:
+        for reply in waiting:  # the result first: a client waits for it, a monitor for the status
             reply(response)
+        self._publish_status()
 
     def _publish_status(self) -> None:
         with self._lock:
             self._expire()
-            statuses = [T["action_msgs/msg/GoalStatus"](goal_info=_goal_info(g), status=g.status)
-                        for g in self._goals.values()]
+            statuses = [g.status_message() for g in self._goals.values()]
         self._status.publish(T["action_msgs/msg/GoalStatusArray"](status_list=statuses))
 
     def _expire(self) -> None:
@@ -206,13 +198,5 @@ class ActionServer:
                 del self._goals[g.goal_id]
 
 
-def _uuid_bytes(message) -> bytes:
-    return bytes(np.asarray(message.uuid, np.uint8))
-
-
-def _uuid(goal_id: bytes):
-    return T["unique_identifier_msgs/msg/UUID"](uuid=np.frombuffer(goal_id, np.uint8).copy())
-
-
 def _goal_info(goal: Goal):
-    return T["action_msgs/msg/GoalInfo"](goal_id=_uuid(goal.goal_id), stamp=stamp(goal.accepted_at))
+    return T["action_msgs/msg/GoalInfo"](goal_id=uuid_message(goal.goal_id), stamp=stamp(goal.accepted_at))

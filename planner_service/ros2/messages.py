@@ -107,6 +107,15 @@ def _default_value(kind, spec):
     return [_default_value(inner_kind, inner) for _ in range(length if kind == Nodetype.ARRAY else 0)]
 
 
+def uuid_message(goal_id: bytes):
+    """A goal id (16 bytes) as unique_identifier_msgs/UUID."""
+    return T["unique_identifier_msgs/msg/UUID"](uuid=np.frombuffer(goal_id, np.uint8).copy())
+
+
+def uuid_bytes(message) -> bytes:
+    return bytes(np.asarray(message.uuid, np.uint8))
+
+
 def stamp(seconds: float | None = None):
     t = time.time() if seconds is None else seconds
     sec = math.floor(t)

@@ -138,6 +138,11 @@ class Node:
         self._declared.append(self.session.declare_queryable(key, on_query, complete=True))
         self._announce("service", ros_name, srvtype)
 
+    def client(self, ros_name: str, srvtype: str) -> ServiceClient:
+        """A service client: ``call(request, timeout)`` returns the decoded response."""
+        self._announce("client", ros_name, srvtype)
+        return ServiceClient(self, ros_name, srvtype)
+
     def close(self) -> None:
         for entity in reversed(self._declared):
             try:
@@ -157,3 +162,23 @@ class Publisher:
             self.raw.put(payload)
         else:
             self.raw.put(payload, attachment=self.gid.attachment())
+
+
+class ServiceClient:
+    def __init__(self, node: Node, ros_name: str, srvtype: str):
+        self.node, self.srvtype = node, srvtype
+        self.service = node.wire.name(ros_name)
+        self.key = node.wire.key(ros_name, srvtype)
+        self.gid = Gid() if node.wire.mode == "rmw_zenoh" else None
+
+    def call(self, request, timeout: float = 10.0):
+        """The response; TimeoutError when no server answered, ValueError when one refused or
+        answered bytes that do not decode."""
+        attachment = self.gid.attachment() if self.gid is not None else None
+        replies = self.node.session.get(self.key, payload=encode(request, f"{self.srvtype}_Request"),
+                                        attachment=attachment, timeout=timeout)
+        for reply in replies:
+            if reply.ok is None:
+                raise ValueError(f"{self.service}: {reply.err.payload.to_bytes().decode(errors='replace')}")
+            return decode(reply.ok.payload.to_bytes(), f"{self.srvtype}_Response")
+        raise TimeoutError(f"{self.service}: no answer within {timeout:g} s")

@@ -123,7 +123,6 @@ class Nav2Planner:
         """Plan start -> targets[0] -> targets[1] ..., one job at a time; the goal ends with the
         joined path, or with the first leg's failure."""
         t0 = time.perf_counter()
-        goal.execute()
         try:
             start = self._start(goal.request, codes)
             names = [f"goals[{i}]" for i in range(len(targets))] if len(targets) > 1 else ["goal"]

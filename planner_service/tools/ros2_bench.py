@@ -8,6 +8,10 @@
    (``serve --ros-request``), against the worker's own time for the same request (its
    ``compute_time``: OMPL set-up, planning, simplification, waypoints) measured in this process;
    and the JSON key's round trip in the same run, for comparison.
+3. ComputePathToPose (issue #20): goal sent and result received (send_goal, then get_result, as
+   Nav2's behaviour tree does) against the same worker's time; and cancel: a running RRT* goal
+   (``converge`` off, 3 s) canceled, timed to the CANCELED status on ``_action/status``, then
+   the time to the next goal's result, which needs the one worker that was running it.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import zenoh
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.requests import parse_plan_request
+from planner_service.ros2.action_client import ActionClient
+from planner_service.ros2.actions import CANCELED, EXECUTING, SUCCEEDED
 from planner_service.ros2.messages import (
     GET_PLAN,
     T,
@@ -40,7 +46,8 @@ from planner_service.tools.processes import Processes, router_and_instances, wai
 from planner_service.tools.program import ProgramError
 from planner_service.tools.service_bench import percentile
 
-ROS_REQUEST = {"planner": "rrt", "motion": "holonomic"}
+ROS_REQUEST = {"planner": "rrt", "motion": "holonomic", "converge": False, "time_limit": 3.0}
+TO_POSE = "nav2_msgs/action/ComputePathToPose"
 START, GOAL = (-1.5, -1.5, 0.0), (1.5, 1.5)
 
 
@@ -80,6 +87,43 @@ def get_plan_round_trips(session, runs: int) -> list[float]:
     return times
 
 
+def to_pose_goal(planner_id: str = ""):
+    return T[f"{TO_POSE}_Goal"](goal=pose_stamped(GOAL[0], GOAL[1], 0.0), start=pose_stamped(*START),
+                                planner_id=planner_id, use_start=True)
+
+
+def compute_path_round_trips(actions: ActionClient, runs: int) -> list[float]:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        status, result = actions.result(actions.send_goal(to_pose_goal()))
+        times.append(time.perf_counter() - t0)
+        if status != SUCCEEDED or not result.path.poses:
+            raise ProgramError(f"bench --ros2: ComputePathToPose ended with status {status}: {result.error_msg}")
+    return times
+
+
+def cancel_times(actions: ActionClient, runs: int) -> dict:
+    """Cancel a running 3 s RRT* goal: until CANCELED is on the status topic, and until the next
+    goal's result (the worker was replaced)."""
+    canceled, next_result = [], []
+    for _ in range(runs):
+        goal_id = actions.send_goal(to_pose_goal("rrtstar"))
+        if actions.wait_status(goal_id, {EXECUTING}, 5.0) is None:
+            raise ProgramError("bench --ros2: the RRT* goal did not start executing")
+        time.sleep(0.2)  # well inside its solve
+        t0 = time.perf_counter()
+        if actions.cancel(goal_id) != 0 or actions.wait_status(goal_id, {CANCELED}, 5.0) is None:
+            raise ProgramError("bench --ros2: the running goal was not canceled")
+        canceled.append(time.perf_counter() - t0)
+        status, _ = actions.result(actions.send_goal(to_pose_goal()))
+        next_result.append(time.perf_counter() - t0)
+        if status != SUCCEEDED:
+            raise ProgramError(f"bench --ros2: the goal after a cancel ended with status {status}")
+    return {"runs": runs, "canceled_p50_ms": ms(percentile(canceled, 50)), "canceled_worst_ms": ms(max(canceled)),
+            "next_result_p50_ms": ms(percentile(next_result, 50)), "next_result_worst_ms": ms(max(next_result))}
+
+
 def run_ros2_bench(args) -> int:
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
     results = {"map_install": [map_install_times("turtlebot3_world", args.runs),
@@ -109,6 +153,11 @@ def run_ros2_bench(args) -> int:
                     rtt = time.perf_counter() - t0
                     json_rtt.append(rtt)
                     json_overhead.append(rtt - reply.stats.compute_time)
+            actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
+            say("  ComputePathToPose round trips and cancels ...")
+            compute_path_round_trips(actions, 5)
+            to_pose = compute_path_round_trips(actions, args.runs)
+            results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
             node.close()
     planner = statistics.median(planning)
     results["get_plan"] = {
@@ -118,6 +167,10 @@ def run_ros2_bench(args) -> int:
         "json_round_trip_p50_ms": ms(percentile(json_rtt, 50)),
         "json_overhead_p50_ms": ms(percentile(json_overhead, 50)),
         "json_overhead_p99_ms": ms(percentile(json_overhead, 99))}
+    results["compute_path_to_pose"] = {
+        "runs": args.runs, "round_trip_p50_ms": ms(percentile(to_pose, 50)),
+        "round_trip_p99_ms": ms(percentile(to_pose, 99)), "overhead_p50_ms": ms(percentile(to_pose, 50) - planner),
+        "overhead_p99_ms": ms(percentile(to_pose, 99) - planner)}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:
@@ -139,4 +192,14 @@ def report(results: dict) -> str:
               f"{'met' if g['overhead_p99_ms'] <= 10 else 'MISSED'})",
               f"- the JSON key, same run: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms, overhead p50 "
               f"{g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms"]
+    a, c = results["compute_path_to_pose"], results["cancel"]
+    lines += ["", f"ComputePathToPose ({a['runs']} goals, send_goal + get_result, same request):",
+              f"- round trip p50 {a['round_trip_p50_ms']:.2f} ms, p99 {a['round_trip_p99_ms']:.2f} ms",
+              f"- minus the worker's time: p50 {a['overhead_p50_ms']:.2f} ms (target <= 3: "
+              f"{'met' if a['overhead_p50_ms'] <= 3 else 'MISSED'}), p99 {a['overhead_p99_ms']:.2f} ms (target <= 10: "
+              f"{'met' if a['overhead_p99_ms'] <= 10 else 'MISSED'})",
+              f"- cancel of a running goal ({c['runs']}): CANCELED on the status topic p50 "
+              f"{c['canceled_p50_ms']:.1f} ms, worst {c['canceled_worst_ms']:.1f} ms (target <= 100: "
+              f"{'met' if c['canceled_worst_ms'] <= 100 else 'MISSED'}); the next goal's result "
+              f"p50 {c['next_result_p50_ms']:.1f} ms, worst {c['next_result_worst_ms']:.1f} ms after the cancel"]
     return "\n".join(lines)
