@@ -19,6 +19,7 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -91,6 +92,7 @@ class DriveResult:
     outages: int = 0  # times the pose went quiet and came back
     outage_time: float = 0.0  # seconds the robot was held still, waiting for the pose or the service
     held_commands: int = 0  # commands the stale-pose guard turned to zero (the pose aged while a tick worked)
+    planning_error: PlanningError | None = None  # why the first plan failed, when it did
 
     def summary(self) -> dict:
         return {"reached": self.reached, "reason": self.reason, "plan_time": round(self.plan_time, 4),
@@ -144,12 +146,15 @@ class ControllerSettings:
     wire: Wire | None = None
     stamped_cmd_vel: bool = False
     goals: int | None = None  # with ROS 2: stop after this many goals
+    navigate: bool = False  # with ROS 2: goals from Nav2's actions (ros2_navigator.py)
 
     def __post_init__(self):
         if self.control not in CONTROLS:
             raise ValueError(f"control must be one of {', '.join(CONTROLS)} (got {self.control!r})")
         if self.goal is None and self.wire is None:
             raise ValueError("a goal is needed (or ROS 2, to take goals from /goal_pose)")
+        if self.navigate and (self.wire is None or self.goal is not None):
+            raise ValueError("--navigate takes its goals from Nav2's actions: it needs --ros2 and no --goal")
         if self.goal is not None and len(self.goal) not in (2, 3):
             raise ValueError("the goal takes X Y or X Y YAW")
         if self.pose_topic not in POSE_TOPICS:
@@ -192,6 +197,8 @@ class Controller:
         self.goal = tuple(settings.goal) if settings.goal else None
         self._replan_after = 0.0  # a failed replan is not tried again before this
         self.held_commands = 0
+        self.given_path: np.ndarray | None = None  # a path to follow as it is (FollowPath): no plan, no replan
+        self.on_tick: Callable[[dict, dict, float, DriveResult], None] | None = None  # (pose, command, t, result)
 
     def _record_pose(self, pose: dict) -> None:
         self.recorder.log_pose(pose["x"], pose["y"], pose["yaw"])
@@ -280,11 +287,14 @@ class Controller:
         field = FieldController(obstacles, self.goal[:2], FieldSettings(
             epsilon=st.tracker.epsilon, max_speed=st.tracker.max_speed, max_turn_rate=st.tracker.max_turn_rate),
             st.radius) if obstacles is not None else None
-        if st.control == "path":
+        if self.given_path is not None:
+            tracker = CuspTracker(self.given_path, st.tracker, None)
+        elif st.control == "path":
             try:
                 tracker = self.plan_from(pose, result, hold=True)
             except PlannerError as e:
                 result.reason = f"no plan: {e.code.value}: {e.message}"
+                result.planning_error = e
                 return result
         t0 = time.monotonic()
         next_tick, last_progress = t0, t0
@@ -333,8 +343,10 @@ class Controller:
                 result.collision = (x, y)
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
                 break
-            if self.ros is not None and self.ros.new_goal.is_set():
-                result.reason = "a new goal on /goal_pose replaced this one"
+            interrupted = self.ros.interrupted() if self.ros is not None else None
+            if interrupted:
+                self.send(0.0, 0.0)
+                result.reason = interrupted
                 break
             if elapsed > st.timeout:
                 result.reason = (f"timed out after {st.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m "
@@ -362,6 +374,8 @@ class Controller:
                 break
             sent = self.send(command["v"], command["w"])
             self._log_step(elapsed, x, y, theta, command, sent)
+            if self.on_tick is not None:
+                self.on_tick(pose, command, elapsed, result)
             if now - last_progress >= 1.0:
                 last_progress = now
                 print(f"  {elapsed:5.1f} s  left {command['left']:5.2f} m  v {command['v']:5.2f} m/s  "
@@ -408,7 +422,9 @@ class Controller:
     def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker) -> CuspTracker | None:
         """A new plan from where the robot is, sending the rest of the current path as its
         previous path, or None (the current path kept): a failed replan is tried again after
-        RETRY_MAX, not at every tick."""
+        RETRY_MAX, not at every tick. A given path (FollowPath) is never replanned."""
+        if self.given_path is not None:
+            return None
         result.replans += 1
         print(f"  replanning: {why}", file=sys.stderr, flush=True)
         try:
@@ -512,6 +528,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stamped-cmd-vel", action="store_true", help="with --ros2: send TwistStamped on /cmd_vel")
     p.add_argument("--goals", type=int, help="with --ros2: stop after driving this many goals (default: serve "
                                             "goals until stopped)")
+    p.add_argument("--navigate", action="store_true",
+                   help="with --ros2: serve Nav2's actions /navigate_to_pose and /follow_path (goals come from "
+                        "them, not from /goal_pose)")
     p.add_argument("--prefix", default="planner")
     add_session_flags(p, "client", modes=("peer", "client"), listen=False)
     return p
@@ -528,7 +547,7 @@ def settings_from_args(args: argparse.Namespace) -> ControllerSettings:
         tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, outage_grace=args.outage_grace,
         pose_topic=args.pose_topic,
         plot=args.plot, log=args.log, record=args.record, foxglove=args.foxglove, wire=wire_from_args(args),
-        stamped_cmd_vel=args.stamped_cmd_vel, goals=args.goals)
+        stamped_cmd_vel=args.stamped_cmd_vel, goals=args.goals, navigate=args.navigate)
 
 
 def run(settings: ControllerSettings, session_settings: SessionSettings) -> DriveResult:
@@ -538,7 +557,7 @@ def run(settings: ControllerSettings, session_settings: SessionSettings) -> Driv
         if settings.control == "field" or settings.local_map:
             raise
         occupancy_map = None  # the map exists only on the service (being built by a mapper)
-    session = session_settings.open()
+    session = session_settings.open(timestamping=settings.navigate)  # an action's status is transient local
     client = PlannerClient(session=session, prefix=settings.prefix, timeout=settings.time_limit + 15.0) \
         if settings.control == "path" else None
     controller = Controller(session, settings, occupancy_map, client)
@@ -549,6 +568,8 @@ def run(settings: ControllerSettings, session_settings: SessionSettings) -> Driv
             except PlannerError:
                 pass
         start = controller.poses.wait_first(settings.pose_timeout)
+        if settings.navigate:
+            return serve_navigation(controller)
         if controller.ros is not None and controller.goal is None:
             return drive_ros_goals(controller)
         result = controller.drive()
@@ -582,6 +603,22 @@ def drive_ros_goals(controller: Controller) -> DriveResult:
         driven += 1
         print(f"planner-controller: {result.reason}", file=sys.stderr, flush=True)
     return result
+
+
+def serve_navigation(controller: Controller) -> DriveResult:
+    """Serve Nav2's /navigate_to_pose and /follow_path until --goals have ended (ros2_navigator.py)."""
+    from .ros2_navigator import Navigator
+
+    navigator = Navigator(controller)
+    print("planner-controller: serving /navigate_to_pose and /follow_path", file=sys.stderr, flush=True)
+    try:
+        navigator.serve(controller.settings.goals)
+    finally:
+        navigator.close()
+    last = navigator.last_result
+    if last is None:
+        return DriveResult(False, "no goal came")
+    return last
 
 
 def old_spellings(argv: list[str]) -> list[str]:

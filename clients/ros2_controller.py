@@ -42,6 +42,8 @@ class RosRobot(LatestPose):
         self.node.subscribe("/odom", "nav_msgs/msg/Odometry", self._on_odom)
         self.node.subscribe("/tf", "tf2_msgs/msg/TFMessage", self._on_tf)
         self.node.subscribe("/goal_pose", "geometry_msgs/msg/PoseStamped", self._on_goal)
+        self.stop_reason: str | None = None  # set by the navigator: the running drive stops for this reason
+        self.goal_pose_interrupts = True  # a /goal_pose replaces the running goal (not when Nav2's actions serve)
         self.scan: dict | None = None
         self.node.subscribe("/scan", "sensor_msgs/msg/LaserScan", self._on_scan)
 
@@ -95,6 +97,14 @@ class RosRobot(LatestPose):
         yaw = yaw_of(p.orientation)
         self.goal = (p.position.x, p.position.y) + ((yaw,) if yaw is not None else ())
         self.new_goal.set()
+
+    def interrupted(self) -> str | None:
+        """Why the running drive must stop now (a new goal, a cancel), or None."""
+        if self.stop_reason:
+            return self.stop_reason
+        if self.goal_pose_interrupts and self.new_goal.is_set():
+            return "a new goal on /goal_pose replaced this one"
+        return None
 
     def wait_goal(self, timeout: float | None = None) -> tuple | None:
         if not self.new_goal.wait(timeout):

@@ -17,7 +17,8 @@ import zenoh
 
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.ros2.messages import T, encode, path_message, pose_stamped, tf_message, transform, type_hash
-from planner_service.service.nav2_planner import THROUGH_POSES_CODES, TO_POSE_CODES, nav2_code, nav2_cost
+from planner_service.ros2.nav2_codes import THROUGH_POSES_CODES, TO_POSE_CODES, nav2_code
+from planner_service.service.nav2_planner import nav2_cost
 from planner_service.service.zenoh_config import make_config
 from planner_service.tools.processes import Processes, endpoint, free_port, wait_until
 from tests.conftest import TB3_YAML

@@ -19,15 +19,15 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.replies import PlanReply
 from planner_service.protocol.requests import DEFAULT_ROBOT_RADIUS, parse_plan_request
 from planner_service.ros2.actions import ActionServer, Goal
 from planner_service.ros2.messages import T, path_message, planar_pose, yaw_of
+from planner_service.ros2.nav2_codes import THROUGH_POSES_CODES, TO_POSE_CODES, Codes, nav2_code
 from planner_service.ros2.tf import TransformBuffer
 
 log = logging.getLogger("planner_service.ros2")
@@ -47,48 +47,12 @@ LETHAL, INSCRIBED = 254, 253
 COST_SCALING_FACTOR, INFLATION_RADIUS = 3.0, 0.55
 
 
-@dataclass(frozen=True)
-class Codes:
-    """An action's error codes (its result's constants)."""
-
-    unknown: int
-    invalid_planner: int
-    tf_error: int
-    start_outside_map: int
-    goal_outside_map: int
-    start_occupied: int
-    goal_occupied: int
-    timeout: int
-    no_valid_path: int
-    no_viapoints_given: int | None = None
-
-
-TO_POSE_CODES = Codes(*range(200, 209))
-THROUGH_POSES_CODES = Codes(*range(300, 310))
-
-
 class Refusal(Exception):
     """A goal that cannot be served: its Nav2 error code and message."""
 
     def __init__(self, code: int, message: str):
         super().__init__(message)
         self.code, self.message = code, message
-
-
-def nav2_code(error: PlanningError, codes: Codes, start_inside: bool, goal_inside: bool) -> int:
-    """Nav2's error code for one of our contract's errors."""
-    if error.code == ErrorCode.START_INVALID:
-        return codes.start_occupied if start_inside else codes.start_outside_map
-    if error.code == ErrorCode.GOAL_INVALID:
-        return codes.goal_occupied if goal_inside else codes.goal_outside_map
-    if error.code == ErrorCode.UNKNOWN_PLANNER:
-        return codes.invalid_planner
-    if error.code == ErrorCode.NO_SOLUTION:
-        # "no path: ..." is a proof that the goal is cut off; any other no_solution ran out of time
-        return codes.no_valid_path if error.message.startswith("no path:") else codes.timeout
-    if error.code == ErrorCode.TIMEOUT:
-        return codes.timeout
-    return codes.unknown
 
 
 def nav2_cost(distance: np.ndarray, robot_radius: float) -> np.ndarray:

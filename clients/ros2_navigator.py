@@ -1,0 +1,204 @@
+"""The controller as Nav2's navigator and controller server (``planner-controller --ros2 ...
+--navigate``): the actions ``/navigate_to_pose`` (RViz's "Nav2 Goal": plan to the pose and drive
+there) and ``/follow_path`` (drive a path planned elsewhere, as Nav2's controller server does).
+
+One drive at a time, on this module's drive thread. A new goal of either action preempts the
+running one (which is aborted, as Nav2's simple action server does); a cancel stops the robot:
+zero goes out on ``/cmd_vel`` at once and the drive loop ends at its next control period.
+Feedback goes out at most ``FEEDBACK_RATE`` times a second.
+
+Error codes follow Nav2's behaviour tree: a navigation that fails to plan carries the planner's
+code (ComputePathToPose's 2xx), one that fails while driving the controller's (FollowPath's 1xx).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+
+import numpy as np
+
+from planner_service.ros2.actions import ActionServer, Goal
+from planner_service.ros2.messages import T, planar_pose, pose_stamped, yaw_of
+from planner_service.ros2.nav2_codes import FOLLOW_PATH, TO_POSE_CODES, nav2_code
+
+log = logging.getLogger("clients.navigator")
+
+NAVIGATE, FOLLOW = "nav2_msgs/action/NavigateToPose", "nav2_msgs/action/FollowPath"
+FEEDBACK_RATE = 5.0  # [Hz]
+GOAL_FRAMES = ("map", "")
+NAVIGATE_TF_ERROR = 9002  # NavigateToPose's TF_ERROR (bt_navigator)
+
+
+def duration(seconds: float):
+    whole = math.floor(max(0.0, seconds))
+    return T["builtin_interfaces/msg/Duration"](sec=whole, nanosec=int((max(0.0, seconds) - whole) * 1e9))
+
+
+class Navigator:
+    def __init__(self, controller):
+        self.controller, self.ros = controller, controller.ros
+        node = self.ros.node
+        self._goals: queue.Queue[tuple[str, Goal] | None] = queue.Queue()
+        self._running: Goal | None = None
+        self._lock = threading.Lock()
+        self.finished = 0  # goals ended, for --goals
+        self.navigate = ActionServer(node, "/navigate_to_pose", NAVIGATE, lambda g: self._take(NAVIGATE, g))
+        self.follow = ActionServer(node, "/follow_path", FOLLOW, lambda g: self._take(FOLLOW, g))
+        controller.on_tick = self._on_tick
+        self.ros.goal_pose_interrupts = False
+        self._goal: Goal | None = None  # the goal whose feedback the ticks send
+        self._started = self._last_feedback = 0.0
+        self.last_result = None
+
+    # ---------------------------------------------------------------- goals in
+
+    def _take(self, action: str, goal: Goal) -> None:
+        """A new goal: it preempts the running one, which is aborted when its drive stops."""
+        goal.on_cancel = lambda: self._stop(goal, "canceled")
+        with self._lock:
+            running = self._running
+        if running is not None and running.active:
+            self._stop(running, "preempted by a newer goal")
+        self._goals.put((action, goal))
+
+    def _stop(self, goal: Goal, reason: str) -> None:
+        with self._lock:
+            if goal is self._running:
+                self.ros.stop_reason = reason
+                self.ros.send(0.0, 0.0)  # at once; the drive loop ends at its next period
+
+    # ---------------------------------------------------------------- the drive thread
+
+    def serve(self, goals: int | None = None) -> None:
+        """Drive goals as they come until ``goals`` of them have ended (None: until closed)."""
+        while goals is None or self.finished < goals:
+            try:
+                item = self._goals.get(timeout=1.0)
+            except queue.Empty:
+                continue
+            if item is None:
+                return
+            action, goal = self._newest(item)
+            if goal.cancel_requested:  # canceled while it waited
+                goal.canceled(self._empty_result(action))
+                continue
+            with self._lock:
+                self._running, self.ros.stop_reason = goal, None
+            try:
+                self._drive(action, goal)
+            finally:
+                with self._lock:
+                    self._running = None
+                self.finished += 1
+
+    def _newest(self, item: tuple[str, Goal]) -> tuple[str, Goal]:
+        """The newest waiting goal; the older ones are aborted as preempted, unstarted."""
+        while True:
+            try:
+                newer = self._goals.get_nowait()
+            except queue.Empty:
+                return item
+            if newer is None:
+                self._goals.put(None)
+                return item
+            action, goal = item
+            goal.abort(self._empty_result(action, "preempted by a newer goal before it started"))
+            item = newer
+
+    def _empty_result(self, action: str, message: str = ""):
+        if action == NAVIGATE:
+            return T[f"{NAVIGATE}_Result"](error_code=0, error_msg=message)
+        return self._follow_result(0, message)
+
+    def close(self) -> None:
+        self._goals.put(None)
+
+    def _drive(self, action: str, goal: Goal) -> None:
+        c = self.controller
+        if action == NAVIGATE:
+            target = self._goal_pose(goal.request.pose)
+            if isinstance(target, str):
+                return goal.abort(T[f"{NAVIGATE}_Result"](error_code=NAVIGATE_TF_ERROR, error_msg=target))
+            c.goal, c.given_path = target, None
+        else:
+            path = self._path(goal.request.path)
+            if isinstance(path, str):
+                return goal.abort(self._follow_result(FOLLOW_PATH["invalid_path"], path))
+            c.goal, c.given_path = tuple(path[-1]), path
+        self._started, self._goal = time.monotonic(), goal
+        print(f"planner-controller: {action.rsplit('/', 1)[-1]} to {tuple(round(v, 3) for v in c.goal)}",
+              flush=True)
+        result = c.drive()
+        self.last_result = result
+        print(f"planner-controller: {result.reason}", flush=True)
+        self._end(action, goal, result)
+
+    def _end(self, action: str, goal: Goal, result) -> None:
+        stopped = self.ros.stop_reason
+        if stopped == "canceled":
+            end = goal.canceled
+            code, message = 0, "canceled"
+        elif result.reached:
+            end, code, message = goal.succeed, 0, ""
+        else:
+            end, message = goal.abort, result.reason
+            if result.planning_error is not None:
+                code = nav2_code(result.planning_error, TO_POSE_CODES, True, True)
+            elif result.collision is not None:
+                code = FOLLOW_PATH["no_valid_control"]
+            elif stopped:
+                code = 0  # preempted: the newer goal goes on
+            else:
+                code = FOLLOW_PATH["failed_to_make_progress"]
+        if action == NAVIGATE:
+            end(T[f"{NAVIGATE}_Result"](error_code=code, error_msg=message))
+        else:
+            end(self._follow_result(code, message))
+
+    @staticmethod
+    def _follow_result(code: int, message: str):
+        return T[f"{FOLLOW}_Result"](result=T["std_msgs/msg/Empty"](structure_needs_at_least_one_member=0),
+                                     error_code=code, error_msg=message)
+
+    @staticmethod
+    def _goal_pose(stamped) -> tuple | str:
+        """(x, y[, yaw]) of a NavigateToPose goal, or why it cannot be driven to."""
+        if stamped.header.frame_id not in GOAL_FRAMES:
+            return f"the goal is in frame {stamped.header.frame_id!r}; this navigator takes goals in frame 'map'"
+        p = stamped.pose
+        if not (math.isfinite(p.position.x) and math.isfinite(p.position.y)):
+            return "the goal is not a finite pose"
+        yaw = yaw_of(p.orientation)
+        return (float(p.position.x), float(p.position.y)) + ((yaw,) if yaw is not None and math.isfinite(yaw) else ())
+
+    @staticmethod
+    def _path(message) -> np.ndarray | str:
+        """A FollowPath path as [x, y, yaw] rows, or why it cannot be followed."""
+        if message.header.frame_id not in GOAL_FRAMES:
+            return f"the path is in frame {message.header.frame_id!r}; this controller follows paths in frame 'map'"
+        rows = [planar_pose(p.pose.position, p.pose.orientation) for p in message.poses]
+        if len(rows) < 2 or any(r is None for r in rows):
+            return "the path needs two or more finite poses with a rotation about z"
+        return np.array(rows, float)
+
+    # ---------------------------------------------------------------- feedback
+
+    def _on_tick(self, pose: dict, command: dict, elapsed: float, result) -> None:
+        now = time.monotonic()
+        goal = self._goal
+        if goal is None or not goal.active or now - self._last_feedback < 1.0 / FEEDBACK_RATE:
+            return
+        self._last_feedback = now
+        left, speed = float(command["left"]), abs(float(pose.get("v", 0.0)))
+        if goal.server is self.navigate:
+            goal.publish_feedback(T[f"{NAVIGATE}_Feedback"](
+                current_pose=pose_stamped(pose["x"], pose["y"], pose["yaw"]),
+                navigation_time=duration(now - self._started),
+                estimated_time_remaining=duration(left / max(speed, self.controller.settings.tracker.max_speed / 2)),
+                number_of_recoveries=result.replans, distance_remaining=left))
+        else:
+            goal.publish_feedback(T[f"{FOLLOW}_Feedback"](distance_to_goal=left, speed=speed))
