@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install docs test lint demo demo-explore demo-ros2 bench bench-suite bench-slam bench-slam-real bench-chaos maps clean
+.PHONY: install docs test lint demo demo-explore demo-ros2 demo-nav2 bench bench-suite bench-slam bench-slam-real bench-chaos maps clean
 
 install: $(STAMP)
 
@@ -37,6 +37,9 @@ demo-explore: install
 
 demo-ros2: install
 	$(BIN)/planner-service demo --ros2
+
+demo-nav2: install
+	$(BIN)/planner-service demo --nav2 --bag demo_nav2_bag
 
 bench: install
 	$(BIN)/planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 \

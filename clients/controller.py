@@ -147,12 +147,16 @@ class ControllerSettings:
     stamped_cmd_vel: bool = False
     goals: int | None = None  # with ROS 2: stop after this many goals
     navigate: bool = False  # with ROS 2: goals from Nav2's actions (ros2_navigator.py)
+    ros_planner: bool = False  # with ROS 2: plans from /compute_path_to_pose (ros2_planner.py)
 
     def __post_init__(self):
         if self.control not in CONTROLS:
             raise ValueError(f"control must be one of {', '.join(CONTROLS)} (got {self.control!r})")
         if self.goal is None and self.wire is None:
             raise ValueError("a goal is needed (or ROS 2, to take goals from /goal_pose)")
+        if self.ros_planner and (self.wire is None or self.control != "path"):
+            raise ValueError("--ros-planner plans through Nav2's /compute_path_to_pose: it needs --ros2 and path "
+                             "control")
         if self.navigate and (self.wire is None or self.goal is not None):
             raise ValueError("--navigate takes its goals from Nav2's actions: it needs --ros2 and no --goal")
         if self.goal is not None and len(self.goal) not in (2, 3):
@@ -528,6 +532,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stamped-cmd-vel", action="store_true", help="with --ros2: send TwistStamped on /cmd_vel")
     p.add_argument("--goals", type=int, help="with --ros2: stop after driving this many goals (default: serve "
                                             "goals until stopped)")
+    p.add_argument("--ros-planner", action="store_true",
+                   help="with --ros2: plan through Nav2's /compute_path_to_pose and check paths with /is_path_valid "
+                        "(our service's ROS face or Nav2's planner server), not through the JSON keys")
     p.add_argument("--navigate", action="store_true",
                    help="with --ros2: serve Nav2's actions /navigate_to_pose and /follow_path (goals come from "
                         "them, not from /goal_pose)")
@@ -547,7 +554,8 @@ def settings_from_args(args: argparse.Namespace) -> ControllerSettings:
         tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, outage_grace=args.outage_grace,
         pose_topic=args.pose_topic,
         plot=args.plot, log=args.log, record=args.record, foxglove=args.foxglove, wire=wire_from_args(args),
-        stamped_cmd_vel=args.stamped_cmd_vel, goals=args.goals, navigate=args.navigate)
+        stamped_cmd_vel=args.stamped_cmd_vel, goals=args.goals, navigate=args.navigate,
+        ros_planner=args.ros_planner)
 
 
 def run(settings: ControllerSettings, session_settings: SessionSettings) -> DriveResult:
@@ -559,8 +567,12 @@ def run(settings: ControllerSettings, session_settings: SessionSettings) -> Driv
         occupancy_map = None  # the map exists only on the service (being built by a mapper)
     session = session_settings.open(timestamping=settings.navigate)  # an action's status is transient local
     client = PlannerClient(session=session, prefix=settings.prefix, timeout=settings.time_limit + 15.0) \
-        if settings.control == "path" else None
+        if settings.control == "path" and not settings.ros_planner else None
     controller = Controller(session, settings, occupancy_map, client)
+    if settings.ros_planner:
+        from .ros2_planner import RosPlanner
+
+        client = controller.client = RosPlanner(controller.ros.node, settings.time_limit + 15.0)
     try:
         if client is not None:
             try:  # learn the instances (plans are shared among them); none yet is waited out when planning

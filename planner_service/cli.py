@@ -146,7 +146,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--ros2", action="store_true",
                    help="the loop on ROS 2 topics (rmw_zenoh): a goal on /goal_pose, driven on /cmd_vel; "
                         "records a rosbag2 folder (--bag)")
-    d.add_argument("--bag", default="demo_ros2_bag", help="with --ros2: the rosbag2 folder to write (MCAP)")
+    d.add_argument("--nav2", action="store_true",
+                   help="the ROS 2 loop driven as Nav2 users drive: NavigateToPose to the controller, which plans "
+                        "through ComputePathToPose; records a rosbag2 folder (--bag)")
+    d.add_argument("--bag", default="demo_ros2_bag", help="with --ros2 or --nav2: the rosbag2 folder to write (MCAP)")
     d.set_defaults(run=cmd_demo)
     return parser
 
@@ -342,10 +345,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    if args.ros2:
-        from planner_service.tools.demo_ros2 import run_ros2_demo
+    if args.ros2 or args.nav2:
+        from planner_service.tools.demo_ros2 import run_nav2_demo, run_ros2_demo
 
-        return run_ros2_demo(args)
+        return run_nav2_demo(args) if args.nav2 else run_ros2_demo(args)
     from planner_service.tools.demo import run_demo, run_explore_demo
 
     return run_explore_demo(args) if args.explore else run_demo(args)

@@ -39,12 +39,14 @@ class Drive:
         return self.summary["reason"]
 
 
-def drive(connect: str, *controller_args: str, timeout: float) -> Drive:
-    """Run ``planner-controller`` as its own process until it stops; read what it wrote."""
+def drive(connect: str, *controller_args: str, timeout: float, quiet: bool = False) -> Drive:
+    """Run ``planner-controller`` as its own process until it stops; read what it wrote (``quiet``:
+    without its progress lines)."""
     with tempfile.TemporaryDirectory() as tmp:
         result = Path(tmp) / "result.json"
         subprocess.run([sys.executable, "-m", "clients.controller", "--connect", connect, "--result", str(result),
-                        "--timeout", str(timeout), *controller_args], timeout=timeout + 30, stdout=subprocess.DEVNULL)
+                        "--timeout", str(timeout), *controller_args], timeout=timeout + 30, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL if quiet else None)
         if not result.exists():
             raise ProgramError("demo: the controller stopped without a result")
         data = json.loads(result.read_text())
