@@ -111,7 +111,7 @@ class Navigator:
 
     def _empty_result(self, action: str, message: str = ""):
         if action == NAVIGATE:
-            return T[f"{NAVIGATE}_Result"](error_code=0, error_msg=message)
+            return self._navigate_result(0, message)
         return self._follow_result(0, message)
 
     def close(self) -> None:
@@ -122,7 +122,7 @@ class Navigator:
         if action == NAVIGATE:
             target = self._goal_pose(goal.request.pose)
             if isinstance(target, str):
-                return goal.abort(T[f"{NAVIGATE}_Result"](error_code=NAVIGATE_TF_ERROR, error_msg=target))
+                return goal.abort(self._navigate_result(NAVIGATE_TF_ERROR, target))
             c.goal, c.given_path = target, None
         else:
             path = self._path(goal.request.path)
@@ -155,14 +155,16 @@ class Navigator:
             else:
                 code = FOLLOW_PATH["failed_to_make_progress"]
         if action == NAVIGATE:
-            end(T[f"{NAVIGATE}_Result"](error_code=code, error_msg=message))
+            end(self._navigate_result(code, message))
         else:
             end(self._follow_result(code, message))
 
-    @staticmethod
-    def _follow_result(code: int, message: str):
-        return T[f"{FOLLOW}_Result"](result=T["std_msgs/msg/Empty"](structure_needs_at_least_one_member=0),
-                                     error_code=code, error_msg=message)
+    def _navigate_result(self, code: int, message: str):
+        """(Humble's results have no error_code and no error_msg: those are left out there.)"""
+        return self.ros.node.types.message(f"{NAVIGATE}_Result", error_code=code, error_msg=message)
+
+    def _follow_result(self, code: int, message: str):
+        return self.ros.node.types.message(f"{FOLLOW}_Result", error_code=code, error_msg=message)
 
     @staticmethod
     def _goal_pose(stamped) -> tuple | str:

@@ -48,7 +48,7 @@ class RosValidity:
 
 class RosPlanner:
     def __init__(self, node, timeout: float):
-        self.timeout = timeout
+        self.timeout, self.types = timeout, node.types
         self._answered = -math.inf  # when the planner server last answered
         self.actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
         self.is_path_valid = node.client("/is_path_valid", IS_PATH_VALID)
@@ -66,9 +66,11 @@ class RosPlanner:
             status, result = self.actions.result(goal_id, timeout=self.timeout)
         except TimeoutError as e:
             raise PlannerError(ErrorCode.UNAVAILABLE, str(e)) from None
-        if status != SUCCEEDED:
-            code = OUR_CODES.get(int(result.error_code), ErrorCode.INTERNAL)
-            raise PlannerError(code, f"/compute_path_to_pose: error {int(result.error_code)}: {result.error_msg}")
+        if status != SUCCEEDED:  # (Humble's result says no more than that)
+            error = int(getattr(result, "error_code", 0))
+            code = OUR_CODES.get(error, ErrorCode.NO_SOLUTION if error == 0 else ErrorCode.INTERNAL)
+            raise PlannerError(code, f"/compute_path_to_pose: status {status}, error {error}: "
+                                     f"{getattr(result, 'error_msg', '')}")
         path = np.array([(p.pose.position.x, p.pose.position.y,
                           2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w)) for p in result.path.poses])
         path[:, 2] = np.remainder(path[:, 2] + math.pi, 2 * math.pi) - math.pi
@@ -79,8 +81,8 @@ class RosPlanner:
         poses = np.asarray(path, float)
         if poses.shape[1] == 2:
             poses = np.column_stack([poses, np.zeros(len(poses))])
-        request = T[f"{IS_PATH_VALID}_Request"](path=path_message(poses.tolist()), max_cost=254,
-                                                 consider_unknown_as_obstacle=not unknown_is_free)
+        request = self.types.message(f"{IS_PATH_VALID}_Request", path=path_message(poses.tolist()),
+                                     consider_unknown_as_obstacle=not unknown_is_free, max_cost=254)
         try:
             return RosValidity(bool(self.is_path_valid.call(request, timeout=2.0).is_valid))
         except TimeoutError as e:

@@ -15,37 +15,41 @@ from dataclasses import dataclass, field
 import numpy as np
 import zenoh
 
-from planner_service.ros2.messages import T, decode, encode
+from planner_service.ros2.messages import T, types_for
 
-# RIHS01 hashes as rosidl generates them (nav2_msgs, action_msgs, Jazzy and later).
+# RIHS01 hashes as rosidl generates them (nav2_msgs, action_msgs; Jazzy's and Kilted's alike but
+# where KILTED_HASHES says otherwise).
 ROSIDL_HASHES = {
     "nav2_msgs/action/ComputePathToPose": "b11d50c914791956069419b8f4ad441e3c66fcfbd9461f8e87110b77dc6febe9",
     "nav2_msgs/action/ComputePathToPose_SendGoal": "e800806a220935f225495784663dfdd78b509335309a5127ed1112f6ce6b9dbc",
     "nav2_msgs/action/ComputePathToPose_GetResult": "386ab12c2f62a441596ef1140b3beca654a957eaac87e769c10de01b0e28208f",
     "nav2_msgs/action/ComputePathToPose_FeedbackMessage":
         "a086c8f040554ab5883b433bded128a1d1a732d21ca57596b7fdbe7ad2d0b64a",
-    "nav2_msgs/srv/IsPathValid": "2401d5bf42a039352d891bd166423067a5a3860e33b01e278855b98b346b544b",
     "action_msgs/srv/CancelGoal": "573d8b0a534451d7bc2ac8c5ffde8ac14b8593b7001175d0cd6516dcbeb8689a",
     "action_msgs/msg/GoalStatusArray": "6c1684b00f177d37438febe6e709fc4e2b0d4248dca4854946f9ed8b30cda83e",
 }
 
+KILTED_HASHES = {"nav2_msgs/srv/IsPathValid": "2401d5bf42a039352d891bd166423067a5a3860e33b01e278855b98b346b544b"}
 
-def wire_key(mode: str, name: str, typename: str, type_hash: str | None = None) -> str:
-    """The key of a topic or service. A type without a hash above (ComputePathThroughPoses: the
-    generated code at hand was Kilted's, whose goal differs) takes the hash our side computes."""
+
+def wire_key(mode: str, name: str, typename: str, type_hash: str | None = None, distro: str = "jazzy") -> str:
+    """The key of a topic or service. Humble's rmw_zenoh writes no hash; a type without a hash
+    above (the generated code at hand was Kilted's, and the type differs in Jazzy) takes the hash
+    our side computes."""
     bare = name.lstrip("/")
     if mode == "bridge":
         return bare
     package, kind, short = typename.split("/")
+    if distro == "humble":
+        return f"0/{bare}/{package}::{kind}::dds_::{short}_/TypeHashNotSupported"
     if type_hash is None:
-        type_hash = ROSIDL_HASHES.get(typename) or ours(typename)
+        rosidl = KILTED_HASHES.get(typename) if distro == "kilted" else None
+        type_hash = rosidl or ROSIDL_HASHES.get(typename) or ours(typename, distro)
     return f"0/{bare}/{package}::{kind}::dds_::{short}_/RIHS01_{type_hash}"
 
 
-def ours(typename: str) -> str:
-    from planner_service.ros2.messages import type_hash
-
-    return type_hash(typename).removeprefix("RIHS01_")
+def ours(typename: str, distro: str) -> str:
+    return types_for(distro).type_hash(typename).removeprefix("RIHS01_")
 
 
 class Attachment:
@@ -77,8 +81,10 @@ class Watch:
 
 
 class ActionClient:
-    def __init__(self, session: zenoh.Session, mode: str, name: str, action_type: str):
-        self.session, self.mode, self.name, self.type = session, mode, name, action_type
+    def __init__(self, session: zenoh.Session, mode: str, name: str, action_type: str, distro: str = "jazzy"):
+        self.session, self.mode, self.name, self.type, self.distro = session, mode, name, action_type, distro
+        self.types = types_for(distro)  # the codec of that release's definitions
+        decode = self.types.decode
         self.attachment = Attachment()
         self.status, self.feedback = Watch(), Watch()
         self._subscribers = [
@@ -90,18 +96,18 @@ class ActionClient:
                                                                           f"{action_type}_FeedbackMessage")))]
 
     def _key(self, suffix: str, typename: str) -> str:
-        return wire_key(self.mode, f"{self.name}/{suffix}", typename)
+        return wire_key(self.mode, f"{self.name}/{suffix}", typename, distro=self.distro)
 
     def call(self, suffix: str, service_type: str, request, timeout: float = 10.0):
         """One service call; the decoded response, or AssertionError with what came back."""
-        payload = encode(request, f"{service_type}_Request")
+        payload = self.types.encode(request, f"{service_type}_Request")
         attachment = self.attachment.next() if self.mode == "rmw_zenoh" else None
         replies = list(self.session.get(self._key(suffix, service_type), payload=payload, attachment=attachment,
                                         timeout=timeout))
         assert replies, f"no reply to {suffix} within {timeout} s"
         reply = replies[0]
         assert reply.ok is not None, f"{suffix} answered with an error: {reply.err.payload.to_bytes()!r}"
-        return decode(reply.ok.payload.to_bytes(), f"{service_type}_Response")
+        return self.types.decode(reply.ok.payload.to_bytes(), f"{service_type}_Response")
 
     def send_goal(self, goal, goal_id: bytes | None = None):
         """(goal id, accepted)."""

@@ -10,20 +10,30 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import zenoh
 
 from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.ros2.messages import T, encode, path_message, pose_stamped, tf_message, transform, type_hash
+from planner_service.ros2.messages import (
+    T,
+    encode,
+    path_message,
+    pose_stamped,
+    tf_message,
+    transform,
+    type_hash,
+    types_for,
+)
 from planner_service.ros2.nav2_codes import THROUGH_POSES_CODES, TO_POSE_CODES, nav2_code
 from planner_service.service.nav2_planner import nav2_cost
 from planner_service.service.zenoh_config import make_config
-from planner_service.tools.processes import Processes, endpoint, free_port, wait_until
+from planner_service.tools.processes import Process, Processes, endpoint, free_port, wait_until
 from tests.conftest import TB3_YAML
 from tests.exact_geometry import check_path
-from tests.ros2_action_client import ROSIDL_HASHES, ActionClient, Attachment, wire_key
+from tests.ros2_action_client import KILTED_HASHES, ROSIDL_HASHES, ActionClient, Attachment, wire_key
 from tests.test_ros2 import path_as_reply
 
 pytestmark = pytest.mark.xdist_group("test_ros2_actions")
@@ -35,23 +45,40 @@ TF_HASH = "e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"  # 
 SLOW = {"converge": False, "time_limit": 5.0}
 
 
-@pytest.fixture(scope="module", params=["bridge", "rmw_zenoh"])
+@dataclass
+class Face:
+    mode: str
+    distro: str
+    session: zenoh.Session
+    server: Process
+
+    def __iter__(self):  # mode, session, server
+        return iter((self.mode, self.session, self.server))
+
+
+@pytest.fixture(scope="module", params=[("bridge", "jazzy"), ("rmw_zenoh", "jazzy"), ("rmw_zenoh", "kilted"),
+                                        ("rmw_zenoh", "humble")], ids=lambda p: "-".join(p))
 def face(request):
-    """(mode, a zenoh session on the router, the serve process) for one mode."""
+    """The service's ROS face in one convention and release, and a zenoh session on its router."""
+    mode, distro = request.param
     with Processes() as group:
         connect = endpoint(free_port())
         group.start("router", "--listen", connect)
-        server = group.start("serve", "--mode", "client", "--connect", connect, "--workers", "1", "--ros2",
-                             request.param, "--ros-map-name", "turtlebot3_world", "--ros-request", json.dumps(SLOW),
-                             "--log-level", "info")
+        server = group.start("serve", "--mode", "client", "--connect", connect, "--workers", "1", "--ros2", mode,
+                             "--ros-distro", distro, "--ros-map-name", "turtlebot3_world", "--ros-request",
+                             json.dumps(SLOW), "--log-level", "info")
         with zenoh.open(make_config(mode="client", connect=[connect])) as session:
-            yield request.param, session, server
+            yield Face(mode, distro, session, server)
+
+
+def error_of(face: Face, result) -> tuple[int, str] | None:
+    """(error_code, error_msg) of a result, or None on Humble, whose results carry neither."""
+    return None if face.distro == "humble" else (result.error_code, result.error_msg)
 
 
 @pytest.fixture
 def to_pose(face):
-    mode, session, _ = face
-    client = ActionClient(session, mode, "/compute_path_to_pose", TO_POSE)
+    client = ActionClient(face.session, face.mode, "/compute_path_to_pose", TO_POSE, face.distro)
     wait_until(lambda: client.status.messages or _ping(client), 20, "the action server up")
     yield client
     client.close()
@@ -63,6 +90,13 @@ def _ping(client: ActionClient) -> bool:
         return client.get_result(bytes(16), timeout=1.0)[0] == UNKNOWN
     except AssertionError:
         return False
+
+
+def goals_field(face: Face, poses: list):
+    """ComputePathThroughPoses' goals: a PoseStamped[] before Kilted, a nav_msgs/Goals from it."""
+    if face.distro != "kilted":
+        return poses
+    return types_for("kilted").T["nav_msgs/msg/Goals"](header=pose_stamped(0, 0, 0).header, goals=poses)
 
 
 def goal_message(goal=GOAL, start=START, planner_id="rrt", use_start=True, frame="map"):
@@ -78,7 +112,7 @@ def plan(client: ActionClient, **kw):
 
 def publish_tf(face, *transforms) -> None:
     mode, session, _ = face
-    key = wire_key(mode, "/tf", "tf2_msgs/msg/TFMessage", TF_HASH)
+    key = wire_key(mode, "/tf", "tf2_msgs/msg/TFMessage", TF_HASH, face.distro)
     attachment = Attachment().next() if mode == "rmw_zenoh" else None
     session.put(key, encode(tf_message(*transforms), "tf2_msgs/msg/TFMessage"), attachment=attachment)
 
@@ -86,11 +120,17 @@ def publish_tf(face, *transforms) -> None:
 def test_our_action_type_hashes_are_the_ones_rosidl_generates():
     for typename, rosidl in ROSIDL_HASHES.items():
         assert type_hash(typename) == f"RIHS01_{rosidl}", typename
+        assert types_for("kilted").type_hash(typename) == f"RIHS01_{rosidl}", typename
+    for typename, rosidl in KILTED_HASHES.items():
+        assert types_for("kilted").type_hash(typename) == f"RIHS01_{rosidl}", typename
+    assert types_for("humble").type_hash(TO_POSE) == "TypeHashNotSupported"
+    assert types_for("humble").fields(f"{TO_POSE}_Result") == ["path", "planning_time"]
+    assert types_for("jazzy").fields("nav2_msgs/srv/IsPathValid_Request") == ["path"]
 
 
-def test_a_goal_is_accepted_and_its_result_is_a_valid_path_with_status_updates(to_pose):
+def test_a_goal_is_accepted_and_its_result_is_a_valid_path_with_status_updates(face, to_pose):
     goal_id, status, result = plan(to_pose)
-    assert status == SUCCEEDED and result.error_code == 0 and result.error_msg == ""
+    assert status == SUCCEEDED and error_of(face, result) in (None, (0, ""))
     request = {"start": list(START), "goal": list(GOAL), "motion": "dubins", "goal_tolerance": 0.1}
     check_path(path_as_reply(result.path), request, TB3_YAML)
     assert result.path.header.frame_id == "map"
@@ -121,9 +161,10 @@ def test_two_goals_at_once_both_succeed(to_pose):
     ({"use_start": False}, TO_POSE_CODES.tf_error, "map -> base_footprint"),
     ({"frame": "camera_link"}, TO_POSE_CODES.tf_error, "frame 'camera_link'"),
 ], ids=["start-occupied", "start-outside", "goal-occupied", "goal-outside", "nan", "planner", "no-tf", "frame"])
-def test_each_refusal_aborts_with_nav2s_error_code_and_our_message(to_pose, kw, code, words):
+def test_each_refusal_aborts_with_nav2s_error_code_and_our_message(face, to_pose, kw, code, words):
     _, status, result = plan(to_pose, **kw)
-    assert status == ABORTED and result.error_code == code and words in result.error_msg
+    error = error_of(face, result)
+    assert status == ABORTED and (error is None or (error[0] == code and words in error[1]))
     assert len(result.path.poses) == 0
 
 
@@ -140,10 +181,9 @@ def test_without_use_start_the_path_starts_where_tf_puts_the_robot_and_odom_goal
     def plan_from_tf():
         publish_tf(face, transform(0.5, 0.0, 0.0, "map", "odom"), transform(-2.0, -1.5, 0.0, "odom", "base_footprint"))
         _, status, result = plan(to_pose, goal=(0.0, -1.5, 0.0), use_start=False, frame="odom")
-        return (status, result) if result.error_code != TO_POSE_CODES.tf_error else None
+        return (status, result) if status == SUCCEEDED else None
 
     status, result = wait_until(plan_from_tf, 10, "the transforms on /tf taken")
-    assert status == SUCCEEDED, result.error_msg
     first, last = result.path.poses[0].pose.position, result.path.poses[-1].pose.position
     assert math.dist((first.x, first.y), (-1.5, -1.5)) <= 1e-6, "the robot's pose: map -> odom -> base_footprint"
     assert math.dist((last.x, last.y), (0.5, -1.5)) <= 0.1, "the goal moved from odom into map"
@@ -169,7 +209,7 @@ def test_cancel_stops_a_running_goal_at_once_and_its_worker_serves_the_next(face
 
 def test_bad_cdr_and_a_reused_goal_id_are_refused_and_the_server_goes_on(face, to_pose):
     mode, session, server = face
-    key = wire_key(mode, "/compute_path_to_pose/_action/send_goal", f"{TO_POSE}_SendGoal")
+    key = wire_key(mode, "/compute_path_to_pose/_action/send_goal", f"{TO_POSE}_SendGoal", distro=face.distro)
     attachment = Attachment().next() if mode == "rmw_zenoh" else None
     replies = list(session.get(key, payload=b"\x00\x01\x00\x00\x07", attachment=attachment, timeout=5))
     assert replies and replies[0].err is not None and b"not a CDR" in replies[0].err.payload.to_bytes()
@@ -181,21 +221,23 @@ def test_bad_cdr_and_a_reused_goal_id_are_refused_and_the_server_goes_on(face, t
 
 def test_a_path_through_poses_passes_each_in_order_and_no_poses_is_refused(face):
     mode, session, _ = face
-    client = ActionClient(session, mode, "/compute_path_through_poses", THROUGH)
+    client = ActionClient(session, mode, "/compute_path_through_poses", THROUGH, face.distro)
     try:
         via = [(0.5, -1.5, 0.0), (1.5, 0.5, math.pi / 2)]
-        goal = T[f"{THROUGH}_Goal"](goals=[pose_stamped(*p) for p in via], start=pose_stamped(*START),
-                                    planner_id="rrt", use_start=True)
+        goal = client.types.message(f"{THROUGH}_Goal", goals=goals_field(face, [pose_stamped(*p) for p in via]),
+                                    start=pose_stamped(*START), planner_id="rrt", use_start=True)
         goal_id, accepted = client.send_goal(goal)
         status, result = client.get_result(goal_id)
-        assert accepted and status == SUCCEEDED, result.error_msg
+        assert accepted and status == SUCCEEDED, error_of(face, result)
         xy = np.array([(p.pose.position.x, p.pose.position.y) for p in result.path.poses])
         nearest = [int(np.argmin(np.hypot(*(xy - p[:2]).T))) for p in via]
         assert np.hypot(*(xy[nearest[0]] - via[0][:2])) <= 0.1 and nearest[0] < nearest[1] == len(xy) - 1
-        empty = T[f"{THROUGH}_Goal"](goals=[], start=pose_stamped(*START), planner_id="rrt", use_start=True)
+        empty = client.types.message(f"{THROUGH}_Goal", goals=goals_field(face, []), start=pose_stamped(*START),
+                                     planner_id="rrt", use_start=True)
         goal_id, _ = client.send_goal(empty)
         status, result = client.get_result(goal_id)
-        assert status == ABORTED and result.error_code == THROUGH_POSES_CODES.no_viapoints_given
+        error = error_of(face, result)
+        assert status == ABORTED and (error is None or error[0] == THROUGH_POSES_CODES.no_viapoints_given)
     finally:
         client.close()
 
@@ -204,25 +246,24 @@ def test_is_path_valid_on_a_planned_path_and_on_one_through_a_wall(face, to_pose
     mode, session, _ = face
     _, status, result = plan(to_pose)
     assert status == SUCCEEDED
+    types = types_for(face.distro)
 
     def is_path_valid(path, max_cost=254):
-        key = wire_key(mode, "/is_path_valid", "nav2_msgs/srv/IsPathValid")
-        request = T["nav2_msgs/srv/IsPathValid_Request"](path=path, max_cost=max_cost,
-                                                         consider_unknown_as_obstacle=False)
+        key = wire_key(mode, "/is_path_valid", "nav2_msgs/srv/IsPathValid", distro=face.distro)
+        request = types.message("nav2_msgs/srv/IsPathValid_Request", path=path, max_cost=max_cost)
         attachment = Attachment().next() if mode == "rmw_zenoh" else None
-        reply = list(session.get(key, payload=encode(request, "nav2_msgs/srv/IsPathValid_Request"),
+        reply = list(session.get(key, payload=types.encode(request, "nav2_msgs/srv/IsPathValid_Request"),
                                  attachment=attachment, timeout=10))[0]
-        from planner_service.ros2.messages import decode
-
-        return decode(reply.ok.payload.to_bytes(), "nav2_msgs/srv/IsPathValid_Response")
+        return types.decode(reply.ok.payload.to_bytes(), "nav2_msgs/srv/IsPathValid_Response")
 
     valid = is_path_valid(result.path)
     assert valid.is_valid and len(valid.invalid_pose_indices) == 0
     through_wall = path_message([(-1.5, -1.5, 0.0), (-1.3, -1.3, 0.8), (-1.1, -1.1, 0.8), (-0.9, -0.9, 0.8)])
     response = is_path_valid(through_wall)
     assert not response.is_valid and list(response.invalid_pose_indices) == [2]
-    strict = is_path_valid(result.path, max_cost=1)  # any inflation cost at all: a path near walls fails
-    assert not strict.is_valid and len(strict.invalid_pose_indices) > 0
+    if face.distro == "kilted":  # max_cost: any inflation cost at all, and a path near walls fails
+        strict = is_path_valid(result.path, max_cost=1)
+        assert not strict.is_valid and len(strict.invalid_pose_indices) > 0
 
 
 def test_nav2_cost_follows_the_inflation_layer():

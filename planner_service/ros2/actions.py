@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from planner_service.ros2.messages import T, default_message, stamp, uuid_bytes, uuid_message
+from planner_service.ros2.messages import T, stamp, uuid_bytes, uuid_message
 from planner_service.ros2.node import Node
 
 log = logging.getLogger("planner_service.ros2")
@@ -100,7 +100,7 @@ class ActionServer:
     def empty_result(self):
         """The action's result message with every field at its default (as rclcpp sends for an
         unknown goal)."""
-        return default_message(f"{self.action_type}_Result")
+        return self.node.types.message(f"{self.action_type}_Result")
 
     # ---------------------------------------------------------------- the three services
 

@@ -12,7 +12,9 @@ An action ``pkg/action/A`` is the messages ``A_Goal``, ``A_Result``, ``A_Feedbac
 message gets rosidl's ``uint8 structure_needs_at_least_one_member``. The hashes this gives are
 checked against rosidl's generated code in tests/test_ros2_actions.py.
 
-Texts as in nav2_msgs 1.3 (Jazzy), common_interfaces and rcl_interfaces, comments dropped.
+Texts as in nav2_msgs 1.3.13 (Jazzy), 1.4.2 (Kilted) and 1.1.20 (Humble) (navigation2's
+branches), common_interfaces and rcl_interfaces, comments dropped. Jazzy is the base; where the
+others differ, ``DIFFERENCES`` says how.
 """
 
 from __future__ import annotations
@@ -22,8 +24,7 @@ EMPTY = "uint8 structure_needs_at_least_one_member\n"
 SERVICES = {
     "nav_msgs/srv/GetPlan": ("geometry_msgs/PoseStamped start\ngeometry_msgs/PoseStamped goal\nfloat32 tolerance\n",
                              "nav_msgs/Path plan\n"),
-    "nav2_msgs/srv/IsPathValid": ("nav_msgs/Path path\nuint8 max_cost 254\nbool consider_unknown_as_obstacle false\n",
-                                  "bool is_valid\nint32[] invalid_pose_indices\n"),
+    "nav2_msgs/srv/IsPathValid": ("nav_msgs/Path path\n", "bool is_valid\nint32[] invalid_pose_indices\n"),
     "action_msgs/srv/CancelGoal": (
         "action_msgs/GoalInfo goal_info\n",
         "int8 ERROR_NONE=0\nint8 ERROR_REJECTED=1\nint8 ERROR_UNKNOWN_GOAL_ID=2\nint8 ERROR_GOAL_TERMINATED=3\n"
@@ -37,6 +38,9 @@ THROUGH_POSES_CODES = ("uint16 NONE=0\nuint16 UNKNOWN=300\nuint16 INVALID_PLANNE
                        "uint16 START_OUTSIDE_MAP=303\nuint16 GOAL_OUTSIDE_MAP=304\nuint16 START_OCCUPIED=305\n"
                        "uint16 GOAL_OCCUPIED=306\nuint16 TIMEOUT=307\nuint16 NO_VALID_PATH=308\n"
                        "uint16 NO_VIAPOINTS_GIVEN=309\n")
+NAVIGATE_FEEDBACK = ("geometry_msgs/PoseStamped current_pose\nbuiltin_interfaces/Duration navigation_time\n"
+                     "builtin_interfaces/Duration estimated_time_remaining\nint16 number_of_recoveries\n"
+                     "float32 distance_remaining\n")
 PLAN_RESULT = "nav_msgs/Path path\nbuiltin_interfaces/Duration planning_time\nuint16 error_code\nstring error_msg\n"
 
 ACTIONS = {
@@ -49,9 +53,7 @@ ACTIONS = {
     "nav2_msgs/action/NavigateToPose": (
         "geometry_msgs/PoseStamped pose\nstring behavior_tree\n",
         "uint16 NONE=0\nuint16 error_code\nstring error_msg\n",
-        "geometry_msgs/PoseStamped current_pose\nbuiltin_interfaces/Duration navigation_time\n"
-        "builtin_interfaces/Duration estimated_time_remaining\nint16 number_of_recoveries\n"
-        "float32 distance_remaining\n"),
+        NAVIGATE_FEEDBACK),
     "nav2_msgs/action/FollowPath": (
         "nav_msgs/Path path\nstring controller_id\nstring goal_checker_id\nstring progress_checker_id\n",
         "uint16 NONE=0\nuint16 UNKNOWN=100\nuint16 INVALID_CONTROLLER=101\nuint16 TF_ERROR=102\n"
@@ -59,6 +61,35 @@ ACTIONS = {
         "uint16 NO_VALID_CONTROL=106\nuint16 CONTROLLER_TIMED_OUT=107\n"
         "std_msgs/Empty result\nuint16 error_code\nstring error_msg\n",
         "float32 distance_to_goal\nfloat32 speed\n"),
+}
+
+
+PLAN_RESULT_HUMBLE = "nav_msgs/Path path\nbuiltin_interfaces/Duration planning_time\n"
+DIFFERENCES = {
+    "kilted": {
+        "services": {"nav2_msgs/srv/IsPathValid": (
+            "nav_msgs/Path path\nuint8 max_cost 254\nbool consider_unknown_as_obstacle false\n",
+            "bool is_valid\nint32[] invalid_pose_indices\n")},
+        "actions": {
+            "nav2_msgs/action/ComputePathThroughPoses": (
+                "nav_msgs/Goals goals\ngeometry_msgs/PoseStamped start\nstring planner_id\nbool use_start\n",
+                THROUGH_POSES_CODES + PLAN_RESULT, ""),
+            "nav2_msgs/action/NavigateToPose": (
+                "geometry_msgs/PoseStamped pose\nstring behavior_tree\n",
+                "uint16 NONE=0\nuint16 UNKNOWN=9000\nuint16 FAILED_TO_LOAD_BEHAVIOR_TREE=9001\nuint16 TF_ERROR=9002\n"
+                "uint16 TIMEOUT=9003\nuint16 error_code\nstring error_msg\n",
+                NAVIGATE_FEEDBACK)}},
+    "humble": {  # no error codes in any result yet
+        "services": {},
+        "actions": {
+            "nav2_msgs/action/ComputePathToPose": (ACTIONS["nav2_msgs/action/ComputePathToPose"][0],
+                                                   PLAN_RESULT_HUMBLE, ""),
+            "nav2_msgs/action/ComputePathThroughPoses": (ACTIONS["nav2_msgs/action/ComputePathThroughPoses"][0],
+                                                         PLAN_RESULT_HUMBLE, ""),
+            "nav2_msgs/action/NavigateToPose": (ACTIONS["nav2_msgs/action/NavigateToPose"][0],
+                                                "std_msgs/Empty result\n", NAVIGATE_FEEDBACK),
+            "nav2_msgs/action/FollowPath": ("nav_msgs/Path path\nstring controller_id\nstring goal_checker_id\n",
+                                            "std_msgs/Empty result\n", ACTIONS["nav2_msgs/action/FollowPath"][2])}},
 }
 
 
@@ -87,11 +118,12 @@ def action_messages(name: str, goal: str, result: str, feedback: str) -> dict[st
     return messages
 
 
-def all_definitions() -> dict[str, str]:
-    """Every message definition above, by its ROS name."""
+def all_definitions(distro: str = "jazzy") -> dict[str, str]:
+    """Every message definition above as ``distro`` has it, by its ROS name."""
+    differences = DIFFERENCES.get(distro, {})
     definitions: dict[str, str] = {}
-    for name, (request, response) in SERVICES.items():
+    for name, (request, response) in (SERVICES | differences.get("services", {})).items():
         definitions |= service_messages(name, request, response)
-    for name, parts in ACTIONS.items():
+    for name, parts in (ACTIONS | differences.get("actions", {})).items():
         definitions |= action_messages(name, *parts)
     return definitions

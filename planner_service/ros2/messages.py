@@ -9,6 +9,7 @@ feedback and the services and messages rosidl makes of them).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
@@ -21,13 +22,63 @@ from planner_service.protocol.errors import invalid_map
 from planner_service.ros2.interfaces import all_definitions
 
 GET_PLAN = "nav_msgs/srv/GetPlan"
+DISTROS = ("humble", "jazzy", "kilted")  # wire.DISTROS says the same without loading rosbags
+DEFAULT_DISTRO = "jazzy"
+_STORES = {"humble": Stores.ROS2_HUMBLE, "jazzy": Stores.ROS2_JAZZY, "kilted": Stores.ROS2_KILTED}
+NO_HASH = "TypeHashNotSupported"  # what Humble's rmw_zenoh writes instead of a hash
+_DTYPES = {"bool": np.bool_, "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8,
+           "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32, "int64": np.int64,
+           "uint64": np.uint64, "float32": np.float32, "float64": np.float64}
 
 
-def _typestore():
-    store = get_typestore(Stores.ROS2_JAZZY)
-    for name, text in all_definitions().items():
-        store.register({service_name(k): _renamed(v) for k, v in get_types_from_msg(text, name).items()})
-    return store
+class Types:
+    """One ROS 2 distribution's messages: rosbags' bundled ones and ours (interfaces.py)."""
+
+    def __init__(self, distro: str):
+        if distro not in DISTROS:
+            raise ValueError(f"--ros-distro must be one of {', '.join(DISTROS)} (got {distro!r})")
+        self.distro = distro
+        self.store = get_typestore(_STORES[distro])
+        for name, text in all_definitions(distro).items():
+            self.store.register({service_name(k): _renamed(v) for k, v in get_types_from_msg(text, name).items()})
+        self.T = self.store.types
+        self._hashing = _hashing_typestore(self.store)
+
+    def encode(self, msg, typename: str) -> bytes:
+        return bytes(self.store.serialize_cdr(msg, typename))
+
+    def decode(self, data: bytes, typename: str):
+        """The message, or ValueError (any decoding failure) saying which type did not decode."""
+        try:
+            return self.store.deserialize_cdr(data, typename)
+        except Exception as e:  # noqa: BLE001 - rosbags raises several kinds on bad bytes
+            raise ValueError(f"{len(data)} bytes are not a CDR {typename} ({type(e).__name__}: {e})") from None
+
+    def type_hash(self, typename: str) -> str:
+        """REP 2011's RIHS01 hash; Humble has none (its rmw_zenoh writes NO_HASH)."""
+        return NO_HASH if self.distro == "humble" else self._hashing.hash_rihs01(typename)
+
+    def fields(self, typename: str) -> list[str]:
+        return [name for name, _ in self.store.fielddefs[typename][1]]
+
+    def message(self, typename: str, **values):
+        """A message of this distribution from the values it has fields for (a newer field, such
+        as Jazzy's ``error_msg``, is left out on Humble); the others at their zero value."""
+        fields = self.store.fielddefs[typename][1]
+        return self.T[typename](**{name: values[name] if name in values else self._zero(kind, spec)
+                                   for name, (kind, spec) in fields})
+
+    def _zero(self, kind, spec):
+        if kind == Nodetype.BASE:
+            base = spec[0]
+            return "" if base in ("string", "wstring") else (False if base == "bool" else _DTYPES[base](0).item())
+        if kind == Nodetype.NAME:
+            return self.message(spec)
+        (inner_kind, inner), length = spec
+        count = length if kind == Nodetype.ARRAY else 0
+        if inner_kind == Nodetype.BASE and inner[0] in _DTYPES:
+            return np.zeros(count, _DTYPES[inner[0]])
+        return [self._zero(inner_kind, inner) for _ in range(count)]
 
 
 def service_name(name: str) -> str:
@@ -45,32 +96,12 @@ def _renamed(definition):
     return definition
 
 
-TYPES = _typestore()
-T = TYPES.types  # message classes by ROS name, e.g. T["nav_msgs/msg/Path"]
-
-
-def encode(msg, typename: str) -> bytes:
-    return bytes(TYPES.serialize_cdr(msg, typename))
-
-
-def decode(data: bytes, typename: str):
-    """The message, or ValueError (any decoding failure) saying which type did not decode."""
-    try:
-        return TYPES.deserialize_cdr(data, typename)
-    except Exception as e:  # noqa: BLE001 - rosbags raises several kinds on bad bytes
-        raise ValueError(f"{len(data)} bytes are not a CDR {typename} ({type(e).__name__}: {e})") from None
-
-
-def type_hash(typename: str) -> str:
-    return _HASHING.hash_rihs01(typename)
-
-
-def _hashing_typestore():
-    """TYPES as REP 2011 hashes it: rosidl turns ``char`` into ``uint8`` before hashing, so
+def _hashing_typestore(store):
+    """A store as REP 2011 hashes it: rosidl turns ``char`` into ``uint8`` before hashing, so
     ServiceEventInfo's ``char[16] client_gid`` hashes as a uint8 array (rosbags hashes it as char)."""
-    store = get_typestore(Stores.EMPTY)
-    store.register({name: _char_as_uint8(definition) for name, definition in TYPES.fielddefs.items()})
-    return store
+    hashing = get_typestore(Stores.EMPTY)
+    hashing.register({name: _char_as_uint8(definition) for name, definition in store.fielddefs.items()})
+    return hashing
 
 
 def _char_as_uint8(definition):
@@ -81,30 +112,16 @@ def _char_as_uint8(definition):
     return definition
 
 
-_HASHING = _hashing_typestore()
+@functools.cache
+def types_for(distro: str = DEFAULT_DISTRO) -> Types:
+    return Types(distro)
 
 
-_DTYPES = {"bool": np.bool_, "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8,
-           "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32, "int64": np.int64,
-           "uint64": np.uint64, "float32": np.float32, "float64": np.float64}
-
-
-def default_message(typename: str):
-    """A message with every field at its zero value (what a C++ node sends for an empty result)."""
-    _, fields = TYPES.fielddefs[typename]
-    return T[typename](**{name: _default_value(kind, spec) for name, (kind, spec) in fields})
-
-
-def _default_value(kind, spec):
-    if kind == Nodetype.BASE:
-        base = spec[0]
-        return "" if base in ("string", "wstring") else (False if base == "bool" else _DTYPES[base](0).item())
-    if kind == Nodetype.NAME:
-        return default_message(spec)
-    (inner_kind, inner), length = spec
-    if inner_kind == Nodetype.BASE and inner[0] in _DTYPES:
-        return np.zeros(length if kind == Nodetype.ARRAY else 0, _DTYPES[inner[0]])
-    return [_default_value(inner_kind, inner) for _ in range(length if kind == Nodetype.ARRAY else 0)]
+JAZZY = types_for(DEFAULT_DISTRO)
+TYPES = JAZZY.store
+T = JAZZY.T  # message classes by ROS name, e.g. T["nav_msgs/msg/Path"] (the messages we build are alike in
+# every distribution we speak; an action's result, which is not, is built with Types.message)
+encode, decode, type_hash = JAZZY.encode, JAZZY.decode, JAZZY.type_hash
 
 
 def uuid_message(goal_id: bytes):

@@ -16,20 +16,20 @@ from collections.abc import Callable
 import zenoh
 import zenoh.ext
 
-from planner_service.ros2.messages import decode, encode, type_hash
+from planner_service.ros2.messages import NO_HASH, types_for
 from planner_service.ros2.wire import Gid, Wire, endpoint_token, node_token, parse_attachment, qos_chunk
 
 log = logging.getLogger("planner_service.ros2")
 BRIDGE_QOS = ":::"  # what the bridge's own tokens carry for a default (volatile, reliable) topic
 _NODE_IDS = itertools.count(1)
 TRANSIENT_HISTORY = 1
-NO_HASH = "TypeHashNotSupported"  # what Humble's rmw_zenoh writes instead of a hash: accepted
 
 
 class Node:
     def __init__(self, session: zenoh.Session, wire: Wire, name: str):
         self.session, self.wire, self.name = session, wire, name
         self.zid = str(session.info.zid())
+        self.types = types_for(wire.distro)  # its messages: Nav2's differ between distributions
         self.node_id = next(_NODE_IDS)
         self._entity_ids = itertools.count(self.node_id * 100 + 1)
         self._declared: list = []
@@ -66,12 +66,12 @@ class Node:
             raw = self.session.declare_publisher(key)
         self._declared.append(raw)
         self._announce("publisher", ros_name, typename, transient_local)
-        return Publisher(raw, typename, Gid() if self.wire.mode == "rmw_zenoh" else None)
+        return Publisher(raw, typename, Gid() if self.wire.mode == "rmw_zenoh" else None, self.types)
 
     def subscribe(self, ros_name: str, typename: str, callback: Callable, transient_local: bool = False) -> None:
         """``callback(message)`` for each good sample (on zenoh's thread: keep it short)."""
         topic = self.wire.name(ros_name)
-        expected = type_hash(typename)
+        expected = self.types.type_hash(typename)
 
         def on_sample(sample: zenoh.Sample) -> None:
             message = self._accept(topic, typename, expected, str(sample.key_expr), sample.payload.to_bytes(),
@@ -101,7 +101,7 @@ class Node:
                 self.warn_once(topic, "a sample without rmw_zenoh's 33-byte attachment")
                 return None
         try:
-            return decode(payload, typename)
+            return self.types.decode(payload, typename)
         except ValueError as e:
             self.warn_once(topic, str(e))
             return None
@@ -115,7 +115,7 @@ class Node:
         def on_query(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             try:
-                request = decode(payload, request_type)
+                request = self.types.decode(payload, request_type)
             except ValueError as e:
                 self.warn_once(service, str(e))
                 with query:
@@ -130,7 +130,7 @@ class Node:
 
             def reply(response) -> None:  # the client matches the reply by the request's attachment
                 with query:
-                    query.reply(query.key_expr, encode(response, response_type), attachment=attachment)
+                    query.reply(query.key_expr, self.types.encode(response, response_type), attachment=attachment)
 
             handler(request, reply)
 
@@ -153,11 +153,11 @@ class Node:
 
 
 class Publisher:
-    def __init__(self, raw, typename: str, gid: Gid | None):
-        self.raw, self.typename, self.gid = raw, typename, gid
+    def __init__(self, raw, typename: str, gid: Gid | None, types):
+        self.raw, self.typename, self.gid, self.types = raw, typename, gid, types
 
     def publish(self, message) -> None:
-        payload = encode(message, self.typename)
+        payload = self.types.encode(message, self.typename)
         if self.gid is None:
             self.raw.put(payload)
         else:
@@ -175,10 +175,10 @@ class ServiceClient:
         """The response; TimeoutError when no server answered, ValueError when one refused or
         answered bytes that do not decode."""
         attachment = self.gid.attachment() if self.gid is not None else None
-        replies = self.node.session.get(self.key, payload=encode(request, f"{self.srvtype}_Request"),
+        replies = self.node.session.get(self.key, payload=self.node.types.encode(request, f"{self.srvtype}_Request"),
                                         attachment=attachment, timeout=timeout)
         for reply in replies:
             if reply.ok is None:
                 raise ValueError(f"{self.service}: {reply.err.payload.to_bytes().decode(errors='replace')}")
-            return decode(reply.ok.payload.to_bytes(), f"{self.srvtype}_Response")
+            return self.node.types.decode(reply.ok.payload.to_bytes(), f"{self.srvtype}_Response")
         raise TimeoutError(f"{self.service}: no answer within {timeout:g} s")

@@ -20,12 +20,14 @@ import time
 from dataclasses import dataclass
 
 
-def type_hash(typename: str) -> str:
-    from planner_service.ros2.messages import type_hash as rihs01  # rosbags loads only when ROS 2 is used
+def type_hash(typename: str, distro: str = "jazzy") -> str:
+    from planner_service.ros2.messages import types_for  # rosbags loads only when ROS 2 is used
 
-    return rihs01(typename)
+    return types_for(distro).type_hash(typename)
+
 
 MODES = ("bridge", "rmw_zenoh")
+DISTROS = ("humble", "jazzy", "kilted")
 ENTITY_KINDS = {"publisher": "MP", "subscriber": "MS", "service": "SS", "client": "SC"}
 TRANSIENT_LOCAL = 1  # rmw_qos_durability_policy_e
 DEFAULT_DEPTH = 42  # rmw_zenoh's default QoS depth (an equal depth is written empty)
@@ -54,6 +56,7 @@ class Wire:
     mode: str  # "bridge" or "rmw_zenoh"
     domain: int = 0
     namespace: str = ""  # "/robot1" or ""
+    distro: str = "jazzy"  # the ROS 2 distribution whose message definitions and hashes are spoken
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -62,6 +65,8 @@ class Wire:
             raise ValueError(f"--ros-domain must be from 0 to 232 (got {self.domain})")
         if self.namespace and (not self.namespace.startswith("/") or self.namespace.endswith("/")):
             raise ValueError(f"--ros-namespace must look like /name (got {self.namespace!r})")
+        if self.distro not in DISTROS:
+            raise ValueError(f"--ros-distro must be one of {', '.join(DISTROS)} (got {self.distro!r})")
 
     def name(self, ros_name: str) -> str:
         """The fully qualified ROS name: the namespace prefixed to a relative or absolute name."""
@@ -72,7 +77,7 @@ class Wire:
         bare = self.name(ros_name).lstrip("/")
         if self.mode == "bridge":
             return bare
-        return f"{self.domain}/{bare}/{dds_type(typename)}/{type_hash(typename)}"
+        return f"{self.domain}/{bare}/{dds_type(typename)}/{type_hash(typename, self.distro)}"
 
     def key_any_hash(self, ros_name: str, typename: str) -> str:
         """What a subscriber listens on: any hash, so that a wrong one can be told apart and logged."""
@@ -114,4 +119,4 @@ def endpoint_token(wire: Wire, zid: str, node_id: int, entity_id: int, kind: str
         key = wire.key(ros_name, typename).replace("/", "§")
         return f"@/{zid}/@ros2_lv/{ENTITY_KINDS[kind]}/{key}/{typename.replace('/', '§')}/{qos}"
     return (f"@ros2_lv/{wire.domain}/{zid}/{node_id}/{entity_id}/{ENTITY_KINDS[kind]}/%/{mangle(wire.namespace)}/"
-            f"{node_name}/{mangle(wire.name(ros_name))}/{dds_type(typename)}/{type_hash(typename)}/{qos}")
+            f"{node_name}/{mangle(wire.name(ros_name))}/{dds_type(typename)}/{type_hash(typename, wire.distro)}/{qos}")

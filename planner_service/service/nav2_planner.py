@@ -78,10 +78,10 @@ class Nav2Planner:
         self._plan_legs(goal, TO_POSE, TO_POSE_CODES, [goal.request.goal])
 
     def _through_poses(self, goal: Goal) -> None:
-        if len(goal.request.goals) == 0:
+        if len(_poses(goal.request.goals)) == 0:
             return self._abort(goal, THROUGH_POSES, THROUGH_POSES_CODES.no_viapoints_given,
                                "goals is empty: give at least one pose to pass through")
-        self._plan_legs(goal, THROUGH_POSES, THROUGH_POSES_CODES, list(goal.request.goals))
+        self._plan_legs(goal, THROUGH_POSES, THROUGH_POSES_CODES, _poses(goal.request.goals))
 
     def _plan_legs(self, goal: Goal, action: str, codes: Codes, targets: list) -> None:
         """Plan start -> targets[0] -> targets[1] ..., one job at a time; the goal ends with the
@@ -167,8 +167,8 @@ class Nav2Planner:
 
     def _result(self, action: str, path=None, seconds: float = 0.0, code: int = 0, message: str = ""):
         whole = math.floor(seconds)
-        return T[f"{action}_Result"](
-            path=path if path is not None else path_message([], FRAME),
+        return self.face.node.types.message(  # Humble's results have no error_code, no error_msg
+            f"{action}_Result", path=path if path is not None else path_message([], FRAME),
             planning_time=T["builtin_interfaces/msg/Duration"](sec=whole, nanosec=int((seconds - whole) * 1e9)),
             error_code=code, error_msg=message)
 
@@ -179,11 +179,16 @@ class Nav2Planner:
     # ---------------------------------------------------------------- is_path_valid
 
     def _is_path_valid(self, request, reply) -> None:
+        """As Nav2's planner server: the poses from the one nearest the robot (when /tf places it)
+        on, each in collision for the robot's disc or, where the release has ``max_cost`` (Kilted),
+        at that cost or more, is invalid; all of them are listed. Unknown cells count as obstacles
+        only with ``consider_unknown_as_obstacle`` (Kilted's; false before, as in Nav2)."""
         poses = [self._in_map_or_none(p) for p in request.path.poses]
         response = T[f"{IS_PATH_VALID}_Response"]
         if not poses:
             return reply(response(is_valid=False, invalid_pose_indices=np.zeros(0, np.int32)))
-        unknown_is_free = not request.consider_unknown_as_obstacle
+        unknown_is_free = not getattr(request, "consider_unknown_as_obstacle", False)
+        max_cost = int(getattr(request, "max_cost", LETHAL))
         radius = float(self.face.request_fields.get("robot_radius", DEFAULT_ROBOT_RADIUS))
         try:
             handle, shared = self.service.store.acquire(self.face.map_name, unknown_is_free)
@@ -192,19 +197,32 @@ class Nav2Planner:
             return reply(response(is_valid=False, invalid_pose_indices=np.arange(len(poses), dtype=np.int32)))
         try:
             field = shared.clearance(unknown_is_free)
-            known = np.array([p is not None for p in poses])
             xy = np.array([p[:2] if p is not None else (math.nan, math.nan) for p in poses])
-            distance = np.full(len(poses), -1.0)
-            inside = known & np.array([p is not None and field.is_inside(p[0], p[1]) for p in poses])
+            inside = np.array([p is not None and field.is_inside(p[0], p[1]) for p in poses])
+            distance = np.full(len(poses), -1.0)  # outside the map, or not a pose: lethal
             distance[inside] = field.at_many(xy[inside, 0], xy[inside, 1])
         finally:
             self.service.store.release(handle)
         cost = nav2_cost(distance, radius)
-        invalid = np.flatnonzero((cost >= INSCRIBED) | (cost >= int(request.max_cost)))
-        reply(response(is_valid=invalid.size == 0, invalid_pose_indices=invalid.astype(np.int32)))
+        bad = (cost >= INSCRIBED) | (cost >= max_cost)
+        bad[:self._nearest_to_robot(xy)] = False  # passed already: it may have become occupied since
+        invalid = np.flatnonzero(bad).astype(np.int32)
+        reply(response(is_valid=invalid.size == 0, invalid_pose_indices=invalid))
+
+    def _nearest_to_robot(self, xy: np.ndarray) -> int:
+        robot = self.tf.lookup(FRAME, ROBOT_FRAME)
+        if robot is None:
+            return 0
+        d = np.hypot(xy[:, 0] - robot[0], xy[:, 1] - robot[1])
+        return int(np.nanargmin(d)) if np.isfinite(d).any() else 0
 
     def _in_map_or_none(self, stamped):
         try:
             return self._in_map(stamped, "pose", TO_POSE_CODES, TO_POSE_CODES.unknown)
         except Refusal:
             return None
+
+
+def _poses(goals) -> list:
+    """ComputePathThroughPoses' goals: a PoseStamped[] (Humble, Jazzy) or a nav_msgs/Goals (Kilted)."""
+    return list(goals.goals if hasattr(goals, "goals") else goals)
