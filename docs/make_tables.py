@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))  # run as a script from anywhere
 
 from clients.slam import bench as slam_bench  # noqa: E402
 from clients.slam import real_bench  # noqa: E402
-from planner_service.tools import chaos_bench, service_bench, suite  # noqa: E402
+from planner_service.tools import chaos_bench, ros2_bench, service_bench, suite  # noqa: E402
 
 
 def printed(function, *args) -> str:
@@ -44,6 +44,8 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
                           slam_tables),
     "slam-scanners.json": ("planner-service bench --slam --scanners hokuyo rplidar front180 sparse90 "
                            "--json docs/slam-scanners.json", slam_tables),
+    "ros2-results.json": ("planner-service bench --ros2 --runs 200 --json docs/ros2-results.json",
+                          lambda saved: ros2_bench.report(saved) + "\n"),
     "slam-real-results.json": ("planner-service bench --slam --real --ablation --json docs/slam-real-results.json",
                                lambda saved: printed(real_bench.report, saved["logs"], saved["ablation"])),
 }

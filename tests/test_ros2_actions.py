@@ -217,6 +217,10 @@ def test_bad_cdr_and_a_reused_goal_id_are_refused_and_the_server_goes_on(face, t
     assert status == SUCCEEDED
     assert to_pose.send_goal(goal_message(), goal_id=goal_id)[1] is False, "a goal id in use is rejected"
     wait_until(lambda: "already in use" in server.output() or None, 5, "the rejection logged")
+    if mode == "rmw_zenoh" and face.distro != "humble":  # another type hash: no server of that type here
+        wrong = key.rsplit("/", 1)[0] + "/RIHS01_" + "0" * 64
+        assert not list(session.get(wrong, payload=b"\x00\x01\x00\x00", attachment=attachment, timeout=1))
+        assert plan(to_pose)[1] == SUCCEEDED, "and the server goes on"
 
 
 def test_a_path_through_poses_passes_each_in_order_and_no_poses_is_refused(face):

@@ -185,7 +185,7 @@ def report(results: dict) -> str:
                      f"<= {target} ms ({'met' if r['median_ms'] <= target else 'MISSED'}) |")
     g = results["get_plan"]
     lines += ["", f"GetPlan ({g['runs']} round trips, RRT holonomic on the classic query; the worker's own time, "
-                  f"median {g['planner_median_ms']:.2f} ms):",
+                  f"median {g['planner_median_ms']:.2f} ms):", "",
               f"- round trip p50 {g['round_trip_p50_ms']:.2f} ms, p99 {g['round_trip_p99_ms']:.2f} ms",
               f"- minus the worker's time: p50 {g['overhead_p50_ms']:.2f} ms (target <= 2: "
               f"{'met' if g['overhead_p50_ms'] <= 2 else 'MISSED'}), p99 {g['overhead_p99_ms']:.2f} ms (target <= 10: "
@@ -193,7 +193,7 @@ def report(results: dict) -> str:
               f"- the JSON key, same run: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms, overhead p50 "
               f"{g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms"]
     a, c = results["compute_path_to_pose"], results["cancel"]
-    lines += ["", f"ComputePathToPose ({a['runs']} goals, send_goal + get_result, same request):",
+    lines += ["", f"ComputePathToPose ({a['runs']} goals, send_goal + get_result, same request):", "",
               f"- round trip p50 {a['round_trip_p50_ms']:.2f} ms, p99 {a['round_trip_p99_ms']:.2f} ms",
               f"- minus the worker's time: p50 {a['overhead_p50_ms']:.2f} ms (target <= 3: "
               f"{'met' if a['overhead_p50_ms'] <= 3 else 'MISSED'}), p99 {a['overhead_p99_ms']:.2f} ms (target <= 10: "
