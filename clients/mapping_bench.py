@@ -21,6 +21,7 @@ import numpy as np
 
 from planner_service.planning.catalog import resolve_map
 from planner_service.planning.maps import map_from_occupancy_grid, occupancy_grid
+from planner_service.protocol.limits import MAX_UPLOADS_PER_SECOND
 from planner_service.service.client import PlannerClient
 from planner_service.tools.map_agreement import map_agreement
 from planner_service.tools.processes import Processes, endpoint, free_port
@@ -62,6 +63,9 @@ def scan_costs(runs: int) -> dict:
             "total_p99_ms": round(float(np.percentile(total, 99)), 3)}
 
 
+UPLOAD_PACE = 1.0 / (MAX_UPLOADS_PER_SECOND - 1)  # [s] between uploads of the one map name
+
+
 def upload_costs(runs: int) -> dict:
     grid = padded_grid(resolve_map("turtlebot3_world"))
     preloaded, uploaded, upload_only = [], [], []
@@ -73,6 +77,7 @@ def upload_costs(runs: int) -> dict:
             for _ in range(5):
                 client.plan("turtlebot3_world", **REQUEST)
             for _ in range(runs):
+                time.sleep(UPLOAD_PACE)  # under the service's upload rate (admission.py), not a measurement
                 t0 = time.perf_counter()
                 client.plan("turtlebot3_world", **REQUEST)
                 t1 = time.perf_counter()
@@ -89,24 +94,29 @@ def upload_costs(runs: int) -> dict:
             "extra_median_ms": round(float(np.median(uploaded) - np.median(preloaded)), 2)}
 
 
+def report(results: dict) -> str:
+    scans, uploads, m = results["scans"], results["uploads"], results["scans"]["map"]
+    return "\n".join([
+        "", "| measure | value | target |", "|---|---|---|",
+        f"| ray casting, 360 beams (median) | {scans['cast_median_ms']:.2f} ms | |",
+        f"| log-odds update, 400 x 400 grid (median) | {scans['update_median_ms']:.2f} ms | |",
+        f"| both, per scan: median / p99 | {scans['total_median_ms']:.2f} / {scans['total_p99_ms']:.2f} ms | 5 ms |",
+        f"| map from those scans: occupied precision / recall of the surfaces seen | "
+        f"{m['occupied_precision']:.1%} / {m['occupied_recall']:.1%} | |",
+        f"| map from those scans: free cells the true map calls free | {m['free_agreement']:.1%} of "
+        f"{m['free_cells']} | 95% |",
+        f"| plan on the preloaded map (median round trip) | {uploads['plan_preloaded_median_ms']:.1f} ms | |",
+        f"| upload of a 400 x 400 grid (median round trip) | {uploads['upload_median_ms']:.1f} ms | |",
+        f"| upload + plan on it (median) | {uploads['upload_and_plan_median_ms']:.1f} ms | |",
+        f"| extra over the preloaded map | {uploads['extra_median_ms']:.1f} ms | 50 ms |"])
+
+
 def run_mapping_bench(args) -> int:
     print("  ray casting and grid updates ...", file=sys.stderr, flush=True)
     scans = scan_costs(max(args.runs, 50))
     print("  uploads ...", file=sys.stderr, flush=True)
     uploads = upload_costs(min(args.runs, 40))
-    print("\n| measure | value | target |\n|---|---|---|")
-    print(f"| ray casting, 360 beams (median) | {scans['cast_median_ms']:.2f} ms | |")
-    print(f"| log-odds update, 400 x 400 grid (median) | {scans['update_median_ms']:.2f} ms | |")
-    print(f"| both, per scan: median / p99 | {scans['total_median_ms']:.2f} / {scans['total_p99_ms']:.2f} ms | 5 ms |")
-    m = scans["map"]
-    print(f"| map from those scans: occupied precision / recall of the surfaces seen | "
-          f"{m['occupied_precision']:.1%} / {m['occupied_recall']:.1%} | |")
-    print(f"| map from those scans: free cells the true map calls free | {m['free_agreement']:.1%} of "
-          f"{m['free_cells']} | 95% |")
-    print(f"| plan on the preloaded map (median round trip) | {uploads['plan_preloaded_median_ms']:.1f} ms | |")
-    print(f"| upload of a 400 x 400 grid (median round trip) | {uploads['upload_median_ms']:.1f} ms | |")
-    print(f"| upload + plan on it (median) | {uploads['upload_and_plan_median_ms']:.1f} ms | |")
-    print(f"| extra over the preloaded map | {uploads['extra_median_ms']:.1f} ms | 50 ms |")
+    print(report({"scans": scans, "uploads": uploads}))
     if args.json:
         Path(args.json).write_text(json.dumps({"scans": scans, "uploads": uploads}, indent=2))
     return 0

@@ -1,6 +1,7 @@
 """The docs' benchmark tables, written from the results files the benchmark commands save
-(``docs/*.json``), so no figure in the docs is typed by hand: ``make docs`` (and ``make test``)
-run this before ``mkdocs build``, and the pages include ``docs/generated/NAME.md``.
+(``docs/*.json``), so no figure in the docs is typed by hand: ``make docs`` runs this before
+``mkdocs build``, and the pages include ``docs/generated/NAME.md``; it also rewrites the README's
+headline figures between their markers (``--check``, as the tests run it, only compares them).
 
 Each table is printed by the benchmark's own ``report`` function, the one that printed it when
 the benchmark ran, with the command that produced the file and the date the file was committed.
@@ -19,9 +20,10 @@ DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))  # run as a script from anywhere
 
+from clients import mapping_bench  # noqa: E402
 from clients.slam import bench as slam_bench  # noqa: E402
 from clients.slam import real_bench  # noqa: E402
-from planner_service.tools import chaos_bench, ros2_bench, service_bench, suite  # noqa: E402
+from planner_service.tools import bench, chaos_bench, ros2_bench, service_bench, suite  # noqa: E402
 
 
 def printed(function, *args) -> str:
@@ -36,6 +38,10 @@ def slam_tables(results) -> str:
 
 
 TABLES = {  # results file -> (the command that writes it, its tables from the parsed file)
+    "classic-results.json": ("planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 "
+                             "--planners rrt,rrtstar,informed_rrtstar --motion holonomic,dubins --runs 40 "
+                             "--time-limit 1.0 --no-simplify --baseline --json docs/classic-results.json",
+                             bench.report),
     "chaos-results.json": ("planner-service bench --chaos --json docs/chaos-results.json", chaos_bench.report),
     "service-results.json": ("planner-service bench --service --json docs/service-results.json",
                              service_bench.report),
@@ -44,11 +50,56 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
                           slam_tables),
     "slam-scanners.json": ("planner-service bench --slam --scanners hokuyo rplidar front180 sparse90 "
                            "--json docs/slam-scanners.json", slam_tables),
+    "mapping-results.json": ("planner-service bench --mapping --json docs/mapping-results.json",
+                             mapping_bench.report),
     "ros2-results.json": ("planner-service bench --ros2 --runs 200 --json docs/ros2-results.json",
                           lambda saved: ros2_bench.report(saved) + "\n"),
     "slam-real-results.json": ("planner-service bench --slam --real --ablation --json docs/slam-real-results.json",
                                lambda saved: printed(real_bench.report, saved["logs"], saved["ablation"])),
 }
+
+
+README = ROOT / "README.md"
+HEADLINE_START = "<!-- headline figures: written by docs/make_tables.py from docs/*.json, edit the benchmarks -->"
+HEADLINE_END = "<!-- end of the headline figures -->"
+
+
+def headline() -> str:
+    """The README's headline figures, from the results files."""
+    service = json.loads((DOCS / "service-results.json").read_text())
+    chaos = {r["scenario"]: r for r in json.loads((DOCS / "chaos-results.json").read_text())}
+    fr079 = next(r for r in json.loads((DOCS / "slam-real-results.json").read_text())["logs"] if r["log"] == "fr079")
+    ros2 = json.loads((DOCS / "ros2-results.json").read_text())
+    o, after = service["overhead"], service["replication"]["after_upload"]
+    rel, odo = fr079["relations"], fr079["odometry_relations"]
+    cancel = ros2["cancel"]
+    return "\n".join([
+        f"- **Planning service**: a plan's round trip over zenoh adds {o['overhead_p50_ms']:.1f} ms (median; "
+        f"{o['overhead_p99_ms']:.1f} ms p99) to",
+        f"  planning in process; after an upload the map is on every one of {after['instances']} instances from "
+        f"the first",
+        f"  plan ({after['first_plan_ok']} of {after['instances']} first plans, then {after['plans_ok']} of "
+        f"{after['plans']}) (`bench --service`).",
+        f"- **Outages**: a drive rides through router restarts ({chaos['router 2 s']['time_lost']:.1f} s lost to a "
+        f"2 s outage, {chaos['router 10 s']['time_lost']:.1f} s to a",
+        "  10 s one), a killed planning instance and a 30% packet-loss window, and never moves on a stale",
+        "  pose (`bench --chaos`).",
+        "- **SLAM on a real log**: on the Freiburg building 079 log (real SICK scans and wheel odometry),",
+        f"  the relations metric of Kuemmerle et al. 2009 puts it at {rel['translation_m']['mean']:.3f} m and "
+        f"{rel['rotation_deg']['mean']:.2f} deg mean error over",
+        f"  all {rel['scored']} relations (odometry alone: {odo['translation_m']['mean']:.1f} m; GMapping, "
+        f"published: 0.061 m), replaying {fr079['faster_than_real_time']:.0f} times",
+        "  faster than the log ran (`bench --slam --real`).",
+        f"- **Nav2**: a ComputePathToPose goal costs {ros2['compute_path_to_pose']['overhead_p50_ms']:.1f} ms "
+        f"(median) over planning; a canceled",
+        f"  goal shows CANCELED within {cancel['canceled_worst_ms']:.0f} ms (worst of {cancel['runs']}) "
+        f"(`bench --ros2`)."])
+
+
+def readme_with_headline(text: str) -> str:
+    """The README with its headline block rewritten (ValueError if the markers are missing)."""
+    start, end = text.index(HEADLINE_START) + len(HEADLINE_START), text.index(HEADLINE_END)
+    return text[:start] + "\n" + headline() + "\n" + text[end:]
 
 
 def committed(path: Path) -> str:
@@ -61,7 +112,8 @@ def committed(path: Path) -> str:
     return date or "not committed"
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    """``--check``: the README is not rewritten; exit 1 if its headline figures are not the files'."""
     out = DOCS / "generated"
     out.mkdir(exist_ok=True)
     for name, (command, tables) in TABLES.items():
@@ -72,8 +124,16 @@ def main() -> int:
                 f"{body.strip()}\n")
         (out / name.replace(".json", ".md")).write_text(text)
         print(f"docs/generated/{name.replace('.json', '.md')} from docs/{name}")
+    text = README.read_text()
+    if "--check" in argv:
+        if readme_with_headline(text) != text:
+            print("README.md's headline figures differ from docs/*.json: run make docs", file=sys.stderr)
+            return 1
+        return 0
+    README.write_text(readme_with_headline(text))
+    print("README.md's headline figures from docs/*.json")
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(sys.argv[1:]))

@@ -148,8 +148,9 @@ def test_every_section_of_the_old_readme_has_a_home_in_the_docs():
 
 def test_the_docs_site_builds_strictly(tmp_path):
     """``mkdocs build --strict``: a broken link, a missing page or include fails it. The
-    benchmark tables are written from docs/*.json first, as ``make docs`` does."""
-    tables = subprocess.run([sys.executable, str(ROOT / "docs" / "make_tables.py")], capture_output=True,
+    benchmark tables are written from docs/*.json first, as ``make docs`` does, and the README's
+    headline figures must be the files' (``--check``: a figure typed by hand fails here)."""
+    tables = subprocess.run([sys.executable, str(ROOT / "docs" / "make_tables.py"), "--check"], capture_output=True,
                             text=True, timeout=120)
     assert tables.returncode == 0, tables.stderr[-2000:]
     out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],

@@ -160,6 +160,19 @@ def validator_throughput(occupancy_map, request_dict: dict, motions: int = 3000,
             "us_per_motion": round(elapsed / motions * 1e6, 2)}
 
 
+def report(saved: dict) -> str:
+    """The tables of a run, from what it saves (``--json``)."""
+    lines = [f"\n{saved['map']}: start {tuple(saved['start'])}, goal {tuple(saved['goal'])}, {saved['runs']} runs, "
+             f"time limit {saved['time_limit']} s, robot radius {saved['robot_radius']} m\n",
+             markdown_table(saved["results"]), *baseline_ratios(saved["results"])]
+    for t in saved["validator"]:
+        lines.append(f"\nmotion validator ({t['motion']}): {t['us_per_motion']:.1f} us per motion, "
+                     f"{t['checks_per_second'] / 1e6:.2f} M point checks/s; a fixed-spacing walk would need "
+                     f"{t['fixed_spacing_points_per_second'] / 1e6:.1f} M points/s for the same speed "
+                     f"({t['motions']} random motions up to 1 m, {t['valid']} valid)")
+    return "\n".join(lines)
+
+
 def run_bench(args) -> int:
     from planner_service.tools.request_flags import request_from_args
 
@@ -185,17 +198,11 @@ def run_bench(args) -> int:
         if args.validator_bench:
             throughput.append(validator_throughput(occupancy_map, request_from_args(args, occupancy_map.name,
                                                                                     motion=motion)))
-    print(f"\n{occupancy_map.name}: start {tuple(args.start)}, goal {tuple(args.goal)}, "
-          f"{args.runs} runs, time limit {args.time_limit} s, robot radius {args.robot_radius} m\n")
-    print(markdown_table(rows))
-    for line in baseline_ratios(rows):
-        print(line)
-    for t in throughput:
-        print(f"\nmotion validator ({t['motion']}): {t['us_per_motion']:.1f} us per motion, "
-              f"{t['checks_per_second'] / 1e6:.2f} M point checks/s; a fixed-spacing walk would need "
-              f"{t['fixed_spacing_points_per_second'] / 1e6:.1f} M points/s for the same speed "
-              f"({t['motions']} random motions up to 1 m, {t['valid']} valid)")
+    saved = {"map": occupancy_map.name, "start": list(args.start), "goal": list(args.goal), "runs": args.runs,
+             "time_limit": args.time_limit, "robot_radius": args.robot_radius, "results": rows,
+             "validator": throughput}
+    print(report(saved))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"results": rows, "validator": throughput}, f, indent=2)
+            json.dump(saved, f, indent=2)
     return 0
