@@ -40,19 +40,6 @@ def pytest_configure(config):
         config.stash[LEFT_BEFORE] = (leavable(SHM), leavable(TMP, OURS))
 
 
-# The long ones, started first so that none of them is what the suite waits for at its end (the
-# longest first is how a few machines finish a set of jobs soonest): the modules whose tests run
-# on one worker, one after another, and the real-time drives.
-LONG_FIRST = ("test_ros2.py", "test_drive.py", "test_ros2_navigate.py", "test_docs.py", "test_service.py",
-              "test_access_control.py", "test_outages.py", "test_mapping.py", "test_demo_nav2.py",
-              "test_map_replication.py", "test_ros2_actions.py")
-
-
-def pytest_collection_modifyitems(config, items):
-    rank = {name: i for i, name in enumerate(LONG_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(LONG_FIRST)))
-
-
 @pytest.hookimpl(hookwrapper=True)
 def pytest_sessionfinish(session, exitstatus):
     """The suite leaves /dev/shm and the temp folder as it found them: checked once every test
