@@ -92,15 +92,18 @@ def to_pose_goal(planner_id: str = ""):
                                 planner_id=planner_id, use_start=True)
 
 
-def compute_path_round_trips(actions: ActionClient, runs: int) -> list[float]:
-    times = []
+def compute_path_round_trips(actions: ActionClient, runs: int) -> tuple[list[float], list[float]]:
+    """Round trips, and each one minus the planning time its result reports (the service's time
+    from the goal to its path: queue, worker, pipe)."""
+    times, beyond_planning = [], []
     for _ in range(runs):
         t0 = time.perf_counter()
         status, result = actions.result(actions.send_goal(to_pose_goal()))
         times.append(time.perf_counter() - t0)
         if status != SUCCEEDED or not result.path.poses:
             raise ProgramError(f"bench --ros2: ComputePathToPose ended with status {status}: {result.error_msg}")
-    return times
+        beyond_planning.append(times[-1] - (result.planning_time.sec + result.planning_time.nanosec * 1e-9))
+    return times, beyond_planning
 
 
 def cancel_times(actions: ActionClient, runs: int) -> dict:
@@ -156,7 +159,7 @@ def run_ros2_bench(args) -> int:
             actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
             say("  ComputePathToPose round trips and cancels ...")
             compute_path_round_trips(actions, 5)
-            to_pose = compute_path_round_trips(actions, args.runs)
+            to_pose, beyond_planning = compute_path_round_trips(actions, args.runs)
             results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
             node.close()
     planner = statistics.median(planning)
@@ -170,7 +173,9 @@ def run_ros2_bench(args) -> int:
     results["compute_path_to_pose"] = {
         "runs": args.runs, "round_trip_p50_ms": ms(percentile(to_pose, 50)),
         "round_trip_p99_ms": ms(percentile(to_pose, 99)), "overhead_p50_ms": ms(percentile(to_pose, 50) - planner),
-        "overhead_p99_ms": ms(percentile(to_pose, 99) - planner)}
+        "overhead_p99_ms": ms(percentile(to_pose, 99) - planner),
+        "beyond_planning_time_p50_ms": ms(percentile(beyond_planning, 50)),
+        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99))}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:
@@ -198,6 +203,9 @@ def report(results: dict) -> str:
               f"- minus the worker's time: p50 {a['overhead_p50_ms']:.2f} ms (target <= 3: "
               f"{'met' if a['overhead_p50_ms'] <= 3 else 'MISSED'}), p99 {a['overhead_p99_ms']:.2f} ms (target <= 10: "
               f"{'met' if a['overhead_p99_ms'] <= 10 else 'MISSED'})",
+              *([f"- minus each result's own planning_time (the service's time from goal to path): p50 "
+                 f"{a['beyond_planning_time_p50_ms']:.2f} ms, p99 {a['beyond_planning_time_p99_ms']:.2f} ms"]
+                if "beyond_planning_time_p50_ms" in a else []),
               f"- cancel of a running goal ({c['runs']}): CANCELED on the status topic p50 "
               f"{c['canceled_p50_ms']:.1f} ms, worst {c['canceled_worst_ms']:.1f} ms (target <= 100: "
               f"{'met' if c['canceled_worst_ms'] <= 100 else 'MISSED'}); the next goal's result "
