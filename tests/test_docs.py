@@ -6,8 +6,10 @@ A fence is preceded by a marker when it needs one: ``<!-- docs-test: run -->`` (
 run), ``<!-- docs-test: with-service -->`` (run with ``serve`` on tcp/127.0.0.1:7447, the
 address the snippet uses, started first; a shell block's own ``serve &`` is that service),
 ``<!-- docs-test: background -->`` (a shell block whose ``... &`` lines are started as written,
-each waited for until it says it is ready, then the rest run), ``<!-- docs-test: skip (why) -->``
-(a Python block that is a fragment, not a program). An unmarked shell block is shown, not run.
+each waited for until it says it is ready, then the rest run), ``<!-- docs-test: starts (why) -->``
+(a long job, e.g. a whole log's replay: each command is started as written and stopped once it
+reports progress), ``<!-- docs-test: skip (why) -->`` (a Python block that is a fragment, not a
+program). An unmarked shell block is shown, not run.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def fences():
 
 PYTHON = [(where, marker, code) for where, marker, lang, code in fences() if lang == "python" and marker != "skip"]
 SHELL = [(where, marker, code) for where, marker, lang, code in fences()
-         if lang == "sh" and marker in ("run", "with-service", "background")]
+         if lang == "sh" and marker in ("run", "with-service", "background", "starts")]
 
 
 def commands(code: str) -> list[str]:
@@ -88,6 +90,9 @@ def test_each_marked_command_runs_as_written(where, marker, code, workspace):
     background = []
     try:
         for command in commands(code):
+            if marker == "starts":
+                starts_and_makes_progress(command, workspace)
+                continue
             if command.endswith("&"):
                 if marker == "background":
                     background.append(start_ready(command[:-1], workspace))
@@ -101,6 +106,31 @@ def test_each_marked_command_runs_as_written(where, marker, code, workspace):
             proc.wait(10)
         if service:
             service.stop()
+
+
+def starts_and_makes_progress(command: str, cwd: Path, timeout: float = 60.0) -> None:
+    """A long command as written: it must print a progress line (``... N scans ...``, every long
+    job of ours reports on stderr) or end well; then it is stopped."""
+    proc = subprocess.Popen(shlex.split(command), cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=VENV_ON_PATH)
+    seen: list[str] = []
+    progress = threading.Event()
+
+    def read() -> None:
+        for line in proc.stdout:
+            seen.append(line)
+            if re.search(r"\d+ (scans|runs|goals)\b", line):
+                progress.set()
+        progress.set()  # it ended
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        assert progress.wait(timeout), f"{command}: no progress in {timeout:g} s:\n{''.join(seen)[-2000:]}"
+        assert proc.poll() in (None, 0), f"{command} failed:\n{''.join(seen)[-2000:]}"
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        proc.stdout.close()
 
 
 def start_ready(command: str, cwd: Path, timeout: float = 30.0) -> subprocess.Popen:
