@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))  # run as a script from anywhere
 from clients import mapping_bench  # noqa: E402
 from clients.slam import bench as slam_bench  # noqa: E402
 from clients.slam import real_bench  # noqa: E402
-from planner_service.tools import bench, chaos_bench, ros2_bench, service_bench, suite  # noqa: E402
+from planner_service.tools import bench, chaos_bench, demo, ros2_bench, service_bench, suite  # noqa: E402
 
 
 def printed(function, *args) -> str:
@@ -50,6 +50,9 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
                           slam_tables),
     "slam-scanners.json": ("planner-service bench --slam --scanners hokuyo rplidar front180 sparse90 "
                            "--json docs/slam-scanners.json", slam_tables),
+    "explore-known-poses.json": ("planner-service demo --explore --known-poses --json docs/explore-known-poses.json",
+                                 demo.explore_report),
+    "explore-slam.json": ("planner-service demo --explore --json docs/explore-slam.json", demo.explore_report),
     "mapping-results.json": ("planner-service bench --mapping --json docs/mapping-results.json",
                              mapping_bench.report),
     "ros2-results.json": ("planner-service bench --ros2 --runs 200 --json docs/ros2-results.json",

@@ -140,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--explore", action="store_true",
                    help="start with no map: map with the simulated lidar while driving (writes to --explore-dir)")
     d.add_argument("--explore-dir", default="explore")
+    d.add_argument("--json", metavar="FILE", help="with --explore: also write the figures as JSON")
     d.add_argument("--known-poses", action="store_true",
                    help="with --explore: map at the simulator's true pose (planner-mapper) instead of SLAM from "
                         "drifting odometry (planner-slam)")

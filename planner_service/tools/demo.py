@@ -78,6 +78,25 @@ def run_demo(args) -> int:
     return 0 if result.reached else 1
 
 
+def explore_report(saved: dict) -> str:
+    """The explore demo's figures as the docs show them (docs/make_tables.py)."""
+    m, slam = saved["map"], saved["localisation"] == "slam"
+    how = "SLAM from drifting odometry (the default)" if slam else "`--known-poses` (the mapper, true poses)"
+    lines = ["| measure | value | target |", "|---|---|---|",
+             f"| explore demo with {how}: {saved['reason']} | in {saved['drive_time']:.1f} s, "
+             f"{saved['replans']} replans | under 2 minutes |"]
+    if slam:
+        lines.append(f"| truly from the goal; min clearance on the true map | {saved['true_goal_distance']:.3f} m; "
+                     f"{saved['min_clearance']:.3f} m | |")
+        lines.append(f"| SLAM: ATE; end error; odometry alone's end error | {saved['ate_slam']:.3f} m; "
+                     f"{saved['end_slam']:.3f} m; {saved['end_odometry']:.3f} m | |")
+    lines.append(f"| its built map: cells both maps decide that agree; occupied precision / recall | "
+                 f"{m['agreement']:.1%}; {m['occupied_precision']:.1%} / {m['occupied_recall']:.1%} | |")
+    lines.append(f"| its built map: free cells the true map calls free | {m['free_agreement']:.1%} of "
+                 f"{m['free_cells']} | 95% |")
+    return "\n".join(lines)
+
+
 def run_explore_demo(args) -> int:
     """Start with no map in the service; build it while driving the classic query: with SLAM from
     drifting odometry (the default), or at the simulator's true pose with ``--known-poses``."""
@@ -131,7 +150,11 @@ def run_explore_demo(args) -> int:
         f"{score.occupied_precision:.1%} precision, {score.occupied_recall:.1%} recall of the surfaces seen; "
         f"free: {score.free_agreement:.1%} of {score.free_cells} cells")
     say(f"  wrote {out / 'explored.yaml'}, {picture}")
-    print(json.dumps({**s, "map": score.as_dict(), **figures}), file=sys.stderr)
+    record = {"localisation": "slam" if slam else "known_poses", **s, "map": score.as_dict(),
+              **{k: v for k, v in figures.items() if k != "paths"}}
+    print(json.dumps(record), file=sys.stderr)
+    if args.json:
+        Path(args.json).write_text(json.dumps(record, indent=2))
     return 0 if result.reached else 1
 
 
