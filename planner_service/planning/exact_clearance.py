@@ -13,16 +13,20 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
-from scipy import ndimage
-from scipy.spatial import cKDTree
+
+FOUR_NEIGHBOURS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
 class ExactClearance:
     def __init__(self, obstacles: np.ndarray, resolution: float, bounds: tuple[float, float, float, float]):
         """``obstacles``: (rows, cols) bool, row 0 at the top; ``bounds``: xmin, ymin, xmax, ymax."""
         self.resolution, self.bounds = resolution, bounds
-        inner = obstacles & ~ndimage.binary_erosion(obstacles, border_value=1)  # a free 4-neighbour
+        from scipy.spatial import cKDTree  # here, not at import: every process that reads a map imports this module
+
+        eroded = cv2.erode(obstacles.astype(np.uint8), FOUR_NEIGHBOURS, borderType=cv2.BORDER_CONSTANT, borderValue=1)
+        inner = obstacles & ~eroded.astype(bool)  # the obstacle cells with a free 4-neighbour
         rows, cols = np.nonzero(inner)
         xmin, _, _, ymax = bounds
         self.centres = np.column_stack((xmin + (cols + 0.5) * resolution, ymax - (rows + 0.5) * resolution))

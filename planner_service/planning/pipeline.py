@@ -19,11 +19,12 @@ from planner_service.planning import seeding
 from planner_service.planning.checks import check_request, cut_off
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import normalize_angle
-from planner_service.planning.postprocess import SIMPLIFY_MAX_TIME, PlanResult, finish
+from planner_service.planning.postprocess import PlanResult, finish
 from planner_service.planning.problem import Problem
 from planner_service.planning.staged_solve import StagedSolve
 from planner_service.planning.waypoint_notes import waypoint_notes
 from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.limits import SIMPLIFY_MAX_TIME
 from planner_service.protocol.replies import PlanReply, PlanStats, Waypoints
 from planner_service.protocol.requests import PlanRequest
 

@@ -16,9 +16,9 @@ from planner_service.planning.problem import Problem
 from planner_service.planning.staged_solve import Solved
 from planner_service.planning.waypoint_notes import waypoint_notes
 from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.limits import SIMPLIFY_MAX_TIME
 from planner_service.protocol.replies import PlanReply, PlanStats, Waypoints
 
-SIMPLIFY_MAX_TIME = 0.5
 OMPL_REFUSALS = {ob.PlannerStatus.INVALID_START: (ErrorCode.START_INVALID, "start"),
                  ob.PlannerStatus.INVALID_GOAL: (ErrorCode.GOAL_INVALID, "goal")}
 # BITstar's getPlannerData leaks its graph (and the space it holds) in OMPL 2.0.1's bindings:

@@ -26,6 +26,7 @@ MAX_WAYPOINTS = 200_000  # waypoints of one plan reply (length / waypoint_spacin
 MAX_VALIDATE_WAYPOINTS = 100_000  # waypoints of one validate request
 MAX_PREVIOUS_PATH = 20_000  # waypoints of a plan request's previous_path (a 1 km path at 5 cm)
 MAX_VALIDATE_CHECKS = 20_000_000  # points a validate request may make the service check
+SIMPLIFY_MAX_TIME = 0.5  # seconds a plan may spend simplifying its path, beyond its time_limit
 MAX_UPLOADS_PER_SECOND = 5  # per map name (a mapper uploads about once a second)
 GOAL_TOLERANCE_MAP_FRACTION = 0.1  # goal_tolerance <= this x the map's diagonal
 MIN_TURNING_RADIUS = 0.001  # metres; below it, use holonomic motion (a robot that turns in place)

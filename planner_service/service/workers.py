@@ -28,8 +28,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from planner_service.planning.pipeline import SIMPLIFY_MAX_TIME
 from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.limits import SIMPLIFY_MAX_TIME
 from planner_service.protocol.requests import PlanRequest
 from planner_service.service.fair_queue import FairQueue, biggest_holder
 from planner_service.service.mapstore import MapHandle
