@@ -225,6 +225,8 @@ class Controller:
         if (v or w) and age > POSE_STALE:
             self.held_commands += 1
             v = w = 0.0
+        if self.ros is not None and self.ros.stop_reason and self.ros.hold_still:
+            v = w = 0.0  # canceled: a tick that began before the cancel must not move the robot after it
         if self.ros is not None:
             self.ros.send(v, w)
         else:
@@ -305,6 +307,12 @@ class Controller:
         quiet_since = None  # while the pose is stale: when it went quiet
         service_seen = bool(self.client and self.client.instances())
         while True:
+            interrupted = self.ros.interrupted() if self.ros is not None else None
+            if interrupted:  # first, so that no wait below (a stale pose, a check) delays it
+                if self.ros.hold_still:
+                    self.send(0.0, 0.0)
+                result.reason = interrupted
+                break
             pose, age = self.poses.get()
             now = time.monotonic()
             elapsed = now - t0
@@ -346,11 +354,6 @@ class Controller:
             if pose.get("collided"):
                 result.collision = (x, y)
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
-                break
-            interrupted = self.ros.interrupted() if self.ros is not None else None
-            if interrupted:
-                self.send(0.0, 0.0)
-                result.reason = interrupted
                 break
             if elapsed > st.timeout:
                 result.reason = (f"timed out after {st.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m "

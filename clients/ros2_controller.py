@@ -43,6 +43,7 @@ class RosRobot(LatestPose):
         self.node.subscribe("/tf", "tf2_msgs/msg/TFMessage", self._on_tf)
         self.node.subscribe("/goal_pose", "geometry_msgs/msg/PoseStamped", self._on_goal)
         self.stop_reason: str | None = None  # set by the navigator: the running drive stops for this reason
+        self.hold_still = True  # ... and, with it set, only zero goes out from then on (a cancel)
         self.goal_pose_interrupts = True  # a /goal_pose replaces the running goal (not when Nav2's actions serve)
         self.scan: dict | None = None
         self.node.subscribe("/scan", "sensor_msgs/msg/LaserScan", self._on_scan)

@@ -31,6 +31,7 @@ NAVIGATE, FOLLOW = "nav2_msgs/action/NavigateToPose", "nav2_msgs/action/FollowPa
 FEEDBACK_RATE = 5.0  # [Hz]
 GOAL_FRAMES = ("map", "")
 NAVIGATE_TF_ERROR = 9002  # NavigateToPose's TF_ERROR (bt_navigator)
+PREEMPTED = "preempted by a newer goal"
 
 
 def duration(seconds: float):
@@ -44,6 +45,7 @@ class Navigator:
         node = self.ros.node
         self._goals: queue.Queue[tuple[str, Goal] | None] = queue.Queue()
         self._running: Goal | None = None
+        self._running_action: str | None = None
         self._lock = threading.Lock()
         self.finished = 0  # goals ended, for --goals
         self.navigate = ActionServer(node, "/navigate_to_pose", NAVIGATE, lambda g: self._take(NAVIGATE, g))
@@ -57,43 +59,75 @@ class Navigator:
     # ---------------------------------------------------------------- goals in
 
     def _take(self, action: str, goal: Goal) -> None:
-        """A new goal: it preempts the running one, which is aborted when its drive stops."""
+        """A new goal: it preempts the running one, which is aborted when its drive stops. Queued
+        and read under the lock with ``serve``'s start of a drive, so one of the two sees the other."""
         goal.on_cancel = lambda: self._stop(goal, "canceled")
         with self._lock:
-            running = self._running
+            self._goals.put((action, goal))
+            running, running_action = self._running, self._running_action
         if running is not None and running.active:
-            self._stop(running, "preempted by a newer goal")
-        self._goals.put((action, goal))
+            # FollowPath after FollowPath (Nav2 sends one per replan): the new path is taken up
+            # without stopping the robot; anything else stops it first.
+            self._stop(running, PREEMPTED, stop_robot=not (action == running_action == FOLLOW))
 
-    def _stop(self, goal: Goal, reason: str) -> None:
+    def _stop(self, goal: Goal, reason: str, stop_robot: bool = True) -> None:
         with self._lock:
             if goal is self._running:
-                self.ros.stop_reason = reason
-                self.ros.send(0.0, 0.0)  # at once; the drive loop ends at its next period
+                self.ros.stop_reason, self.ros.hold_still = reason, stop_robot
+                if stop_robot:
+                    self.ros.send(0.0, 0.0)  # at once; the drive loop ends at its next period
 
     # ---------------------------------------------------------------- the drive thread
 
     def serve(self, goals: int | None = None) -> None:
         """Drive goals as they come until ``goals`` of them have ended (None: until closed)."""
-        while goals is None or self.finished < goals:
-            try:
-                item = self._goals.get(timeout=1.0)
-            except queue.Empty:
-                continue
-            if item is None:
-                return
-            action, goal = self._newest(item)
-            if goal.cancel_requested:  # canceled while it waited
-                goal.canceled(self._empty_result(action))
-                continue
-            with self._lock:
-                self._running, self.ros.stop_reason = goal, None
-            try:
-                self._drive(action, goal)
-            finally:
+        try:
+            while goals is None or self.finished < goals:
+                try:
+                    item = self._goals.get(timeout=1.0)
+                except queue.Empty:
+                    continue
+                if item is None:
+                    return
+                action, goal = self._newest(item)
                 with self._lock:
-                    self._running = None
-                self.finished += 1
+                    if goal.cancel_requested or not self._goals.empty():
+                        waiting = False  # canceled while it waited, or a newer goal came meanwhile
+                    else:
+                        waiting = True
+                        self._running, self._running_action = goal, action
+                        self.ros.stop_reason, self.ros.hold_still = None, True
+                if not waiting:
+                    self._end_unstarted(action, goal)
+                    continue
+                try:
+                    self._drive(action, goal)
+                except Exception as e:  # noqa: BLE001 - a bug must end the goal, not the navigator
+                    log.exception("driving goal %s failed", goal.goal_id.hex()[:8])
+                    self._abort(action, goal, f"internal: {type(e).__name__}: {e}")
+                finally:
+                    with self._lock:
+                        self._running = self._running_action = None
+                    self.finished += 1
+        finally:
+            self._end_all("the navigator stopped")
+
+    def _end_unstarted(self, action: str, goal: Goal) -> None:
+        if goal.cancel_requested:
+            goal.canceled(self._empty_result(action))
+        else:
+            goal.abort(self._empty_result(action, "preempted by a newer goal before it started"))
+
+    def _abort(self, action: str, goal: Goal, message: str) -> None:
+        code = 0 if action == NAVIGATE else FOLLOW_PATH["unknown"]
+        goal.abort(self._navigate_result(code, message) if action == NAVIGATE else self._follow_result(code, message))
+
+    def _end_all(self, why: str) -> None:
+        """Every goal not ended yet is aborted (on the way out: nobody would drive it)."""
+        for server, action in ((self.navigate, NAVIGATE), (self.follow, FOLLOW)):
+            for goal in server.goals():
+                if goal.active:
+                    self._abort(action, goal, why)
 
     def _newest(self, item: tuple[str, Goal]) -> tuple[str, Goal]:
         """The newest waiting goal; the older ones are aborted as preempted, unstarted."""
@@ -105,8 +139,7 @@ class Navigator:
             if newer is None:
                 self._goals.put(None)
                 return item
-            action, goal = item
-            goal.abort(self._empty_result(action, "preempted by a newer goal before it started"))
+            self._end_unstarted(*item)
             item = newer
 
     def _empty_result(self, action: str, message: str = ""):
@@ -139,15 +172,16 @@ class Navigator:
 
     def _end(self, action: str, goal: Goal, result) -> None:
         stopped = self.ros.stop_reason
-        if stopped == "canceled":
+        if stopped == "canceled" or goal.cancel_requested:
             end = goal.canceled
             code, message = 0, "canceled"
         elif result.reached:
             end, code, message = goal.succeed, 0, ""
         else:
             end, message = goal.abort, result.reason
-            if result.planning_error is not None:
-                code = nav2_code(result.planning_error, TO_POSE_CODES, True, True)
+            if result.planning_error is not None:  # the planner server's own code when it sent one
+                code = getattr(result.planning_error, "nav2_code", None) or \
+                    nav2_code(result.planning_error, TO_POSE_CODES, True, True)
             elif result.collision is not None:
                 code = FOLLOW_PATH["no_valid_control"]
             elif stopped:

@@ -49,7 +49,7 @@ class RosValidity:
 class RosPlanner:
     def __init__(self, node, timeout: float):
         self.timeout, self.types = timeout, node.types
-        self._answered = -math.inf  # when the planner server last answered
+        self._asked, self._answers = -math.inf, False  # when the planner server was last asked, and whether it answered
         self.actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
         self.is_path_valid = node.client("/is_path_valid", IS_PATH_VALID)
 
@@ -66,11 +66,15 @@ class RosPlanner:
             status, result = self.actions.result(goal_id, timeout=self.timeout)
         except TimeoutError as e:
             raise PlannerError(ErrorCode.UNAVAILABLE, str(e)) from None
-        if status != SUCCEEDED:  # (Humble's result says no more than that)
+        except ValueError as e:  # refused, or an answer that does not decode
+            raise PlannerError(ErrorCode.INTERNAL, str(e)) from None
+        if status != SUCCEEDED or not result.path.poses:  # (Humble's result says no more than that)
             error = int(getattr(result, "error_code", 0))
             code = OUR_CODES.get(error, ErrorCode.NO_SOLUTION if error == 0 else ErrorCode.INTERNAL)
-            raise PlannerError(code, f"/compute_path_to_pose: status {status}, error {error}: "
-                                     f"{getattr(result, 'error_msg', '')}")
+            failure = PlannerError(code, f"/compute_path_to_pose: status {status}, error {error}: "
+                                         f"{getattr(result, 'error_msg', '')}")
+            failure.nav2_code = error or None  # the navigator reports the planner's own code
+            raise failure
         path = np.array([(p.pose.position.x, p.pose.position.y,
                           2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w)) for p in result.path.poses])
         path[:, 2] = np.remainder(path[:, 2] + math.pi, 2 * math.pi) - math.pi
@@ -87,21 +91,27 @@ class RosPlanner:
             return RosValidity(bool(self.is_path_valid.call(request, timeout=2.0).is_valid))
         except TimeoutError as e:
             raise PlannerError(ErrorCode.UNAVAILABLE, str(e)) from None
+        except ValueError as e:
+            raise PlannerError(ErrorCode.INTERNAL, str(e)) from None
 
     def instances(self) -> list[str]:
         """The planner server, when it answers (a result request for no goal: status UNKNOWN);
         asked at most once a second (the controller asks at every control period)."""
-        if time.monotonic() - self._answered > 1.0:
+        if time.monotonic() - self._asked > 1.0:  # a server that does not answer costs 0.5 s a second at most
+            self._asked = time.monotonic()
             try:
                 self.actions.result(bytes(16), timeout=0.5)
-                self._answered = time.monotonic()
+                self._answers = True
             except (TimeoutError, ValueError):
-                return []
-        return ["/compute_path_to_pose"]
+                self._answers = False
+        return ["/compute_path_to_pose"] if self._answers else []
 
     def wait_for_service(self, timeout: float = 10.0) -> None:
         end = time.monotonic() + timeout
-        while not self.instances():
+        while True:
+            self._asked = -math.inf  # ask now
+            if self.instances():
+                return
             if time.monotonic() > end:
                 raise PlannerError(ErrorCode.UNAVAILABLE, f"/compute_path_to_pose did not answer in {timeout:g} s")
 

@@ -203,6 +203,12 @@ def test_cancel_stops_a_running_goal_at_once_and_its_worker_serves_the_next(face
     _, status, _ = plan(to_pose)  # the one worker serves again
     assert status == SUCCEEDED
     assert to_pose.cancel(goal_id).return_code == 3, "a goal that has ended: ERROR_GOAL_TERMINATED"
+    everything = to_pose.cancel(bytes(16))  # the zero id and stamp: every goal; none is running
+    assert everything.return_code == 0 and len(everything.goals_canceling) == 0
+    slow, _ = to_pose.send_goal(goal_message(planner_id=""))
+    by_stamp = to_pose.cancel(bytes(16), sec=int(time.time()) + 1)  # every goal accepted up to a second from now
+    assert by_stamp.return_code == 0 and [bytes(g.goal_id.uuid) for g in by_stamp.goals_canceling] == [slow]
+    assert to_pose.get_result(slow)[0] == CANCELED
     assert to_pose.cancel(bytes(range(16))).return_code == 2, "ERROR_UNKNOWN_GOAL_ID"
     assert to_pose.get_result(bytes(range(16)))[0] == UNKNOWN
 

@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from planner_service.ros2.messages import T, stamp, uuid_bytes, uuid_message
+from planner_service.ros2.messages import T, uuid_bytes, uuid_message
 from planner_service.ros2.node import Node
 
 log = logging.getLogger("planner_service.ros2")
@@ -38,7 +38,7 @@ class Goal:
 
     goal_id: bytes
     request: object  # the action's T_Goal message
-    accepted_at: float
+    accepted_ns: int  # when it was accepted, as its GoalInfo stamp says (ns since the epoch)
     server: ActionServer
     status: int = EXECUTING  # accepted and executed at once (rclcpp's ACCEPT_AND_EXECUTE, as Nav2's servers)
     result: object = None
@@ -107,7 +107,7 @@ class ActionServer:
     def _on_send_goal(self, request, reply) -> None:
         goal_id = uuid_bytes(request.goal_id)
         reason = self.accept(request.goal)
-        now = time.time()
+        now = time.time_ns()
         goal = Goal(goal_id, request.goal, now, self)
         with self._lock:  # known before the client hears it was accepted: its get_result may come at once
             self._expire()
@@ -115,7 +115,7 @@ class ActionServer:
                 reason = f"goal id {goal_id.hex()} is already in use"
             elif reason is None:
                 self._goals[goal_id] = goal
-        reply(T[f"{self.action_type}_SendGoal_Response"](accepted=reason is None, stamp=stamp(now)))
+        reply(T[f"{self.action_type}_SendGoal_Response"](accepted=reason is None, stamp=_time(now)))
         if reason is not None:
             log.info("%s: goal %s rejected: %s", self.node.wire.name(self.name), goal_id.hex()[:8], reason)
             return
@@ -140,20 +140,22 @@ class ActionServer:
             reply(response_type(status=goal.status, result=goal.result))
 
     def _on_cancel_goal(self, request, reply) -> None:
+        """rcl_action's rules: the zero id and the zero stamp cancel every goal; a stamp, every goal
+        accepted at or before it; an id, that goal (ERROR_UNKNOWN_GOAL_ID if there is none,
+        ERROR_GOAL_TERMINATED if it has ended or is being canceled already, when it was the only
+        goal asked for)."""
         goal_id = uuid_bytes(request.goal_info.goal_id)
-        before = request.goal_info.stamp.sec + request.goal_info.stamp.nanosec * 1e-9
+        before = int(request.goal_info.stamp.sec) * 1_000_000_000 + int(request.goal_info.stamp.nanosec)
         with self._lock:
             chosen = [g for g in self._goals.values() if g.goal_id == goal_id or
-                      (goal_id == ZERO_ID and before == 0) or (before > 0 and g.accepted_at <= before)]
-            canceling = [g for g in chosen if g.active]
+                      (goal_id == ZERO_ID and before == 0) or (before > 0 and g.accepted_ns <= before)]
+            canceling = [g for g in chosen if g.active and g.status != CANCELING]
             for g in canceling:
                 g.status = CANCELING
-        if canceling or (goal_id == ZERO_ID and not chosen):
-            code = CANCEL_NONE  # (nothing to cancel at all: rcl_action answers ERROR_NONE with no goals)
-        elif goal_id != ZERO_ID and not chosen:
-            code = CANCEL_UNKNOWN_GOAL
-        else:
-            code = CANCEL_GOAL_TERMINATED
+            known = goal_id in self._goals
+        code = CANCEL_NONE
+        if goal_id != ZERO_ID and before == 0 and not canceling:
+            code = CANCEL_GOAL_TERMINATED if known else CANCEL_UNKNOWN_GOAL
         reply(T["action_msgs/srv/CancelGoal_Response"](
             return_code=code, goals_canceling=[_goal_info(g) for g in canceling]))
         if canceling:
@@ -199,4 +201,8 @@ class ActionServer:
 
 
 def _goal_info(goal: Goal):
-    return T["action_msgs/msg/GoalInfo"](goal_id=uuid_message(goal.goal_id), stamp=stamp(goal.accepted_at))
+    return T["action_msgs/msg/GoalInfo"](goal_id=uuid_message(goal.goal_id), stamp=_time(goal.accepted_ns))
+
+
+def _time(ns: int):
+    return T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)

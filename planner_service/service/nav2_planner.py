@@ -112,8 +112,17 @@ class Nav2Planner:
             except PlanningError as e:
                 return failed(body, e)
             goal.on_cancel = lambda: self.service.cancel(job)
+            if goal.cancel_requested:  # canceled before on_cancel was set: stop the job now
+                self.service.cancel(job)
 
         def finished(i: int, body: dict, result) -> None:
+            try:
+                next_leg(i, body, result)
+            except Exception as e:  # noqa: BLE001 - a bug here must still end the goal, not leave it running
+                log.exception("%s: goal %s failed", action, goal.goal_id.hex()[:8])
+                self._abort(goal, action, codes.unknown, f"internal: {type(e).__name__}: {e}")
+
+        def next_leg(i: int, body: dict, result) -> None:
             if goal.cancel_requested:
                 return goal.canceled(self._result(action))
             if isinstance(result, PlanningError):

@@ -170,8 +170,11 @@ class WorkerPool:
         self._wake()
 
     def cancel(self, job: Job) -> bool:
-        """Stop a job waiting or running; False if it had already ended."""
+        """Stop a job waiting or running; False if it had already ended (or the pool is closing,
+        which ends every job itself)."""
         with self._lock:
+            if self._closing:
+                return False
             running = next((w for w in self._workers if w.job is job), None)
             if running is not None:
                 running.job = None
