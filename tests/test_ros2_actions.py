@@ -279,3 +279,22 @@ def test_is_path_valid_on_a_planned_path_and_on_one_through_a_wall(face, to_pose
 def test_nav2_cost_follows_the_inflation_layer():
     cost = nav2_cost(np.array([0.0, 0.05, 0.0525, 0.1, 0.3, 0.56]), 0.0525)
     assert list(cost[:3]) == [254, 253, 253] and 0 < cost[4] < cost[3] < 253 and cost[5] == 0
+
+
+def test_frame_tree_composes_through_the_lowest_common_ancestor_and_ignores_what_is_above():
+    from planner_service.ros2.tf import FrameTree, compose, inverse
+
+    tree, now = FrameTree(max_age=2.0), time.monotonic()
+    tree.set("map", "odom", (1.0, 0.5, 0.3), now)
+    tree.set("/odom", "base_footprint", (0.2, -0.1, 1.0), now)  # a leading / is the same frame
+    tree.set("base_footprint", "base_scan", (-0.03, 0.0, 0.0), None)  # static: never stale
+    tree.set("base_footprint", "camera", (0.1, 0.0, math.pi / 2), None)
+    tree.set("earth", "map", (5.0, 5.0, 0.0), now - 10.0)  # stale, above every lookup but one
+    assert tree.lookup("map", "base_footprint") == pytest.approx(compose((1.0, 0.5, 0.3), (0.2, -0.1, 1.0)))
+    assert tree.lookup("odom", "map") == pytest.approx(inverse((1.0, 0.5, 0.3)))
+    assert tree.lookup("camera", "base_scan") == pytest.approx(compose(inverse((0.1, 0.0, math.pi / 2)),
+                                                                       (-0.03, 0.0, 0.0)), abs=1e-12)
+    assert tree.lookup("earth", "odom") is None, "a stale link on the way: no transform"
+    assert tree.lookup("map", "nowhere") is None
+    x, y, yaw = tree.transform((1.0, 0.0, 0.0), "odom", "map")
+    assert (x, y) == pytest.approx(compose((1.0, 0.5, 0.3), (1.0, 0.0, 0.0))[:2])

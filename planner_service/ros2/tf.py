@@ -37,11 +37,61 @@ def frame_name(frame: str) -> str:
     return frame.lstrip("/")
 
 
-class TransformBuffer:
-    def __init__(self, node: Node, max_age: float = MAX_AGE):
-        self.node, self.max_age = node, max_age
+class FrameTree:
+    """Each child frame's newest pose in its parent, and lookups between any two frames."""
+
+    def __init__(self, max_age: float = MAX_AGE):
+        self.max_age = max_age
         self._parents: dict[str, tuple[str, Planar, float | None]] = {}  # child -> (parent, pose, received or None)
         self._lock = threading.Lock()
+
+    def set(self, parent: str, child: str, pose: Planar, received: float | None) -> None:
+        """``received``: monotonic seconds, or None for a static transform (never stale)."""
+        with self._lock:
+            self._parents[frame_name(child)] = (frame_name(parent), pose, received)
+
+    def _chain_to_root(self, frame: str) -> list[tuple[str, Planar, float | None]]:
+        """[(frame, its pose in its parent, when received or None if static), ...] up to the root,
+        whose pose is the identity."""
+        chain, seen = [], set()
+        while frame in self._parents and frame not in seen:
+            seen.add(frame)
+            parent, pose, received = self._parents[frame]
+            chain.append((frame, pose, received))
+            frame = parent
+        chain.append((frame, (0.0, 0.0, 0.0), None))
+        return chain
+
+    def lookup(self, target: str, source: str) -> Planar | None:
+        """The pose of frame ``source`` in frame ``target``, or None if no fresh chain joins them
+        (as tf2, only the links between the two and their lowest common ancestor count)."""
+        target, source = frame_name(target), frame_name(source)
+        if target == source:
+            return 0.0, 0.0, 0.0
+        with self._lock:
+            up_source, up_target = self._chain_to_root(source), self._chain_to_root(target)
+        in_target = {frame for frame, _, _ in up_target}
+        common = next((frame for frame, _, _ in up_source if frame in in_target), None)
+        if common is None:
+            return None
+        below_source = up_source[:[f for f, _, _ in up_source].index(common)]
+        below_target = up_target[:[f for f, _, _ in up_target].index(common)]
+        now = time.monotonic()
+        if any(received is not None and now - received > self.max_age
+               for _, _, received in below_source + below_target):
+            return None
+        return compose(inverse(_in_ancestor(below_target)), _in_ancestor(below_source))
+
+    def transform(self, pose: Planar, frame: str, target: str = "map") -> Planar | None:
+        """A pose given in ``frame`` as a pose in ``target`` (None without the transform)."""
+        frame_pose = self.lookup(target, frame or target)
+        return None if frame_pose is None else compose(frame_pose, pose)
+
+
+class TransformBuffer(FrameTree):
+    def __init__(self, node: Node, max_age: float = MAX_AGE):
+        super().__init__(max_age)
+        self.node = node
         node.subscribe("/tf", "tf2_msgs/msg/TFMessage", lambda m: self._take(m, static=False))
         node.subscribe("/tf_static", "tf2_msgs/msg/TFMessage", lambda m: self._take(m, static=True),
                        transient_local=True)
@@ -56,43 +106,11 @@ class TransformBuffer:
                                     f"a transform {t.header.frame_id!r} -> {t.child_frame_id!r} that is not a "
                                     "finite rotation about z")
                 continue
-            with self._lock:
-                self._parents[frame_name(t.child_frame_id)] = (frame_name(t.header.frame_id), pose,
-                                                               None if static else now)
+            self.set(t.header.frame_id, t.child_frame_id, pose, None if static else now)
 
-    def _chain_to_root(self, frame: str) -> list[tuple[str, Planar]] | None:
-        """[(frame, its pose in its parent), ...] up to the root; None if a link is stale."""
-        chain, seen, now = [], set(), time.monotonic()
-        while frame in self._parents and frame not in seen:
-            seen.add(frame)
-            parent, pose, received = self._parents[frame]
-            if received is not None and now - received > self.max_age:
-                return None
-            chain.append((frame, pose))
-            frame = parent
-        chain.append((frame, (0.0, 0.0, 0.0)))
-        return chain
-
-    def lookup(self, target: str, source: str) -> Planar | None:
-        """The pose of frame ``source`` in frame ``target``, or None if no fresh chain joins them."""
-        target, source = frame_name(target), frame_name(source)
-        if target == source:
-            return 0.0, 0.0, 0.0
-        with self._lock:
-            up_source, up_target = self._chain_to_root(source), self._chain_to_root(target)
-        if up_source is None or up_target is None or up_source[-1][0] != up_target[-1][0]:
-            return None
-        return compose(inverse(_in_root(up_target)), _in_root(up_source))
-
-    def transform(self, pose: Planar, frame: str, target: str = "map") -> Planar | None:
-        """A pose given in ``frame`` as a pose in ``target`` (None without the transform)."""
-        frame_pose = self.lookup(target, frame or target)
-        return None if frame_pose is None else compose(frame_pose, pose)
-
-
-def _in_root(chain: list[tuple[str, Planar]]) -> Planar:
-    """The first frame of a chain in the chain's root frame."""
+def _in_ancestor(links: list[tuple[str, Planar, float | None]]) -> Planar:
+    """The first frame of a chain of links in the parent of the last link."""
     pose = (0.0, 0.0, 0.0)
-    for _, link in reversed(chain[:-1]):
+    for _, link, _ in reversed(links):
         pose = compose(pose, link)
     return pose
