@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import zenoh
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.ros2.messages import (
@@ -298,3 +300,27 @@ def test_frame_tree_composes_through_the_lowest_common_ancestor_and_ignores_what
     assert tree.lookup("map", "nowhere") is None
     x, y, yaw = tree.transform((1.0, 0.0, 0.0), "odom", "map")
     assert (x, y) == pytest.approx(compose((1.0, 0.5, 0.3), (1.0, 0.0, 0.0))[:2])
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(0, 40), frame=st.text(st.characters(codec="ascii", exclude_categories=["Cc"]), max_size=11),
+       sec=st.integers(0, 2**31 - 1), nanosec=st.integers(0, 999_999_999), status=st.integers(0, 6),
+       planning=st.floats(0, 100), seed=st.integers(0, 2**32 - 1), distro=st.sampled_from(["humble", "jazzy"]))
+def test_the_direct_path_cdr_is_what_rosbags_writes(n, frame, sec, nanosec, status, planning, seed, distro):
+    from planner_service.ros2.path_cdr import path_cdr, plan_result_response_cdr
+
+    rng = np.random.default_rng(seed)
+    waypoints = np.column_stack([rng.uniform(-50, 50, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+    at = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+    path = path_message(waypoints.tolist(), frame, at)
+    assert path_cdr(waypoints, frame, sec, nanosec) == encode(path, "nav_msgs/msg/Path")
+    assert path_cdr(waypoints, frame, sec, nanosec) == encode(T["nav_msgs/srv/GetPlan_Response"](plan=path),
+                                                              "nav_msgs/srv/GetPlan_Response")
+    types = types_for(distro)
+    whole = math.floor(planning)
+    result = types.message(f"{TO_POSE}_Result", path=path, planning_time=T["builtin_interfaces/msg/Duration"](
+        sec=whole, nanosec=int((planning - whole) * 1e9)), error_code=207, error_msg=frame)
+    response = T[f"{TO_POSE}_GetResult_Response"](status=status, result=result)
+    ours = plan_result_response_cdr(status, waypoints, frame, sec, nanosec, planning,
+                                    *((207, frame) if distro == "jazzy" else (None, None)))
+    assert ours == types.encode(response, f"{TO_POSE}_GetResult_Response")

@@ -65,6 +65,8 @@ class Goal:
         self.server._feedback(self, feedback)
 
     def succeed(self, result) -> None:
+        """``result``: the action's result message, or an object whose ``response_cdr(status)``
+        writes the GetResult response's bytes."""
         self.server._end(self, SUCCEEDED, result)
 
     def abort(self, result) -> None:
@@ -137,7 +139,7 @@ class ActionServer:
         if goal is None:
             reply(response_type(status=UNKNOWN, result=self.empty_result()))
         else:
-            reply(response_type(status=goal.status, result=goal.result))
+            reply(_result_response(response_type, goal.status, goal.result))
 
     def _on_cancel_goal(self, request, reply) -> None:
         """rcl_action's rules: the zero id and the zero stamp cancel every goal; a stamp, every goal
@@ -179,7 +181,7 @@ class ActionServer:
                 return
             goal.status, goal.result, goal.ended_at = status, result, time.monotonic()
             waiting, goal._waiting = goal._waiting, []
-        response = T[f"{self.action_type}_GetResult_Response"](status=status, result=result)
+        response = _result_response(T[f"{self.action_type}_GetResult_Response"], status, result)
         for reply in waiting:  # the result first: a client waits for it, a monitor for the status
             reply(response)
         self._publish_status()
@@ -202,6 +204,14 @@ class ActionServer:
 
 def _goal_info(goal: Goal):
     return T["action_msgs/msg/GoalInfo"](goal_id=uuid_message(goal.goal_id), stamp=_time(goal.accepted_ns))
+
+
+def _result_response(response_type, status: int, result):
+    """The GetResult response: built from the result message, or written by the result itself
+    (a result with ``response_cdr(status)``, as a long path's is: path_cdr.py)."""
+    if hasattr(result, "response_cdr"):
+        return result.response_cdr(status)
+    return response_type(status=status, result=result)
 
 
 def _time(ns: int):

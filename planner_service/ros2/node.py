@@ -108,7 +108,7 @@ class Node:
 
     def serve(self, ros_name: str, srvtype: str, handler: Callable) -> None:
         """A service: ``handler(request, reply)`` for each good request; ``reply(response)`` answers
-        it, from any thread."""
+        it, from any thread (``response``: a message, or its CDR bytes already written)."""
         service = self.wire.name(ros_name)
         request_type, response_type = f"{srvtype}_Request", f"{srvtype}_Response"
 
@@ -129,8 +129,9 @@ class Node:
                 return
 
             def reply(response) -> None:  # the client matches the reply by the request's attachment
+                payload = response if isinstance(response, bytes) else self.types.encode(response, response_type)
                 with query:
-                    query.reply(query.key_expr, self.types.encode(response, response_type), attachment=attachment)
+                    query.reply(query.key_expr, payload, attachment=attachment)
 
             handler(request, reply)
 
@@ -157,7 +158,8 @@ class Publisher:
         self.raw, self.typename, self.gid, self.types = raw, typename, gid, types
 
     def publish(self, message) -> None:
-        payload = self.types.encode(message, self.typename)
+        """A message, or its CDR bytes already written."""
+        payload = message if isinstance(message, bytes) else self.types.encode(message, self.typename)
         if self.gid is None:
             self.raw.put(payload)
         else:

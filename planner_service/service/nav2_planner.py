@@ -28,6 +28,7 @@ from planner_service.protocol.requests import DEFAULT_ROBOT_RADIUS, parse_plan_r
 from planner_service.ros2.actions import ActionServer, Goal
 from planner_service.ros2.messages import T, path_message, planar_pose, yaw_of
 from planner_service.ros2.nav2_codes import THROUGH_POSES_CODES, TO_POSE_CODES, Codes, nav2_code
+from planner_service.ros2.path_cdr import path_cdr, plan_result_response_cdr
 from planner_service.ros2.tf import TransformBuffer
 
 log = logging.getLogger("planner_service.ros2")
@@ -131,9 +132,9 @@ class Nav2Planner:
             path.extend(waypoints[1:] if path else waypoints)
             if i + 1 < len(points):
                 return leg(i + 1, path[-1])
-            message = path_message(path, FRAME)
-            goal.succeed(self._result(action, message, time.perf_counter() - t0))
-            self.face.plan_publisher.publish(message)
+            written = PathResult(path, time.perf_counter() - t0, has_error_fields=self._has_error_fields(action))
+            goal.succeed(written)
+            self.face.plan_publisher.publish(written.path_cdr())
 
         if goal.cancel_requested:
             return goal.canceled(self._result(action))
@@ -173,6 +174,9 @@ class Nav2Planner:
         except PlanningError:
             return False
         return xmin <= point[0] <= xmax and ymin <= point[1] <= ymax
+
+    def _has_error_fields(self, action: str) -> bool:
+        return "error_code" in self.face.node.types.fields(f"{action}_Result")  # not on Humble
 
     def _result(self, action: str, path=None, seconds: float = 0.0, code: int = 0, message: str = ""):
         whole = math.floor(seconds)
@@ -230,6 +234,24 @@ class Nav2Planner:
             return self._in_map(stamped, "pose", TO_POSE_CODES, TO_POSE_CODES.unknown)
         except Refusal:
             return None
+
+
+class PathResult:
+    """A planning goal's result, written straight to CDR (path_cdr.py): for a path of hundreds of
+    poses, building rosbags' messages and serialising them cost about 1 ms a reply."""
+
+    def __init__(self, waypoints: list, planning_time: float, has_error_fields: bool):
+        self.waypoints, self.planning_time, self.has_error_fields = waypoints, planning_time, has_error_fields
+        now = time.time_ns()
+        self.sec, self.nanosec = now // 1_000_000_000, now % 1_000_000_000
+
+    def response_cdr(self, status: int) -> bytes:
+        error = (0, "") if self.has_error_fields else (None, None)
+        return plan_result_response_cdr(status, self.waypoints, FRAME, self.sec, self.nanosec, self.planning_time,
+                                        *error)
+
+    def path_cdr(self) -> bytes:
+        return path_cdr(self.waypoints, FRAME, self.sec, self.nanosec)
 
 
 def _poses(goals) -> list:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from dataclasses import dataclass, field
 
 from planner_service.protocol.errors import PlanningError
@@ -20,6 +21,7 @@ from planner_service.protocol.replies import PlanReply
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.ros2.messages import GET_PLAN, T, occupancy_grid_to_map, path_message, yaw_of
 from planner_service.ros2.node import Node
+from planner_service.ros2.path_cdr import path_cdr
 from planner_service.ros2.wire import Wire
 from planner_service.service.nav2_planner import ROS_CLIENT, Nav2Planner
 
@@ -93,8 +95,9 @@ class RosFace:
         def done(result) -> None:
             if isinstance(result, PlanningError):
                 return empty(f"{result.code.value}: {result.message}")
-            path = path_message(PlanReply.from_json(result).path.tolist(), FRAME)
-            reply(T["nav_msgs/srv/GetPlan_Response"](plan=path))
+            now = time.time_ns()
+            path = path_cdr(PlanReply.from_json(result).path, FRAME, now // 1_000_000_000, now % 1_000_000_000)
+            reply(path)  # GetPlan's response is its path alone: the same bytes
             self.plan_publisher.publish(path)
 
         try:
