@@ -37,7 +37,8 @@ def fresh_context():
     global _context
     if _context is None:
         _context = multiprocessing.get_context("forkserver")
-        _context.set_forkserver_preload(["planner_service.planning.pipeline"])
+        # What a worker needs, loaded once: a fresh worker (one replaced after a cancel) plans at once.
+        _context.set_forkserver_preload(["planner_service.planning.pipeline", "scipy.spatial"])
     return _context
 
 
