@@ -17,7 +17,10 @@ from planner_service.planning.planners import MOTIONS, OMPL_PLANNERS, OPTIMIZING
 from tests.conftest import CLASSIC, TB3_YAML
 from tests.exact_geometry import check_path
 
-TIME_LIMIT = 0.3
+# An optimiser's time limit: a converging one stops sooner; the others need a first path within it,
+# and under the suite's load on a slow afternoon 0.3 s was once too little for BITstar with
+# Reeds-Shepp (seeded, it finds one in about 0.25 s on an idle machine).
+TIME_LIMIT = 1.0
 FIRST_PATH_LIMIT = 3.0  # for planners that stop at their first path: it costs nothing when they find one
 PER_MOTION = FIRST_PATH_LIMIT + 3.0 + 1.0  # the longest time limit, the worker pool's deadline grace, a fresh process
 
