@@ -15,6 +15,7 @@ a progress line.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import threading
@@ -74,40 +75,51 @@ class BagRecorder:
             self.writer = None
 
 
-def run_ros2_demo(args) -> int:
-    say = lambda text: print(text, flush=True)  # noqa: E731
+@contextlib.contextmanager
+def ros2_world(say, bag: Path, *serve_flags: str):
+    """A router, the service and the simulated robot on ROS 2 (rmw_zenoh), and this process as a
+    map server publishing /map and as ``ros2 bag record``: yields (the router's endpoint, the
+    demo's node, the recorder); the recording is closed on the way out."""
     wire = Wire("rmw_zenoh")
-    bag = Path(args.bag)
-    world = resolve_map("turtlebot3_world")
     with Processes() as group:
         say("starting a zenoh router, the planning service and the simulated robot, all speaking ROS 2 (rmw_zenoh) ...")
-        connect, _ = router_and_instances(group, 1, "--workers", "2", "--log-level", "warning", "--ros2", "rmw_zenoh")
+        connect, _ = router_and_instances(group, 1, "--workers", "2", "--log-level", "warning", "--ros2", "rmw_zenoh",
+                                          *serve_flags)
         group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", "--mode", "client",
                     "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "ros2_demo", module="clients.sim")
         with zenoh.open(make_config(mode="client", connect=[connect], timestamping=True)) as session:
             node = Node(session, wire, "demo")
             recorder = BagRecorder(session, wire, bag)
             node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
-                map_to_occupancy_grid(world))
-            goal_pub = node.publisher("/goal_pose", "geometry_msgs/msg/PoseStamped")
-            planned = threading.Event()
-            node.subscribe("/plan", "nav_msgs/msg/Path", lambda _path: planned.set())
-            stop = threading.Event()
-
-            def send_goal() -> None:  # as RViz would, once the controller listens
-                while not stop.is_set() and not planned.is_set():
-                    goal_pub.publish(pose_stamped(*GOAL))
-                    planned.wait(GOAL_REPEAT)
-
-            threading.Thread(target=send_goal, daemon=True).start()
-            say(f"a goal {GOAL[:2]} on /goal_pose; the controller plans on /map and drives on /cmd_vel ...")
+                map_to_occupancy_grid(resolve_map("turtlebot3_world")))
             try:
-                result = drive(connect, "--map", "map", "--local-map", "turtlebot3_world", "--ros2", "rmw_zenoh",
-                               "--goals", "1", "--robot", "unused", "--seed", "1", timeout=50)
+                yield connect, node, recorder
             finally:
-                stop.set()
                 recorder.close()
                 node.close()
+
+
+def run_ros2_demo(args) -> int:
+    say = lambda text: print(text, flush=True)  # noqa: E731
+    bag = Path(args.bag)
+    with ros2_world(say, bag) as (connect, node, recorder):
+        goal_pub = node.publisher("/goal_pose", "geometry_msgs/msg/PoseStamped")
+        planned = threading.Event()
+        node.subscribe("/plan", "nav_msgs/msg/Path", lambda _path: planned.set())
+        stop = threading.Event()
+
+        def send_goal() -> None:  # as RViz would, once the controller listens
+            while not stop.is_set() and not planned.is_set():
+                goal_pub.publish(pose_stamped(*GOAL))
+                planned.wait(GOAL_REPEAT)
+
+        threading.Thread(target=send_goal, daemon=True).start()
+        say(f"a goal {GOAL[:2]} on /goal_pose; the controller plans on /map and drives on /cmd_vel ...")
+        try:
+            result = drive(connect, "--map", "map", "--local-map", "turtlebot3_world", "--ros2", "rmw_zenoh",
+                           "--goals", "1", "--robot", "unused", "--seed", "1", timeout=50)
+        finally:
+            stop.set()
     s = result.summary
     say("")
     say(f"  {result.reason}")
@@ -127,39 +139,25 @@ NAV2_REQUEST = {"robot_radius": 0.0825, "waypoint_spacing": 0.02, "goal_toleranc
 
 def run_nav2_demo(args) -> int:
     say = lambda text: print(text, flush=True)  # noqa: E731
-    wire = Wire("rmw_zenoh")
     bag = Path(args.bag)
-    world = resolve_map("turtlebot3_world")
-    with Processes() as group:
-        say("starting a zenoh router, the planning service and the simulated robot, all speaking ROS 2 (rmw_zenoh) ...")
-        connect, _ = router_and_instances(group, 1, "--workers", "2", "--log-level", "warning", "--ros2", "rmw_zenoh",
-                                          "--ros-request", json.dumps(NAV2_REQUEST))
-        group.start("--map", "turtlebot3_world", "--pose", *map(str, START), "--lidar", "--mode", "client",
-                    "--connect", connect, "--ros2", "rmw_zenoh", "--robot", "ros2_demo", module="clients.sim")
-        with zenoh.open(make_config(mode="client", connect=[connect], timestamping=True)) as session:
-            node = Node(session, wire, "demo")
-            recorder = BagRecorder(session, wire, bag)
-            node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
-                map_to_occupancy_grid(world))
-            outcome: dict = {}
+    with ros2_world(say, bag, "--ros-request", json.dumps(NAV2_REQUEST)) as (connect, node, recorder):
+        outcome: dict = {}
 
-            def controller() -> None:
-                try:
-                    outcome["drive"] = drive(connect, "--map", "map", "--local-map", "turtlebot3_world", "--ros2",
-                                             "rmw_zenoh", "--navigate", "--ros-planner", "--goals", "1", "--robot",
-                                             "unused", timeout=50, quiet=True)
-                except ProgramError as e:
-                    outcome["error"] = e
-
-            thread = threading.Thread(target=controller, daemon=True)
-            thread.start()
-            actions = ActionClient(node, "/navigate_to_pose", NAVIGATE, on_feedback=_progress_line)
+        def controller() -> None:
             try:
-                status, error = _navigate(actions, say)
-            finally:
-                thread.join(timeout=60)
-                recorder.close()
-                node.close()
+                outcome["drive"] = drive(connect, "--map", "map", "--local-map", "turtlebot3_world", "--ros2",
+                                         "rmw_zenoh", "--navigate", "--ros-planner", "--goals", "1", "--robot",
+                                         "unused", timeout=50, quiet=True)
+            except ProgramError as e:
+                outcome["error"] = e
+
+        thread = threading.Thread(target=controller, daemon=True)
+        thread.start()
+        actions = ActionClient(node, "/navigate_to_pose", NAVIGATE, on_feedback=_progress_line)
+        try:
+            status, error = _navigate(actions, say)
+        finally:
+            thread.join(timeout=60)
     print(flush=True)
     if "drive" not in outcome:
         raise outcome.get("error") or ProgramError("demo --nav2: the controller did not stop")
