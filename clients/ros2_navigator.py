@@ -119,8 +119,7 @@ class Navigator:
             goal.abort(self._empty_result(action, "preempted by a newer goal before it started"))
 
     def _abort(self, action: str, goal: Goal, message: str) -> None:
-        code = 0 if action == NAVIGATE else FOLLOW_PATH["unknown"]
-        goal.abort(self._navigate_result(code, message) if action == NAVIGATE else self._follow_result(code, message))
+        goal.abort(self._result(action, 0 if action == NAVIGATE else FOLLOW_PATH["unknown"], message))
 
     def _end_all(self, why: str) -> None:
         """Every goal not ended yet is aborted (on the way out: nobody would drive it)."""
@@ -143,9 +142,7 @@ class Navigator:
             item = newer
 
     def _empty_result(self, action: str, message: str = ""):
-        if action == NAVIGATE:
-            return self._navigate_result(0, message)
-        return self._follow_result(0, message)
+        return self._result(action, 0, message)
 
     def close(self) -> None:
         self._goals.put(None)
@@ -155,12 +152,12 @@ class Navigator:
         if action == NAVIGATE:
             target = self._goal_pose(goal.request.pose)
             if isinstance(target, str):
-                return goal.abort(self._navigate_result(NAVIGATE_TF_ERROR, target))
+                return goal.abort(self._result(NAVIGATE, NAVIGATE_TF_ERROR, target))
             c.goal, c.given_path = target, None
         else:
             path = self._path(goal.request.path)
             if isinstance(path, str):
-                return goal.abort(self._follow_result(FOLLOW_PATH["invalid_path"], path))
+                return goal.abort(self._result(FOLLOW, FOLLOW_PATH["invalid_path"], path))
             c.goal, c.given_path = tuple(path[-1]), path
         self._started, self._goal = time.monotonic(), goal
         print(f"planner-controller: {action.rsplit('/', 1)[-1]} to {tuple(round(v, 3) for v in c.goal)}",
@@ -188,17 +185,12 @@ class Navigator:
                 code = 0  # preempted: the newer goal goes on
             else:
                 code = FOLLOW_PATH["failed_to_make_progress"]
-        if action == NAVIGATE:
-            end(self._navigate_result(code, message))
-        else:
-            end(self._follow_result(code, message))
+        end(self._result(action, code, message))
 
-    def _navigate_result(self, code: int, message: str):
-        """(Humble's results have no error_code and no error_msg: those are left out there.)"""
-        return self.ros.node.types.message(f"{NAVIGATE}_Result", error_code=code, error_msg=message)
-
-    def _follow_result(self, code: int, message: str):
-        return self.ros.node.types.message(f"{FOLLOW}_Result", error_code=code, error_msg=message)
+    def _result(self, action: str, code: int, message: str):
+        """The action's result (Humble's results have no error_code and no error_msg: those are left
+        out there; FollowPath's empty ``result`` is filled in)."""
+        return self.ros.node.types.message(f"{action}_Result", error_code=code, error_msg=message)
 
     @staticmethod
     def _goal_pose(stamped) -> tuple | str:
