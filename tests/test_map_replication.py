@@ -251,8 +251,10 @@ def test_a_protected_map_is_not_replaced_by_another_instances_upload(processes, 
         client.upload_map("door", occupancy_grid=door_grid(box_at=40), instance=instance_id(open_one), wait=None)
         changed = wait_until(lambda: client.map_info("door", instance_id(open_one)).hash != original, 10,
                              "the upload on the open instance")
+        # The refusal is logged once the replica has reached the protected instance: only then
+        # does its unchanged hash say anything.
+        wait_until(lambda: "not installed: protected" in protected.output(), 10, "the protected instance's refusal")
         assert changed and client.map_info("door", instance_id(protected)).hash == original
-    assert "not installed: protected" in protected.output()
 
 
 # ------------------------------------------------------------------------------ in-process

@@ -165,3 +165,33 @@ def test_a_reeds_shepp_cusp_on_a_probe_boundary_becomes_a_waypoint():
     poses = model.sample(a, b, 0.05)
     assert len(poses) == 10, "the 9 evenly spaced poses and the cusp"
     curve_points(poses, rho, step=0.001)  # raises if two poses cannot be joined by a drivable piece
+
+
+def _drive_arc(pose, steer: int, length: float, radius: float):
+    """The pose after ``length`` metres (negative: in reverse) on a full-lock arc (steer +1 left, -1 right)."""
+    x, y, heading = pose
+    cx, cy = x - steer * radius * math.sin(heading), y + steer * radius * math.cos(heading)
+    heading += steer * length / radius
+    return cx + steer * radius * math.sin(heading), cy - steer * radius * math.cos(heading), heading
+
+
+def test_a_reverse_shorter_than_a_probe_interval_still_gives_both_its_cusps():
+    """Forward, a fraction of a millimetre in reverse, forward again (as KPIECE's motions can be,
+    found by the KPIECE test under load): both cusps inside one probe interval, so the direction at
+    the probes never changes. They are waypoints all the same: every pair of waypoints is joined by
+    a drivable piece."""
+    from tests.exact_geometry import curve_points
+
+    rho, rng, shortest_paths = 0.2, np.random.default_rng(0), 0
+    model = make_motion_model("reeds_shepp", rho, (-5, -5, 5, 5))
+    for _ in range(300):
+        first, reverse, last = rng.uniform(0.01, 0.3), rng.uniform(1e-5, 2e-3), rng.uniform(0.01, 0.3)
+        steer = rng.choice([-1, 1], 3)
+        end = _drive_arc(_drive_arc(_drive_arc((0.0, 0.0, 0.0), steer[0], first, rho), steer[1], -reverse, rho),
+                         steer[2], last, rho)
+        a, b = model.state(0.0, 0.0, 0.0), model.state(*end)
+        if abs(model.length(a, b) - (first + reverse + last)) > 1e-7:
+            continue  # OMPL's shortest path is another one
+        shortest_paths += 1
+        curve_points(model.sample(a, b, 0.05), rho, step=0.001)  # raises if two poses cannot be joined
+    assert shortest_paths > 50

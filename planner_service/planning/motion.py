@@ -154,6 +154,8 @@ class DubinsModel(_SE2Model):
 
 
 CUSP_PROBES = 64
+HIDDEN_CUSP_DEPTH = 2  # finer probing of a doubling-back interval: 64 x 64 finer at most
+HIDDEN_CUSP_SLACK = 1e-7  # [m] well above rounding; a reverse this short turns the robot by 1e-6 rad
 
 
 class ReedsSheppModel(_SE2Model):
@@ -167,25 +169,49 @@ class ReedsSheppModel(_SE2Model):
 
         OMPL's bindings give no Reeds-Shepp segments, so cusps are found where the driving
         direction differs between consecutive probes (the ends and the middles of CUSP_PROBES
-        intervals a motion at least, with no gap between them): two cusps closer together than a
-        probe interval would cancel out and be missed (a maneuver on the spot has two)."""
+        intervals a motion at least, with no gap between them). Two cusps inside one interval
+        cancel out (a fraction of a millimetre of reverse, as KPIECE's motions have); they show
+        as a chord shorter than any forward curve of that length could leave (Schur's comparison:
+        the arc of the turning radius leaves the shortest), and that interval is probed again,
+        finer, down to HIDDEN_CUSP_DEPTH levels."""
         return super().sample(s1, s2, spacing)
 
     def fractions(self, s1, s2, spacing: float) -> list[float]:
         ts = super().fractions(s1, s2, spacing)
         intervals = max(CUSP_PROBES, 8 * (len(ts) - 1))
         probes = [1e-9] + [(i + 0.5) / intervals for i in range(intervals)] + [1.0 - 1e-9]
-        forward = [self._direction(s1, s2, t) for t in probes]
-        cusps = [self._cusp(s1, s2, lo, hi) for lo, hi, a, b in zip(probes, probes[1:], forward, forward[1:]) if a != b]
-        return sorted(ts + cusps)
+        return sorted(ts + self._cusps(s1, s2, probes, HIDDEN_CUSP_DEPTH))
+
+    def _cusps(self, s1, s2, probes: list[float], depth: int) -> list[float]:
+        length = self.length(s1, s2)
+        read = [self._probe(s1, s2, t) for t in probes]
+        cusps = []
+        for (lo, hi), (xa, ya, forward_a), (xb, yb, forward_b) in zip(zip(probes, probes[1:]), read, read[1:]):
+            if forward_a != forward_b:
+                cusps.append(self._cusp(s1, s2, lo, hi))
+            elif depth > 0 and self._doubles_back((xa, ya), (xb, yb), (hi - lo) * length):
+                finer = [lo + (hi - lo) * k / CUSP_PROBES for k in range(CUSP_PROBES + 1)]
+                cusps.extend(self._cusps(s1, s2, finer, depth - 1))
+        return cusps
 
     def _direction(self, s1, s2, t: float) -> bool:
         """True when the motion drives forwards at fraction t."""
+        return self._probe(s1, s2, t)[2]
+
+    def _probe(self, s1, s2, t: float) -> tuple[float, float, bool]:
+        """The position at fraction t, and whether the motion drives forwards there."""
         out = self._scratch
         self.space.interpolate(s1, s2, t, out)
         x, y, yaw = out.getX(), out.getY(), out.getYaw()
         self.space.interpolate(s1, s2, min(1.0, t + 1e-10), out)  # small: it sets how exactly cusps are found
-        return (out.getX() - x) * math.cos(yaw) + (out.getY() - y) * math.sin(yaw) >= 0.0
+        return x, y, (out.getX() - x) * math.cos(yaw) + (out.getY() - y) * math.sin(yaw) >= 0.0
+
+    def _doubles_back(self, a: tuple[float, float], b: tuple[float, float], travelled: float) -> bool:
+        """True when a and b, ``travelled`` apart along the motion in one direction, are closer
+        than a forward curve of the turning radius could leave them."""
+        r = self.turning_radius
+        shortest_chord = 2.0 * r * math.sin(min(travelled / (2.0 * r), math.pi / 2.0))
+        return math.hypot(b[0] - a[0], b[1] - a[1]) < shortest_chord - HIDDEN_CUSP_SLACK
 
     def _cusp(self, s1, s2, lo: float, hi: float) -> float:
         forward_lo = self._direction(s1, s2, lo)
