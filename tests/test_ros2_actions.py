@@ -28,6 +28,7 @@ from planner_service.ros2.messages import (
     transform,
     type_hash,
     types_for,
+    uuid_message,
 )
 from planner_service.ros2.nav2_codes import THROUGH_POSES_CODES, TO_POSE_CODES, nav2_code
 from planner_service.service.nav2_planner import nav2_cost
@@ -324,3 +325,21 @@ def test_the_direct_path_cdr_is_what_rosbags_writes(n, frame, sec, nanosec, stat
     ours = plan_result_response_cdr(status, waypoints, frame, sec, nanosec, planning,
                                     *((207, frame) if distro == "jazzy" else (None, None)))
     assert ours == types.encode(response, f"{TO_POSE}_GetResult_Response")
+
+
+@settings(max_examples=60, deadline=None)
+@given(goals=st.lists(st.tuples(st.binary(min_size=16, max_size=16), st.integers(-2**31, 2**31 - 1),
+                                st.integers(0, 2**32 - 1), st.integers(0, 6)), max_size=30))
+def test_the_direct_status_array_cdr_is_what_rosbags_writes_and_reads_back(goals):
+    from planner_service.ros2.status_cdr import goal_status_array_cdr, goal_status_cdr, read_goal_status_array
+
+    ours = goal_status_array_cdr([goal_status_cdr(*goal) for goal in goals])
+    array = T["action_msgs/msg/GoalStatusArray"](status_list=[T["action_msgs/msg/GoalStatus"](
+        goal_info=T["action_msgs/msg/GoalInfo"](goal_id=uuid_message(goal_id),
+                                                stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)),
+        status=status) for goal_id, sec, nanosec, status in goals])
+    assert ours == encode(array, "action_msgs/msg/GoalStatusArray")
+    assert read_goal_status_array(ours) == [(goal_id, status) for goal_id, _, _, status in goals]
+    if goals:
+        with pytest.raises(ValueError):
+            read_goal_status_array(ours[:-1])

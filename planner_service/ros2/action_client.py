@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 from planner_service.ros2.messages import T, uuid_bytes, uuid_message
 from planner_service.ros2.node import Node
+from planner_service.ros2.status_cdr import read_goal_status_array
 
 TERMINAL = {4, 5, 6}  # succeeded, canceled, aborted
 
@@ -23,7 +24,8 @@ class ActionClient:
         self._statuses: dict[bytes, int] = {}
         self._changed = threading.Condition()
         self.on_feedback = on_feedback
-        node.subscribe(f"{prefix}/status", "action_msgs/msg/GoalStatusArray", self._on_status, transient_local=True)
+        node.subscribe(f"{prefix}/status", "action_msgs/msg/GoalStatusArray", self._on_status, transient_local=True,
+                       read=read_goal_status_array)
         node.subscribe(f"{prefix}/feedback", f"{action_type}_FeedbackMessage", self._on_feedback)
 
     def send_goal(self, goal, timeout: float = 10.0) -> bytes | None:
@@ -52,9 +54,11 @@ class ActionClient:
         return status if status in statuses else None
 
     def _on_status(self, array) -> None:
+        """``array``: read_goal_status_array's pairs, or a decoded GoalStatusArray (big-endian CDR)."""
+        pairs = array if isinstance(array, list) else \
+            [(uuid_bytes(s.goal_info.goal_id), int(s.status)) for s in array.status_list]
         with self._changed:
-            for s in array.status_list:
-                self._statuses[uuid_bytes(s.goal_info.goal_id)] = int(s.status)
+            self._statuses.update(pairs)
             self._changed.notify_all()
 
     def _on_feedback(self, message) -> None:

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 from planner_service.ros2.messages import T, uuid_bytes, uuid_message
 from planner_service.ros2.node import Node
+from planner_service.ros2.status_cdr import goal_status_array_cdr, goal_status_cdr
 
 log = logging.getLogger("planner_service.ros2")
 
@@ -45,13 +46,14 @@ class Goal:
     ended_at: float | None = None
     on_cancel: Callable[[], None] | None = None  # set by the executor: stop the work now
     _waiting: list = field(default_factory=list)  # get_result replies held until the goal ends
-    _shown: object = None
+    _shown: tuple | None = None  # (status, its bytes)
 
-    def status_message(self):
-        """This goal's GoalStatus (built once per status: a status array repeats every kept goal)."""
-        if self._shown is None or self._shown.status != self.status:
-            self._shown = T["action_msgs/msg/GoalStatus"](goal_info=_goal_info(self), status=self.status)
-        return self._shown
+    def status_cdr(self) -> tuple[bytes, bytes]:
+        """This goal's GoalStatus, written once per status: a status array repeats every kept goal."""
+        if self._shown is None or self._shown[0] != self.status:
+            sec, nanosec = divmod(self.accepted_ns, 1_000_000_000)
+            self._shown = self.status, goal_status_cdr(self.goal_id, sec, nanosec, self.status)
+        return self._shown[1]
 
     @property
     def active(self) -> bool:
@@ -189,8 +191,8 @@ class ActionServer:
     def _publish_status(self) -> None:
         with self._lock:
             self._expire()
-            statuses = [g.status_message() for g in self._goals.values()]
-        self._status.publish(T["action_msgs/msg/GoalStatusArray"](status_list=statuses))
+            statuses = [g.status_cdr() for g in self._goals.values()]
+        self._status.publish(goal_status_array_cdr(statuses))
 
     def _expire(self) -> None:
         """Forget ended goals older than RESULT_TIMEOUT, and the oldest ended ones beyond

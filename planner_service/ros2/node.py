@@ -68,14 +68,16 @@ class Node:
         self._announce("publisher", ros_name, typename, transient_local)
         return Publisher(raw, typename, Gid() if self.wire.mode == "rmw_zenoh" else None, self.types)
 
-    def subscribe(self, ros_name: str, typename: str, callback: Callable, transient_local: bool = False) -> None:
-        """``callback(message)`` for each good sample (on zenoh's thread: keep it short)."""
+    def subscribe(self, ros_name: str, typename: str, callback: Callable, transient_local: bool = False,
+                  read: Callable[[bytes], object] | None = None) -> None:
+        """``callback(message)`` for each good sample (on zenoh's thread: keep it short). ``read``,
+        if given, reads the CDR in place of the generic decoder (None: it cannot, decode it)."""
         topic = self.wire.name(ros_name)
         expected = self.types.type_hash(typename)
 
         def on_sample(sample: zenoh.Sample) -> None:
             message = self._accept(topic, typename, expected, str(sample.key_expr), sample.payload.to_bytes(),
-                                   sample.attachment)
+                                   sample.attachment, read)
             if message is not None:
                 try:
                     callback(message)
@@ -91,7 +93,8 @@ class Node:
         self._declared.append(sub)
         self._announce("subscriber", ros_name, typename, transient_local)
 
-    def _accept(self, topic: str, typename: str, expected_hash: str, key: str, payload: bytes, attachment):
+    def _accept(self, topic: str, typename: str, expected_hash: str, key: str, payload: bytes, attachment,
+                read: Callable[[bytes], object] | None = None):
         if self.wire.mode == "rmw_zenoh":
             got = self.wire.hash_in(key)
             if got not in (expected_hash, NO_HASH):
@@ -101,7 +104,8 @@ class Node:
                 self.warn_once(topic, "a sample without rmw_zenoh's 33-byte attachment")
                 return None
         try:
-            return self.types.decode(payload, typename)
+            message = read(payload) if read is not None else None
+            return message if message is not None else self.types.decode(payload, typename)
         except ValueError as e:
             self.warn_once(topic, str(e))
             return None
