@@ -107,8 +107,11 @@ def test_through_the_door_and_replanning_when_an_upload_blocks_the_path(network)
     try:
         with zenoh.open(make_config(mode="client", connect=[network])) as session:
             session.declare_subscriber("robot/robot1/cmd_vel", lambda _s: commands.set())
+            # The default planner, guided through the door: with plain RRT* at 0.5 s this drive once
+            # ended under heavy load (6 test workers) with exit 1 before any replan, most likely no
+            # first path in time.
             proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4",
-                              "--planner", "rrtstar", "--time-limit", "0.5")
+                              "--time-limit", "1.0")
             assert commands.wait(30), "the controller starts driving"
             with PlannerClient(session=session) as client:
                 client.wait_for_service()
@@ -118,7 +121,7 @@ def test_through_the_door_and_replanning_when_an_upload_blocks_the_path(network)
                 client.upload_map("door", MAPS / "door.yaml")  # leave the module's service as it was
     finally:
         robot.stop()
-    assert code == 0, err
+    assert code == 0, f"{summary['reason']}\n{err}"
     assert summary["replans"] == 1 and "the new map blocks the path" in err
     assert summary["min_clearance"] >= 0.01
 

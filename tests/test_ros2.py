@@ -166,29 +166,35 @@ def test_rmw_zenoh_nodes_appear_in_the_ros_graph(rmw):
     assert services.get("/planner/get_plan") == [GET_PLAN]
 
 
+def put(session, key: str, payload: bytes, **options) -> None:
+    """A put that waits when the link is congested: zenoh's default drops the sample, and under load
+    one of several maps sent back to back was dropped."""
+    session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK, **options)
+
+
 def test_rmw_zenoh_bad_samples_are_ignored_and_bad_requests_get_an_empty_plan(rmw):
     sdk, port, connect, group = rmw
     wire = Wire("rmw_zenoh")
     gid = Gid()
     key = wire.key("/map", "nav_msgs/msg/OccupancyGrid")
     with zenoh.open(make_config(mode="client", connect=[connect])) as session:
-        session.put(key, b"\x00\x01\x00\x00garbage", attachment=gid.attachment())  # CDR that does not decode
-        session.put(key.rsplit("/", 1)[0] + "/RIHS01_" + "0" * 64, b"\x00\x01\x00\x00", attachment=gid.attachment())
+        put(session, key, b"\x00\x01\x00\x00garbage", attachment=gid.attachment())  # CDR that does not decode
+        put(session, key.rsplit("/", 1)[0] + "/RIHS01_" + "0" * 64, b"\x00\x01\x00\x00", attachment=gid.attachment())
         grid = map_to_occupancy_grid(load_map(TB3_YAML))
         grid.info.width = 10  # data no longer width x height
-        session.put(key, encode(grid, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
+        put(session, key, encode(grid, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
         no_attachment = encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid")
-        session.put(key, no_attachment)
+        put(session, key, no_attachment)
         humble = key.rsplit("/", 1)[0] + "/TypeHashNotSupported"  # Humble's rmw_zenoh: accepted
         maze = map_to_occupancy_grid(load_map(TB3_YAML.parent / "maze.yaml"))
-        session.put(humble, encode(maze, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
+        put(session, humble, encode(maze, "nav_msgs/msg/OccupancyGrid"), attachment=gid.attachment())
         with PlannerClient(connect=[connect], timeout=5) as planner:
             def map_width():
                 return next((m.width for m in planner.maps() if m.name == "map"), None)
 
             wait_until(lambda: map_width() == 80, 10, "the map of Humble's rmw_zenoh (no type hash) installed")
-            session.put(key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"),
-                        attachment=gid.attachment())
+            put(session, key, encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid"),
+                attachment=gid.attachment())
             wait_until(lambda: map_width() == 384, 10, "the world back")
     client = get_plan_client(sdk, port)
     try:
@@ -221,7 +227,7 @@ def test_bridge_map_in_get_plan_and_plan_out(processes):
         grid = encode(map_to_occupancy_grid(load_map(TB3_YAML)), "nav_msgs/msg/OccupancyGrid")
 
         def installed():
-            session.put("map", grid)
+            put(session, "map", grid)
             with PlannerClient(connect=[connect], timeout=5) as c:
                 return next((m for m in c.maps() if m.name == "map"), None)
 
