@@ -343,3 +343,26 @@ def test_the_direct_status_array_cdr_is_what_rosbags_writes_and_reads_back(goals
     if goals:
         with pytest.raises(ValueError):
             read_goal_status_array(ours[:-1])
+
+
+def test_ended_goals_beyond_the_kept_number_are_forgotten_oldest_first(monkeypatch):
+    """One session serving and calling (its own queryables answer it): five goals that succeed at
+    once, with three kept; the two oldest then get UNKNOWN, as rcl_action answers an expired goal,
+    and the status array lists the three kept."""
+    from planner_service.ros2 import actions
+    from planner_service.ros2.action_client import ActionClient as ToolsActionClient
+    from planner_service.ros2.node import Node
+    from planner_service.ros2.wire import Wire
+
+    monkeypatch.setattr(actions, "KEPT_GOALS", 3)
+    action = "nav2_msgs/action/ComputePathToPose"
+    with zenoh.open(make_config(mode="peer", listen=[endpoint(free_port())], timestamping=True)) as session:
+        node = Node(session, Wire("rmw_zenoh"), "expiry")
+        server = actions.ActionServer(node, "/plan_now", action,
+                                      lambda goal: goal.succeed(goal.server.empty_result()))
+        client = ToolsActionClient(node, "/plan_now", action)
+        ids = [client.send_goal(goal_message()) for _ in range(5)]
+        assert [client.result(goal_id)[0] for goal_id in ids] == [actions.UNKNOWN] * 2 + [actions.SUCCEEDED] * 3
+        assert [g.goal_id for g in server.goals()] == ids[2:]
+        assert client.wait_status(ids[-1], {actions.SUCCEEDED}, 5.0) == actions.SUCCEEDED
+        node.close()

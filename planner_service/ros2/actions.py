@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -89,6 +90,7 @@ class ActionServer:
         self.execute = execute
         self.accept = accept or (lambda _goal: None)
         self._goals: dict[bytes, Goal] = {}
+        self._ended: deque[Goal] = deque()  # in the order they ended: the oldest expires first
         self._lock = threading.RLock()
         prefix = f"{name}/_action"
         self._status = node.publisher(f"{prefix}/status", "action_msgs/msg/GoalStatusArray", transient_local=True)
@@ -182,6 +184,7 @@ class ActionServer:
             if not goal.active:
                 return
             goal.status, goal.result, goal.ended_at = status, result, time.monotonic()
+            self._ended.append(goal)
             waiting, goal._waiting = goal._waiting, []
         response = _result_response(T[f"{self.action_type}_GetResult_Response"], status, result)
         for reply in waiting:  # the result first: a client waits for it, a monitor for the status
@@ -198,10 +201,8 @@ class ActionServer:
         """Forget ended goals older than RESULT_TIMEOUT, and the oldest ended ones beyond
         KEPT_GOALS (called with the lock held)."""
         now = time.monotonic()
-        ended = sorted((g for g in self._goals.values() if g.ended_at is not None), key=lambda g: g.ended_at)
-        for i, g in enumerate(ended):
-            if now - g.ended_at > RESULT_TIMEOUT or len(ended) - i > KEPT_GOALS:
-                del self._goals[g.goal_id]
+        while self._ended and (now - self._ended[0].ended_at > RESULT_TIMEOUT or len(self._ended) > KEPT_GOALS):
+            del self._goals[self._ended.popleft().goal_id]
 
 
 def _goal_info(goal: Goal):
