@@ -24,8 +24,11 @@ TIME_LIMIT = 1.0
 FIRST_PATH_LIMIT = 3.0  # for planners that stop at their first path: it costs nothing when they find one
 PER_MOTION = FIRST_PATH_LIMIT + 3.0 + 1.0  # the longest time limit, the worker pool's deadline grace, a fresh process
 
+# Each motion is planned in a child forked before any planning (OMPL takes the seed only there):
+# a crash inside OMPL kills that child alone, and the imports are paid once, not once per motion
+# (a seeded plan in a process that already planned would start a forkserver of its own).
 PLAN_EACH_MOTION = """
-import json, sys
+import json, os, sys, traceback
 from ompl import util as ou
 ou.setLogLevel(ou.LogLevel.LOG_NONE)
 from planner_service.planning.catalog import resolve_map
@@ -34,12 +37,28 @@ from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
 request = json.loads(sys.argv[1])
 world = resolve_map(request["map"])
+crashed = []
 for motion in json.loads(sys.argv[2]):
-    try:
-        reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply.wire()
-        print(json.dumps({"motion": motion, "reply": reply}), flush=True)
-    except PlanningError as e:
-        print(json.dumps({"motion": motion, "error": e.to_dict()["error"]}), flush=True)
+    sys.stdout.flush()
+    child = os.fork()
+    if child == 0:
+        code = 0
+        try:
+            reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply.wire()
+            print(json.dumps({"motion": motion, "reply": reply}), flush=True)
+        except PlanningError as e:
+            print(json.dumps({"motion": motion, "error": e.to_dict()["error"]}), flush=True)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+    _, status = os.waitpid(child, 0)
+    if status != 0:
+        crashed.append(f"{motion}: wait status {status}")
+sys.exit("; ".join(crashed) if crashed else 0)
 """
 
 
