@@ -8,6 +8,7 @@ suite; the generous process timeout catches a planner that ignores its time limi
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -28,7 +29,7 @@ PER_MOTION = FIRST_PATH_LIMIT + 3.0 + 1.0  # the longest time limit, the worker 
 # a crash inside OMPL kills that child alone, and the imports are paid once, not once per motion
 # (a seeded plan in a process that already planned would start a forkserver of its own).
 PLAN_EACH_MOTION = """
-import json, os, sys, traceback
+import json, os, signal, sys, traceback
 from ompl import util as ou
 ou.setLogLevel(ou.LogLevel.LOG_NONE)
 from planner_service.planning.catalog import resolve_map
@@ -42,6 +43,7 @@ for motion in json.loads(sys.argv[2]):
     sys.stdout.flush()
     child = os.fork()
     if child == 0:
+        signal.alarm(int(sys.argv[3]))  # a planner that ignores its time limit dies here, not orphaned
         code = 0
         try:
             reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply.wire()
@@ -70,7 +72,8 @@ def test_each_planner_plans_or_is_refused_with_each_motion(planner, tb3):
     # and under the suite's load it once took more than 1 s).
     request = {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT if optimizing else FIRST_PATH_LIMIT,
                "seed": 7}
-    run = subprocess.run([sys.executable, "-c", PLAN_EACH_MOTION, json.dumps(request), json.dumps(MOTIONS)],
+    run = subprocess.run([sys.executable, "-c", PLAN_EACH_MOTION, json.dumps(request), json.dumps(MOTIONS),
+                          str(math.ceil(2 * PER_MOTION))],
                          capture_output=True, text=True, timeout=PER_MOTION * len(MOTIONS) + 10)
     assert run.returncode == 0, f"{planner} crashed (exit {run.returncode}): {run.stderr[-500:]}"
     outcomes = {o["motion"]: o for o in map(json.loads, run.stdout.splitlines())}

@@ -352,6 +352,7 @@ def test_ended_goals_beyond_the_kept_number_are_forgotten_oldest_first(monkeypat
     from planner_service.ros2 import actions
     from planner_service.ros2.action_client import ActionClient as ToolsActionClient
     from planner_service.ros2.node import Node
+    from planner_service.ros2.status_cdr import read_goal_status_array
     from planner_service.ros2.wire import Wire
 
     monkeypatch.setattr(actions, "KEPT_GOALS", 3)
@@ -361,8 +362,12 @@ def test_ended_goals_beyond_the_kept_number_are_forgotten_oldest_first(monkeypat
         server = actions.ActionServer(node, "/plan_now", action,
                                       lambda goal: goal.succeed(goal.server.empty_result()))
         client = ToolsActionClient(node, "/plan_now", action)
+        arrays = []
+        node.subscribe("/plan_now/_action/status", "action_msgs/msg/GoalStatusArray", arrays.append,
+                       transient_local=True, read=read_goal_status_array)
         ids = [client.send_goal(goal_message()) for _ in range(5)]
         assert [client.result(goal_id)[0] for goal_id in ids] == [actions.UNKNOWN] * 2 + [actions.SUCCEEDED] * 3
         assert [g.goal_id for g in server.goals()] == ids[2:]
-        assert client.wait_status(ids[-1], {actions.SUCCEEDED}, 5.0) == actions.SUCCEEDED
+        wait_until(lambda: arrays and arrays[-1] == [(goal_id, actions.SUCCEEDED) for goal_id in ids[2:]], 5,
+                   "a status array of the three kept goals")
         node.close()

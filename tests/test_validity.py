@@ -185,7 +185,7 @@ def test_a_reverse_shorter_than_a_probe_interval_still_gives_both_its_cusps():
     rho, rng, shortest_paths = 0.2, np.random.default_rng(0), 0
     model = make_motion_model("reeds_shepp", rho, (-5, -5, 5, 5))
     for _ in range(300):
-        first, reverse, last = rng.uniform(0.01, 0.3), rng.uniform(1e-5, 2e-3), rng.uniform(0.01, 0.3)
+        first, reverse, last = rng.uniform(0.01, 0.3), 10 ** rng.uniform(-6.5, -3.0), rng.uniform(0.01, 0.3)
         steer = rng.choice([-1, 1], 3)
         end = _drive_arc(_drive_arc(_drive_arc((0.0, 0.0, 0.0), steer[0], first, rho), steer[1], -reverse, rho),
                          steer[2], last, rho)
@@ -193,5 +193,7 @@ def test_a_reverse_shorter_than_a_probe_interval_still_gives_both_its_cusps():
         if abs(model.length(a, b) - (first + reverse + last)) > 1e-7:
             continue  # OMPL's shortest path is another one
         shortest_paths += 1
-        curve_points(model.sample(a, b, 0.05), rho, step=0.001)  # raises if two poses cannot be joined
+        poses, evenly_spaced = model.sample(a, b, 0.05), math.ceil(model.length(a, b) / 0.05 - 1e-9) + 1
+        assert len(poses) == evenly_spaced + 2, "the evenly spaced poses and both cusps"
+        curve_points(poses, rho, step=0.001)  # raises if two poses cannot be joined
     assert shortest_paths > 50

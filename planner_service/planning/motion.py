@@ -154,8 +154,8 @@ class DubinsModel(_SE2Model):
 
 
 CUSP_PROBES = 64
-HIDDEN_CUSP_DEPTH = 2  # finer probing of a doubling-back interval: 64 x 64 finer at most
-HIDDEN_CUSP_SLACK = 1e-7  # [m] well above rounding; a reverse this short turns the robot by 1e-6 rad
+HIDDEN_CUSP_SLACK = 1e-7  # [m] well above rounding; a reverse shorter than half of it goes unseen
+HIDDEN_CUSP_FINEST = 1e-8  # [m] a doubling-back interval is probed again, finer, down to this length
 
 
 class ReedsSheppModel(_SE2Model):
@@ -173,25 +173,26 @@ class ReedsSheppModel(_SE2Model):
         cancel out (a fraction of a millimetre of reverse, as KPIECE's motions have); they show
         as a chord shorter than any forward curve of that length could leave (Schur's comparison:
         the arc of the turning radius leaves the shortest), and that interval is probed again,
-        finer, down to HIDDEN_CUSP_DEPTH levels."""
+        finer, until the interval is shorter than HIDDEN_CUSP_FINEST."""
         return super().sample(s1, s2, spacing)
 
     def fractions(self, s1, s2, spacing: float) -> list[float]:
         ts = super().fractions(s1, s2, spacing)
         intervals = max(CUSP_PROBES, 8 * (len(ts) - 1))
         probes = [1e-9] + [(i + 0.5) / intervals for i in range(intervals)] + [1.0 - 1e-9]
-        return sorted(ts + self._cusps(s1, s2, probes, HIDDEN_CUSP_DEPTH))
+        return sorted(ts + self._cusps(s1, s2, probes))
 
-    def _cusps(self, s1, s2, probes: list[float], depth: int) -> list[float]:
+    def _cusps(self, s1, s2, probes: list[float]) -> list[float]:
         length = self.length(s1, s2)
         read = [self._probe(s1, s2, t) for t in probes]
         cusps = []
         for (lo, hi), (xa, ya, forward_a), (xb, yb, forward_b) in zip(zip(probes, probes[1:]), read, read[1:]):
+            travelled = (hi - lo) * length
             if forward_a != forward_b:
                 cusps.append(self._cusp(s1, s2, lo, hi))
-            elif depth > 0 and self._doubles_back((xa, ya), (xb, yb), (hi - lo) * length):
+            elif travelled > HIDDEN_CUSP_FINEST and self._doubles_back((xa, ya), (xb, yb), travelled):
                 finer = [lo + (hi - lo) * k / CUSP_PROBES for k in range(CUSP_PROBES + 1)]
-                cusps.extend(self._cusps(s1, s2, finer, depth - 1))
+                cusps.extend(self._cusps(s1, s2, finer))
         return cusps
 
     def _direction(self, s1, s2, t: float) -> bool:
@@ -210,7 +211,9 @@ class ReedsSheppModel(_SE2Model):
         """True when a and b, ``travelled`` apart along the motion in one direction, are closer
         than a forward curve of the turning radius could leave them."""
         r = self.turning_radius
-        shortest_chord = 2.0 * r * math.sin(min(travelled / (2.0 * r), math.pi / 2.0))
+        if travelled >= 2.0 * math.pi * r:  # a full circle comes back: no chord is too short
+            return False
+        shortest_chord = 2.0 * r * math.sin(travelled / (2.0 * r))
         return math.hypot(b[0] - a[0], b[1] - a[1]) < shortest_chord - HIDDEN_CUSP_SLACK
 
     def _cusp(self, s1, s2, lo: float, hi: float) -> float:

@@ -192,10 +192,9 @@ class ActionServer:
         self._publish_status()
 
     def _publish_status(self) -> None:
-        with self._lock:
+        with self._lock:  # published under the lock too: a stale array must not go out after a newer one
             self._expire()
-            statuses = [g.status_cdr() for g in self._goals.values()]
-        self._status.publish(goal_status_array_cdr(statuses))
+            self._status.publish(goal_status_array_cdr([g.status_cdr() for g in self._goals.values()]))
 
     def _expire(self) -> None:
         """Forget ended goals older than RESULT_TIMEOUT, and the oldest ended ones beyond
