@@ -130,6 +130,7 @@ class ControllerSettings:
     # the robot and how it is driven
     radius: float = BURGER_RADIUS
     safety_margin: float = 0.03  # added to the radius when planning
+    clearance: float | None = None  # each plan's clearance.preferred [m] (None: the shortest path)
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
     replan_distance: float = 0.15  # replan when this far off the path
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
@@ -169,7 +170,8 @@ class ControllerSettings:
         return {"planner": self.planner, "motion": self.motion, "turning_radius": self.turning_radius,
                 "robot_radius": self.radius + self.safety_margin, "time_limit": self.time_limit,
                 "goal_tolerance": self.goal_tolerance * 0.5, "waypoint_spacing": 0.02,
-                "unknown_is_free": self.unknown_is_free}
+                "unknown_is_free": self.unknown_is_free,
+                **({"clearance": {"preferred": self.clearance}} if self.clearance is not None else {})}
 
 
 class Controller:
@@ -514,6 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-turn-rate", type=float, default=BURGER_TURN_RATE)
     p.add_argument("--radius", type=float, default=BURGER_RADIUS, help="robot radius [m]")
     p.add_argument("--safety-margin", type=float, default=0.03, help="added to the radius when planning [m]")
+    p.add_argument("--clearance", type=float, metavar="METRES",
+                   help="ask each plan to keep this far from obstacles where the route has room")
     p.add_argument("--goal-tolerance", type=float, default=DEFAULT_GOAL_TOLERANCE)
     p.add_argument("--replan-distance", type=float, default=0.15, help="replan when this far off the path [m]")
     p.add_argument("--timeout", type=float, default=120.0)
@@ -553,7 +557,8 @@ def settings_from_args(args: argparse.Namespace) -> ControllerSettings:
         control=args.control, local_map=args.local_map, maps_dir=args.maps, planner=args.planner, motion=args.motion,
         turning_radius=args.turning_radius, time_limit=args.time_limit, seed=args.seed,
         unknown_is_free=args.unknown_is_free, map_timeout=args.map_timeout, radius=args.radius,
-        safety_margin=args.safety_margin, goal_tolerance=args.goal_tolerance, replan_distance=args.replan_distance,
+        safety_margin=args.safety_margin, clearance=args.clearance, goal_tolerance=args.goal_tolerance,
+        replan_distance=args.replan_distance,
         tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, outage_grace=args.outage_grace,
         pose_topic=args.pose_topic,
         plot=args.plot, log=args.log, record=args.record, foxglove=args.foxglove, wire=wire_from_args(args),

@@ -232,3 +232,61 @@ def test_a_malformed_previous_path_is_an_invalid_request(previous_path):
     with pytest.raises(PlanningError) as e:
         parse_plan_request({**CLASSIC, "previous_path": previous_path})
     assert e.value.code is ErrorCode.INVALID_REQUEST and "previous_path" in e.value.message
+
+
+# ------------------------------------------------------------------------------ clearance
+
+
+@pytest.mark.parametrize("motion", MOTIONS)
+def test_a_preferred_clearance_is_kept_along_the_whole_path_where_the_route_has_room(tb3, motion):
+    """turtlebot3_world's classic query passes pillars 1-2 cm away by default; asked for 0.15 m,
+    the whole curve (not only the waypoints, judged by the exact checker) keeps 0.15 m."""
+    request, result = run({tb3.name: tb3}, motion=motion, clearance={"preferred": 0.15})
+    reply = result.reply
+    assert reply.clearance_margin == 0.15
+    check_path(reply.wire(), request, TB3_YAML)
+    check_path(with_margin(reply), {**request, "robot_radius": request["robot_radius"] + 0.15 - 1e-3}, TB3_YAML)
+    assert reply.waypoints.clearance.min() >= 0.15 - 1e-3
+    _, shortest = run({tb3.name: tb3}, motion=motion)
+    assert shortest.reply.waypoints.clearance.min() < 0.05 and shortest.reply.clearance_margin is None
+
+
+def test_where_the_widest_route_is_narrower_the_margin_is_nine_tenths_of_its_room():
+    """The door map's only route is a 0.3 m door: 0.0975 m of room beside the robot's disc there
+    (the field, cautious by a sub-cell, sees a little less). Asked for 0.5 m, the path goes
+    through the door keeping 0.9 of what the field sees, and says how much it kept."""
+    door = load_map(MAPS / "door.yaml")
+    request = {**CLASSIC, "map": "door", "start": [1.0, 1.5, 0.0], "goal": [5.0, 1.5], "motion": "holonomic",
+               "clearance": {"preferred": 0.5}}
+    reply = plan(parse_plan_request(request), {"door": door}).reply
+    room = 0.15 - CLASSIC["robot_radius"]
+    assert 0.6 * room <= reply.clearance_margin <= 0.9 * room + 0.002
+    check_path(reply.wire(), request, MAPS / "door.yaml")
+    check_path(with_margin(reply), {**request, "robot_radius": request["robot_radius"] + reply.clearance_margin - 1e-3},
+               MAPS / "door.yaml")
+
+
+def with_margin(reply) -> dict:
+    """The reply to judge for a disc the margin larger (its waypoints' clearances are the robot's own)."""
+    return {**reply.wire(), "waypoints": None}
+
+
+def test_no_preferred_clearance_is_the_shortest_path_as_before(tb3):
+    _, zero = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance={"preferred": 0.0})
+    _, none = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11)
+    assert zero.reply.clearance_margin == 0.0 and none.reply.clearance_margin is None
+    assert np.array_equal(zero.reply.path, none.reply.path)
+
+
+def test_a_margin_that_leaves_no_room_to_turn_is_dropped_and_the_reply_says_so(tmp_path):
+    """A corridor 0.7 m wide and a goal behind the robot: a Dubins robot (turning radius 0.2 m)
+    must turn round in it, which fits its own disc (0.4 m of the 0.595 m its centre may use) but
+    not a disc 0.15 m larger (0.295 m). The plan keeps the clearance for a robot that turns in
+    place, and drops it for the car, saying clearance_margin 0."""
+    corridor = load_map(write_map(tmp_path, "corridor", box_map(80, 16)))
+    request = {**CLASSIC, "map": "corridor", "start": [2.0, 0.4, 0.0], "goal": [1.0, 0.4],
+               "clearance": {"preferred": 0.15}}
+    for motion, margin in (("holonomic", 0.15), ("dubins", 0.0)):
+        reply = plan(parse_plan_request({**request, "motion": motion}), {"corridor": corridor}).reply
+        assert reply.clearance_margin == margin, motion
+        check_path(reply.wire(), {**request, "motion": motion}, tmp_path / "corridor.yaml")

@@ -17,6 +17,7 @@ import numpy as np
 
 from planner_service.planning import seeding
 from planner_service.planning.checks import check_request, cut_off
+from planner_service.planning.clearance_margin import clearance_margin
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import normalize_angle
 from planner_service.planning.postprocess import PlanResult, finish
@@ -59,14 +60,22 @@ def _plan_checked(request: PlanRequest, occupancy_map: OccupancyMap, want_tree: 
     return Planning(request, occupancy_map).run(want_tree, trace)
 
 
+MARGIN_SHARE = 0.6  # of the time limit, for planning with a clearance margin
+MIN_TIME_LEFT = 0.05  # [s] for the plan without it
+
+
 class Planning:
     """One checked request: the problem, solved in stages, post-processed."""
 
     problem_class = Problem  # how the problem is made (a benchmark may make it another way)
 
     def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
-        self.request = request
-        self.problem = self.problem_class(request, occupancy_map)
+        self.request, self.map = request, occupancy_map
+        margin = clearance_margin(request, occupancy_map.clearance(request.unknown_is_free))
+        # With a margin, part of the time: if the margin leaves no path a car-like robot can turn
+        # in (a tight maze), the rest plans without it.
+        within = request.model_copy(update={"time_limit": MARGIN_SHARE * request.time_limit}) if margin else request
+        self.problem = self.problem_class(within, occupancy_map, margin)
 
     def run(self, want_tree: bool = False, trace: bool = False) -> PlanResult:
         """``trace`` records the best raw length over time (one Python call per iteration)."""
@@ -81,7 +90,16 @@ class Planning:
         p.set_up()
         t0 = time.perf_counter()
         solved = StagedSolve(p, t0, trace).run()
+        if p.margin > 0.0 and not any(exact for _, exact in solved.found):
+            p, solved = self._without_margin(t0, trace)
         return finish(p, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
+
+    def _without_margin(self, t0: float, trace: bool) -> tuple[Problem, object]:
+        """The problem again for the robot's own disc, in the time left (the reply's
+        clearance_margin then says 0)."""
+        left = max(self.request.time_limit - (time.perf_counter() - t0), MIN_TIME_LEFT)
+        self.problem = self.problem_class(self.request.model_copy(update={"time_limit": left}), self.map).set_up()
+        return self.problem, StagedSolve(self.problem, time.perf_counter(), trace).run()
 
     def _why_no_path(self, found: str) -> str:
         """``found`` (what the planner ended with), and whether the goal can be reached at all."""

@@ -48,7 +48,7 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
     if not solved.found:
         raise PlanningError(ErrorCode.NO_SOLUTION, why_no_path(
             f"no path found in {req.time_limit:g} s ({p.config.name}, {p.model.name} motion, "
-            f"robot radius {req.robot_radius:g} m)"))
+            f"robot radius {req.robot_radius:g} m{keeping(p)})"))
     exact = any(e for _, e in solved.found)
     candidates = [path for path, e in solved.found if e == exact]
     goal_distance = None
@@ -73,11 +73,19 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
                       map=p.map.name, stats=stats(p, solved, raw_length, simplify_time, started),
                       goal_distance=None if goal_distance is None else round(goal_distance, 6), seed=req.seed,
                       cost=round(length, 6), stopped=solved.stopped, cusps=notes.cusps,
+                      clearance_margin=round(p.margin, 4) if req.clearance is not None else None,
                       waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature.round(4),
                                           direction=notes.direction))
     return PlanResult(reply, tree(p) if want_tree and solved.planner is not None else None,
                       planning_time if reached_target else None,
                       solved.trace)
+
+
+def keeping(problem: Problem) -> str:
+    """What a no_solution says of the clearance margin planned with, if any."""
+    if problem.margin <= 0.0:
+        return ""
+    return f", keeping {problem.margin:.3f} m from obstacles: a smaller clearance.preferred allows tighter paths"
 
 
 def simplify(problem: Problem, candidates: list) -> float:

@@ -20,13 +20,15 @@ from planner_service.protocol.requests import PlanRequest
 class Problem:
     """One request's problem, for a request that has passed ``checks.check_request``."""
 
-    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
+    def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap, margin: float = 0.0):
         self.request = request
         self.map = occupancy_map
         self.config: PlannerConfig = planner_config(request.planner, request.motion)
         self.field = occupancy_map.clearance(request.unknown_is_free)
         self.model = make_motion_model(request.motion, request.turning_radius, self.field.free_bounds)
-        self.checker = ValidityChecker(self.field, request.robot_radius, self.model, occupancy_map.resolution)
+        self.margin = margin  # [m] kept from obstacles beyond the robot's radius (clearance_margin.py)
+        self.disc_radius = request.robot_radius + margin  # the disc the path is planned for
+        self.checker = ValidityChecker(self.field, self.disc_radius, self.model, occupancy_map.resolution)
         self.ss = None
         self.si = None
         self.goal = None

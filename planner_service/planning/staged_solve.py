@@ -148,7 +148,7 @@ class StagedSolve:
         p, req = self.problem, self.problem.request
         if not p.model.has_heading:
             return None
-        poses = hybrid_astar(p.field, req.robot_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
+        poses = hybrid_astar(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
                              req.goal_tolerance, LATTICE_SHARE * req.time_limit)
         if poses is None:
             return None
@@ -206,13 +206,13 @@ class StagedSolve:
         """Guide samples through the goal (see goals.py): the path handed over, then the corridor.
         Returns what to do at each iteration while the path is being handed over (else None)."""
         p, req = self.problem, self.problem.request
-        corridor = find_corridor(p.field, req.robot_radius, req.start[:2], req.goal[:2],
+        corridor = find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2],
                                  smoothing=req.turning_radius)
         if corridor is None and handed_over is None:
             return None
         rng = np.random.default_rng(req.seed)
         along = None if corridor is None else corridor.middle if p.model.has_heading else corridor.taut
-        guide = GuidedSampler(along, p.field, req.robot_radius, p.checker.pose_valid, rng, handed_over)
+        guide = GuidedSampler(along, p.field, p.disc_radius, p.checker.pose_valid, rng, handed_over)
         if handed_over is None:
             p.goal.set_guide(guide, GUIDE_SHARE)
             planner.setGoalBias(GUIDE_GOAL_BIAS)

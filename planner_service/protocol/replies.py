@@ -92,6 +92,7 @@ class PlanReply(Reply):
     stopped: str | None = None  # why the planner stopped: converged, time_limit, target_length, ...
     waypoints: Waypoints | None = None
     cusps: list[int] | None = None  # waypoint indices where the direction flips
+    clearance_margin: float | None = None  # [m] kept beyond the robot's radius, when the request asked for clearance
     instance: str | None = Field(default=None, exclude=True)  # who answered (the client library sets it)
 
 

@@ -30,6 +30,14 @@ Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
 Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
 
 
+class ClearanceRequest(BaseModel):
+    """Keep this far from obstacles where the route leaves room (planning/clearance_margin.py)."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False, frozen=True)
+
+    preferred: Annotated[float, Field(ge=0, le=100)] = 0.0  # [m] from the robot's disc; 0: the shortest path
+
+
 class PlanRequest(BaseModel):
     model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -51,6 +59,7 @@ class PlanRequest(BaseModel):
     # the rest of the path the robot is driving, [x, y, yaw] each: where still valid, the first path
     previous_path: Annotated[list[Annotated[list[Coordinate], Field(min_length=3, max_length=3)]],
                              Field(min_length=1, max_length=MAX_PREVIOUS_PATH)] | None = None
+    clearance: ClearanceRequest | None = None
     waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = DEFAULT_WAYPOINT_SPACING
     unknown_is_free: bool = False
     allow_approximate: bool = False

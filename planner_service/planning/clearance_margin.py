@@ -1,0 +1,45 @@
+"""How far from obstacles a path keeps when its request asks for clearance (``clearance.preferred``).
+
+The path is planned for a disc ``margin`` larger than the robot: the margin is the preferred
+clearance where the widest route from start to goal leaves room for it, and nine tenths (PLAY) of
+what that route leaves where it is narrower (a door). So every point of the path keeps at least
+0.9 x min(preferred, the widest route's bottleneck) from obstacles, and the path is the shortest
+(by the same planners, at the same speed) that does. A margin instead of a cost: OMPL's
+optimisers call an objective written in Python tens of thousands of times a second, and such a
+cost (length plus the shortfall of clearance along the path) converged neither in time nor
+away from the walls (measured on the classic query: PROTOCOL.md, "Clearance").
+
+The widest route's bottleneck comes from the pieces of the clearance field's free space
+(reachability.py): the largest m for which start and goal lie in one piece at radius r + m,
+bisected to TOLERANCE; a route wide enough for the preferred clearance costs one lookup.
+"""
+
+from __future__ import annotations
+
+from planner_service.planning.clearance import ClearanceField
+from planner_service.planning.reachability import same_free_region
+from planner_service.protocol.requests import PlanRequest
+
+PLAY = 0.9  # of the bottleneck's room taken as margin: the rest leaves the planner room to pass
+TOLERANCE = 0.002  # [m]
+
+
+def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
+    """The margin [m] to plan with beyond the robot's radius (0 without a preferred clearance)."""
+    preferred = request.clearance.preferred if request.clearance is not None else 0.0
+    if preferred <= 0.0:
+        return 0.0
+    start, goal, radius = request.start[:2], request.goal[:2], request.robot_radius
+
+    def connected(margin: float) -> bool:
+        return same_free_region(field, radius + margin, start, goal)
+
+    if connected(preferred / PLAY):
+        return preferred
+    lo, hi = 0.0, preferred / PLAY
+    if not connected(lo):
+        return 0.0  # no route at all: the planner says why
+    while hi - lo > TOLERANCE:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if connected(mid) else (lo, mid)
+    return PLAY * lo
