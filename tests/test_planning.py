@@ -290,3 +290,16 @@ def test_a_margin_that_leaves_no_room_to_turn_is_dropped_and_the_reply_says_so(t
         reply = plan(parse_plan_request({**request, "motion": motion}), {"corridor": corridor}).reply
         assert reply.clearance_margin == margin, motion
         check_path(reply.wire(), {**request, "motion": motion}, tmp_path / "corridor.yaml")
+
+
+def test_when_neither_the_margin_nor_the_robots_own_disc_gives_a_path_the_refusal_says_both_were_tried(tmp_path):
+    """A corridor 0.45 m wide: a Dubins robot (turning radius 0.2 m) cannot turn round in it even
+    with its own disc (its centre has 0.345 m), and the goal is behind it."""
+    corridor = load_map(write_map(tmp_path, "narrow", box_map(80, 11)))
+    request = {**CLASSIC, "map": "narrow", "start": [2.0, 0.275, 0.0], "goal": [1.0, 0.275], "motion": "dubins",
+               "time_limit": 0.3, "clearance": {"preferred": 0.05}}
+    with pytest.raises(PlanningError) as info:
+        plan(parse_plan_request(request), {"narrow": corridor})
+    assert info.value.code is ErrorCode.NO_SOLUTION
+    assert "in 0.3 s" in info.value.message, info.value.message  # the request's time limit, not the rest
+    assert "first keeping a clearance margin of 0.050 m for 0.18 s, then without it" in info.value.message

@@ -11,17 +11,25 @@ away from the walls (measured on the classic query: PROTOCOL.md, "Clearance").
 
 The widest route's bottleneck comes from the pieces of the clearance field's free space
 (reachability.py): the largest m for which start and goal lie in one piece at radius r + m,
-bisected to TOLERANCE; a route wide enough for the preferred clearance costs one lookup.
+bisected to TOLERANCE; a route wide enough for the preferred clearance costs one lookup. The
+start and the goal are on that route, so a start or goal near a wall limits the margin of the
+whole path to its own room (a robot that must keep the margin everywhere cannot start there).
 """
 
 from __future__ import annotations
 
 from planner_service.planning.clearance import ClearanceField
-from planner_service.planning.reachability import same_free_region
+from planner_service.planning.field_cache import FieldCache
+from planner_service.planning.reachability import label_free_regions, same_free_region
 from planner_service.protocol.requests import PlanRequest
 
 PLAY = 0.9  # of the bottleneck's room taken as margin: the rest leaves the planner room to pass
 TOLERANCE = 0.002  # [m]
+# The margin's labellings (about 20 ms each on turtlebot3_world) in caches of their own, so that
+# they do not push out the robot-radius labels every request's cut_off check reads: the last
+# preferred clearance asked for (requests repeat it), and the bisection's last step.
+PREFERRED = FieldCache(label_free_regions, size=1)
+BISECTION = FieldCache(label_free_regions, size=1)
 
 
 def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
@@ -31,10 +39,10 @@ def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
         return 0.0
     start, goal, radius = request.start[:2], request.goal[:2], request.robot_radius
 
-    def connected(margin: float) -> bool:
-        return same_free_region(field, radius + margin, start, goal)
+    def connected(margin: float, cache: FieldCache = BISECTION) -> bool:
+        return same_free_region(field, radius + margin, start, goal, cache)
 
-    if connected(preferred / PLAY):
+    if connected(preferred / PLAY, PREFERRED):
         return preferred
     lo, hi = 0.0, preferred / PLAY
     if not connected(lo):

@@ -61,7 +61,6 @@ def _plan_checked(request: PlanRequest, occupancy_map: OccupancyMap, want_tree: 
 
 
 MARGIN_SHARE = 0.6  # of the time limit, for planning with a clearance margin
-MIN_TIME_LEFT = 0.05  # [s] for the plan without it
 
 
 class Planning:
@@ -71,11 +70,8 @@ class Planning:
 
     def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
         self.request, self.map = request, occupancy_map
-        margin = clearance_margin(request, occupancy_map.clearance(request.unknown_is_free))
-        # With a margin, part of the time: if the margin leaves no path a car-like robot can turn
-        # in (a tight maze), the rest plans without it.
-        within = request.model_copy(update={"time_limit": MARGIN_SHARE * request.time_limit}) if margin else request
-        self.problem = self.problem_class(within, occupancy_map, margin)
+        self.problem = self.problem_class(request, occupancy_map)
+        self.margin_tried = 0.0  # [m] the clearance margin planned with first, if any
 
     def run(self, want_tree: bool = False, trace: bool = False) -> PlanResult:
         """``trace`` records the best raw length over time (one Python call per iteration)."""
@@ -87,25 +83,28 @@ class Planning:
         if why:  # one lookup in the map's pieces of free space: no planner could find a path
             raise PlanningError(ErrorCode.NO_SOLUTION, f"no path: {why}")
         seeding.mark_used()
+        t0 = time.perf_counter()  # the time limit counts the margin's search too
+        self.margin_tried = clearance_margin(req, p.field)
+        if self.margin_tried > 0.0:
+            # Part of the time: if the margin leaves no path a car-like robot can turn in (a
+            # tight maze), the rest plans for the robot's own disc.
+            within = req.model_copy(update={"time_limit": MARGIN_SHARE * req.time_limit})
+            p = self.problem = self.problem_class(within, self.map, self.margin_tried)
         p.set_up()
-        t0 = time.perf_counter()
         solved = StagedSolve(p, t0, trace).run()
         if p.margin > 0.0 and not any(exact for _, exact in solved.found):
-            p, solved = self._without_margin(t0, trace)
+            p = self.problem = self.problem_class(req, self.map).set_up()
+            solved = StagedSolve(p, t0, trace).run()  # to the request's own time limit
         return finish(p, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
-
-    def _without_margin(self, t0: float, trace: bool) -> tuple[Problem, object]:
-        """The problem again for the robot's own disc, in the time left (the reply's
-        clearance_margin then says 0)."""
-        left = max(self.request.time_limit - (time.perf_counter() - t0), MIN_TIME_LEFT)
-        self.problem = self.problem_class(self.request.model_copy(update={"time_limit": left}), self.map).set_up()
-        return self.problem, StagedSolve(self.problem, time.perf_counter(), trace).run()
 
     def _why_no_path(self, found: str) -> str:
         """``found`` (what the planner ended with), and whether the goal can be reached at all."""
         why = cut_off(self.request, self.problem.field)
         if why:
             return f"{found}: {why}"
+        if self.margin_tried > 0.0:
+            found += (f" (first keeping a clearance margin of {self.margin_tried:.3f} m for "
+                      f"{MARGIN_SHARE * self.request.time_limit:g} s, then without it)")
         turns = "" if self.problem.model.name == "holonomic" else " for a robot that turns in place"
         return f"{found}; the goal is reachable through free space{turns}: give the planner more time, or try " \
                "another planner"
@@ -125,6 +124,7 @@ class Planning:
                                req.robot_radius)
         reply = PlanReply(status="exact", path=pose, length=0.0, planning_time=0.0, planner=p.config.ompl_class,
                           motion=p.model.name, map=p.map.name, seed=req.seed, cost=0.0, stopped="at_goal", cusps=[],
+                          clearance_margin=0.0 if req.clearance is not None else None,
                           waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature,
                                               direction=notes.direction),
                           stats=PlanStats(validity_checks=1, motion_checks=0, tree_size=1, raw_length=0.0,

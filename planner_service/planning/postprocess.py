@@ -48,7 +48,7 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
     if not solved.found:
         raise PlanningError(ErrorCode.NO_SOLUTION, why_no_path(
             f"no path found in {req.time_limit:g} s ({p.config.name}, {p.model.name} motion, "
-            f"robot radius {req.robot_radius:g} m{keeping(p)})"))
+            f"robot radius {req.robot_radius:g} m)"))
     exact = any(e for _, e in solved.found)
     candidates = [path for path, e in solved.found if e == exact]
     goal_distance = None
@@ -79,13 +79,6 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
     return PlanResult(reply, tree(p) if want_tree and solved.planner is not None else None,
                       planning_time if reached_target else None,
                       solved.trace)
-
-
-def keeping(problem: Problem) -> str:
-    """What a no_solution says of the clearance margin planned with, if any."""
-    if problem.margin <= 0.0:
-        return ""
-    return f", keeping {problem.margin:.3f} m from obstacles: a smaller clearance.preferred allows tighter paths"
 
 
 def simplify(problem: Problem, candidates: list) -> float:

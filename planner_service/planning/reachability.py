@@ -18,8 +18,10 @@ from planner_service.planning.clearance import ClearanceField
 from planner_service.planning.field_cache import FieldCache
 
 
-def same_free_region(field: ClearanceField, radius: float, a: tuple[float, float], b: tuple[float, float]) -> bool:
-    labels = REGIONS.get(field, radius)
+def same_free_region(field: ClearanceField, radius: float, a: tuple[float, float], b: tuple[float, float],
+                     cache: FieldCache | None = None) -> bool:
+    """Whether a and b lie in one piece of free space at ``radius``; ``cache`` None: the shared one."""
+    labels = (cache or REGIONS).get(field, radius)
     la, lb = (labels[cell(field, *p)] for p in (a, b))
     return bool(la != 0 and la == lb)
 
