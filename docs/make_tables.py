@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))  # run as a script from anywhere
 from clients import mapping_bench  # noqa: E402
 from clients.slam import bench as slam_bench  # noqa: E402
 from clients.slam import real_bench  # noqa: E402
-from planner_service.tools import bench, chaos_bench, demo, ros2_bench, service_bench, suite  # noqa: E402
+from planner_service.tools import bench, chaos_bench, clearance_bench, demo, ros2_bench, service_bench, suite  # noqa: E402, E501
 
 
 def printed(function, *args) -> str:
@@ -46,6 +46,8 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
     "service-results.json": ("planner-service bench --service --json docs/service-results.json",
                              service_bench.report),
     "suite-results.json": ("planner-service bench --suite --runs 40 --json docs/suite-results.json", suite.report),
+    "clearance-results.json": ("planner-service bench --suite --clearance 0.15 --runs 10 "
+                               "--json docs/clearance-results.json", clearance_bench.report),
     "slam-results.json": ("planner-service bench --slam --runs 20 --solvers --json docs/slam-results.json",
                           slam_tables),
     "slam-scanners.json": ("planner-service bench --slam --scanners hokuyo rplidar front180 sparse90 "

@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--ros2", action="store_true",
                    help="measure the ROS 2 face instead: /map decode + install, GetPlan round trips")
     b.add_argument("--suite", action="store_true",
-                   help="the benchmark suite instead: every case of maps/suite.json x motion x planner")
+                   help="the benchmark suite instead: every case of maps/suite.json x motion x planner (with "
+                        "--clearance M: the default request with and without that preferred clearance)")
     b.add_argument("--cases", help="with --suite: only these cases (comma-separated)")
     b.add_argument("--motions", default="dubins,holonomic", help="with --suite: motion models")
     b.add_argument("--scans", type=int, metavar="N", help="with --slam --real: only each log's first N scans")
@@ -333,6 +334,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from planner_service.tools.ros2_bench import run_ros2_bench
 
         return run_ros2_bench(args)
+    if args.suite and args.clearance is not None:
+        from planner_service.tools.clearance_bench import run_clearance_bench
+
+        return run_clearance_bench(args)
     if args.suite:
         from planner_service.tools.suite import run_suite
 

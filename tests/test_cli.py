@@ -97,6 +97,8 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
     (["--service", "--runs", "10", "--requests", "20", "--repeats", "1", "--clients", "2", "--big-map-side", "400"],
      {"overhead", "throughput_ratio", "two_instances", "memory_bundled_maps"}),
     (["--mapping", "--runs", "2"], {"scans", "uploads"}),
+    (["--suite", "--clearance", "0.15", "--cases", "classic", "--motions", "holonomic", "--runs", "1"],
+     {"preferred", "rows"}),
 ])
 def test_each_benchmark_runs_end_to_end_on_a_small_budget(tmp_path, flags, keys):
     """The benchmark commands the README's figures come from still run (a changed API breaks
