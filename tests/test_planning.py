@@ -302,4 +302,4 @@ def test_when_neither_the_margin_nor_the_robots_own_disc_gives_a_path_the_refusa
         plan(parse_plan_request(request), {"narrow": corridor})
     assert info.value.code is ErrorCode.NO_SOLUTION
     assert "in 0.3 s" in info.value.message, info.value.message  # the request's time limit, not the rest
-    assert "first keeping a clearance margin of 0.050 m for 0.18 s, then without it" in info.value.message
+    assert "first keeping a clearance margin of 0.050 m for 0.12 s, then without it" in info.value.message

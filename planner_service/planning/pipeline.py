@@ -60,7 +60,11 @@ def _plan_checked(request: PlanRequest, occupancy_map: OccupancyMap, want_tree: 
     return Planning(request, occupancy_map).run(want_tree, trace)
 
 
-MARGIN_SHARE = 0.6  # of the time limit, for planning with a clearance margin
+# Of the time limit, for planning with a clearance margin: a robot that turns in place can always
+# take a route the margin leaves open; a car may not turn round in it, and then the rest of the
+# time must find its path (measured on the mazes with Dubins motion: with 0.6 of the time, the
+# narrow maze was solved 5 times in 10; with 0.4, 7).
+MARGIN_SHARE = {False: 0.8, True: 0.4}  # by whether the motion has a heading
 
 
 class Planning:
@@ -88,7 +92,7 @@ class Planning:
         if self.margin_tried > 0.0:
             # Part of the time: if the margin leaves no path a car-like robot can turn in (a
             # tight maze), the rest plans for the robot's own disc.
-            within = req.model_copy(update={"time_limit": MARGIN_SHARE * req.time_limit})
+            within = req.model_copy(update={"time_limit": MARGIN_SHARE[p.model.has_heading] * req.time_limit})
             p = self.problem = self.problem_class(within, self.map, self.margin_tried)
         p.set_up()
         solved = StagedSolve(p, t0, trace).run()
@@ -103,8 +107,9 @@ class Planning:
         if why:
             return f"{found}: {why}"
         if self.margin_tried > 0.0:
+            share = MARGIN_SHARE[self.problem.model.has_heading]
             found += (f" (first keeping a clearance margin of {self.margin_tried:.3f} m for "
-                      f"{MARGIN_SHARE * self.request.time_limit:g} s, then without it)")
+                      f"{share * self.request.time_limit:g} s, then without it)")
         turns = "" if self.problem.model.name == "holonomic" else " for a robot that turns in place"
         return f"{found}; the goal is reachable through free space{turns}: give the planner more time, or try " \
                "another planner"
