@@ -7,7 +7,8 @@ what that route leaves where it is narrower (a door). So every point of the path
 (by the same planners, at the same speed) that does. A margin instead of a cost: OMPL's
 optimisers call an objective written in Python tens of thousands of times a second, and such a
 cost (length plus the shortfall of clearance along the path) converged neither in time nor
-away from the walls (measured on the classic query: PROTOCOL.md, "Clearance").
+away from the walls (measured on the classic query: docs/benchmarks.md, "Keeping away from
+walls", where ``bench --suite --clearance`` measures this margin).
 
 The widest route's bottleneck comes from the pieces of the clearance field's free space
 (reachability.py): the largest m for which start and goal lie in one piece at radius r + m,

@@ -63,7 +63,7 @@ def _plan_checked(request: PlanRequest, occupancy_map: OccupancyMap, want_tree: 
 # Of the time limit, for planning with a clearance margin: a robot that turns in place can always
 # take a route the margin leaves open; a car may not turn round in it, and then the rest of the
 # time must find its path (measured on the mazes with Dubins motion: with 0.6 of the time, the
-# narrow maze was solved 5 times in 10; with 0.4, 7).
+# narrow maze was solved 5 times in 10; with 0.4, 7 and 9 times in two runs).
 MARGIN_SHARE = {False: 0.8, True: 0.4}  # by whether the motion has a heading
 
 
