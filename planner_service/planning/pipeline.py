@@ -22,7 +22,7 @@ from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import normalize_angle
 from planner_service.planning.postprocess import PlanResult, finish
 from planner_service.planning.problem import Problem
-from planner_service.planning.staged_solve import StagedSolve
+from planner_service.planning.staged_solve import Solved, StagedSolve
 from planner_service.planning.waypoint_notes import waypoint_notes
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.limits import SIMPLIFY_MAX_TIME
@@ -89,17 +89,23 @@ class Planning:
         seeding.mark_used()
         t0 = time.perf_counter()  # the time limit counts the margin's search too
         self.margin_tried = clearance_margin(req, p.field)
-        if self.margin_tried > 0.0:
-            # Part of the time: if the margin leaves no path a car-like robot can turn in (a
-            # tight maze), the rest plans for the robot's own disc.
-            within = req.model_copy(update={"time_limit": MARGIN_SHARE[p.model.has_heading] * req.time_limit})
-            p = self.problem = self.problem_class(within, self.map, self.margin_tried)
-        p.set_up()
-        solved = StagedSolve(p, t0, trace).run()
-        if p.margin > 0.0 and not any(exact for _, exact in solved.found):
-            p = self.problem = self.problem_class(req, self.map).set_up()
-            solved = StagedSolve(p, t0, trace).run()  # to the request's own time limit
-        return finish(p, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
+        solved = self._solve_with_margin(t0, trace) if self.margin_tried > 0.0 else None
+        if solved is None:  # no margin asked for, or it left no path: the robot's own disc
+            solved = StagedSolve(p.set_up(), t0, trace).run()  # to the request's own time limit
+        return finish(self.problem, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
+
+    def _solve_with_margin(self, t0: float, trace: bool) -> Solved | None:
+        """The disc the margin larger, in part of the time; None when that finds no exact path
+        (a car-like robot that cannot turn round with the margin, in a tight maze): the rest of
+        the time then plans for the robot's own disc, the problem made already."""
+        req = self.request
+        within = req.model_copy(update={"time_limit": MARGIN_SHARE[self.problem.model.has_heading] * req.time_limit})
+        with_margin = self.problem_class(within, self.map, self.margin_tried).set_up()
+        solved = StagedSolve(with_margin, t0, trace).run()
+        if not any(exact for _, exact in solved.found):
+            return None
+        self.problem = with_margin
+        return solved
 
     def _why_no_path(self, found: str) -> str:
         """``found`` (what the planner ended with), and whether the goal can be reached at all."""
