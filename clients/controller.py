@@ -40,7 +40,7 @@ from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.service.zenoh_config import SessionSettings
 from planner_service.service.zenoh_flags import add_session_flags, renamed_flags, session_settings
 from planner_service.tools.program import EXIT_FAILED, EXIT_OK, run_program
-from planner_service.tools.request_flags import add_planner_flag
+from planner_service.tools.request_flags import add_clearance_flag, add_planner_flag, clearance_fields
 
 from .control import CuspTracker, FieldController, FieldSettings, TrackerSettings
 from .geometry import ObstacleGeometry
@@ -171,7 +171,7 @@ class ControllerSettings:
                 "robot_radius": self.radius + self.safety_margin, "time_limit": self.time_limit,
                 "goal_tolerance": self.goal_tolerance * 0.5, "waypoint_spacing": 0.02,
                 "unknown_is_free": self.unknown_is_free,
-                **({"clearance": {"preferred": self.clearance}} if self.clearance is not None else {})}
+                **clearance_fields(self.clearance)}
 
 
 class Controller:
@@ -516,8 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-turn-rate", type=float, default=BURGER_TURN_RATE)
     p.add_argument("--radius", type=float, default=BURGER_RADIUS, help="robot radius [m]")
     p.add_argument("--safety-margin", type=float, default=0.03, help="added to the radius when planning [m]")
-    p.add_argument("--clearance", type=float, metavar="METRES",
-                   help="ask each plan to keep this far from obstacles where the route has room")
+    add_clearance_flag(p)
     p.add_argument("--goal-tolerance", type=float, default=DEFAULT_GOAL_TOLERANCE)
     p.add_argument("--replan-distance", type=float, default=0.15, help="replan when this far off the path [m]")
     p.add_argument("--timeout", type=float, default=120.0)

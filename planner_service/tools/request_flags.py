@@ -35,8 +35,17 @@ def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True
     p.add_argument("--spacing", type=float, default=DEFAULT_WAYPOINT_SPACING, help="max distance between waypoints [m]")
     p.add_argument("--unknown-is-free", action="store_true")
     p.add_argument("--allow-approximate", action="store_true")
+    add_clearance_flag(p)
+
+
+def add_clearance_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clearance", type=float, metavar="METRES",
                    help="keep this far from obstacles where the route has room (request field clearance.preferred)")
+
+
+def clearance_fields(preferred: float | None) -> dict:
+    """A plan request's clearance field for ``--clearance`` (none without it)."""
+    return {} if preferred is None else {"clearance": {"preferred": preferred}}
 
 
 def add_planner_flag(p: argparse.ArgumentParser) -> None:
@@ -58,7 +67,6 @@ def request_from_args(args: argparse.Namespace, map_name: str, **override) -> di
     for key in ("planner", "target_length", "max_iterations", "seed"):
         if getattr(args, key, None) is not None:
             request[key] = getattr(args, key)
-    if getattr(args, "clearance", None) is not None:
-        request["clearance"] = {"preferred": args.clearance}
+    request.update(clearance_fields(getattr(args, "clearance", None)))
     request.update(override)
     return request
