@@ -71,7 +71,8 @@ def run_demo(args) -> int:
     say(f"  drive time       {s['drive_time']:.1f} s  ({s['drive_time'] / max(s['path_length'] / 0.22, 1e-9):.2f} x "
         f"path length / max speed)")
     say(f"  max cross-track  {s['max_cross_track']:.3f} m")
-    say(f"  min clearance    {s['min_clearance']:.3f} m (robot disc to the nearest obstacle)")
+    if s["min_clearance"] is not None:
+        say(f"  min clearance    {s['min_clearance']:.3f} m (robot disc to the nearest obstacle)")
     say(f"  replans          {s['replans']}")
     say(f"  wrote {args.out} and {args.record}")
     print(json.dumps(s), file=sys.stderr)

@@ -29,9 +29,10 @@ from planner_service.ros2.action_client import ActionClient
 from planner_service.ros2.messages import TYPES, T, map_to_occupancy_grid, pose_stamped
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Wire
+from planner_service.service.client import PlannerClient, PlannerError
 from planner_service.service.zenoh_config import make_config
 from planner_service.tools.demo import START, drive
-from planner_service.tools.processes import Processes, router_and_instances
+from planner_service.tools.processes import Processes, router_and_instances, wait_until
 from planner_service.tools.program import ProgramError
 
 GOAL = (1.5, 1.5, 0.0)
@@ -92,11 +93,28 @@ def ros2_world(say, bag: Path, *serve_flags: str):
             recorder = BagRecorder(session, wire, bag)
             node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
                 map_to_occupancy_grid(resolve_map("turtlebot3_world")))
+            _wait_for_the_service_to_have(connect, "map")
             try:
                 yield connect, node, recorder
             finally:
                 recorder.close()
                 node.close()
+
+
+def _wait_for_the_service_to_have(connect: str, name: str, timeout: float = 30.0) -> None:
+    """As a user waits for RViz to show the map before sending a goal: a goal sent while the service
+    is still loading /map would be refused ``unknown_map``."""
+    def has_it() -> bool:
+        try:
+            return any(info.name == name for info in client.maps())
+        except PlannerError:
+            return False
+
+    with PlannerClient(connect) as client:
+        try:
+            wait_until(has_it, timeout, f"the service to load /map as map {name!r}")
+        except AssertionError as e:
+            raise ProgramError(f"demo: {e} in {timeout:.0f} s") from None
 
 
 def run_ros2_demo(args) -> int:
@@ -123,12 +141,17 @@ def run_ros2_demo(args) -> int:
     s = result.summary
     say("")
     say(f"  {result.reason}")
-    say(f"  path length      {s['path_length']:.3f} m, drive time {s['drive_time']:.1f} s")
-    say(f"  max cross-track  {s['max_cross_track']:.3f} m, min clearance {s['min_clearance']:.3f} m")
-    say("  recorded         " + ", ".join(f"{topic} {n}" for topic, n in recorder.counts.items()))
-    say(f"  wrote the rosbag2 folder {bag} (MCAP; ros2 bag play {bag}, or open it in Foxglove)")
+    _say_drive(say, s, recorder, bag)
     print(json.dumps({**s, "recorded": recorder.counts}), flush=True)
     return 0 if result.reached else 1
+
+
+def _say_drive(say, s: dict, recorder: BagRecorder, bag: Path) -> None:
+    clearance = "none measured" if s["min_clearance"] is None else f"{s['min_clearance']:.3f} m"
+    say(f"  path length      {s['path_length']:.3f} m, drive time {s['drive_time']:.1f} s")
+    say(f"  max cross-track  {s['max_cross_track']:.3f} m, min clearance {clearance}")
+    say("  recorded         " + ", ".join(f"{topic} {n}" for topic, n in recorder.counts.items()))
+    say(f"  wrote the rosbag2 folder {bag} (MCAP; ros2 bag play {bag}, or open it in Foxglove)")
 
 
 NAVIGATE = "nav2_msgs/action/NavigateToPose"
@@ -164,10 +187,7 @@ def run_nav2_demo(args) -> int:
     s = outcome["drive"].summary
     say(f"  NavigateToPose ended with status {status} (4: succeeded), error_code {error[0]} {error[1]!r}")
     say(f"  {s['reason']}")
-    say(f"  path length      {s['path_length']:.3f} m, drive time {s['drive_time']:.1f} s")
-    say(f"  max cross-track  {s['max_cross_track']:.3f} m, min clearance {s['min_clearance']:.3f} m")
-    say("  recorded         " + ", ".join(f"{topic} {n}" for topic, n in recorder.counts.items()))
-    say(f"  wrote the rosbag2 folder {bag} (MCAP; ros2 bag play {bag}, or open it in Foxglove)")
+    _say_drive(say, s, recorder, bag)
     print(json.dumps({**s, "status": status, "recorded": recorder.counts}), flush=True)
     return 0 if status == 4 and s["reached"] else 1
 
