@@ -18,7 +18,6 @@ import json
 import math
 import sys
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -42,6 +41,7 @@ from planner_service.service.zenoh_flags import add_session_flags, renamed_flags
 from planner_service.tools.program import EXIT_FAILED, EXIT_OK, run_program
 from planner_service.tools.request_flags import add_clearance_flag, add_planner_flag, clearance_fields
 
+from . import clock
 from .control import CuspTracker, FieldController, FieldSettings, TrackerSettings
 from .geometry import ObstacleGeometry
 from .latest_pose import LatestPose
@@ -251,24 +251,24 @@ class Controller:
         if previous is not None and len(previous):  # where still valid, the service starts from it
             request["previous_path"] = np.round(previous, 4).tolist()
         start = (pose["x"], pose["y"], pose["yaw"])
-        now = time.monotonic()
+        now = clock.monotonic()
         map_end, service_end, backoff = now + st.map_timeout, now + st.outage_grace, RETRY_FIRST
         while True:
             try:
                 reply = self.client.plan(st.map, start, self.goal, **request)
                 break
             except PlannerError as e:
-                now = time.monotonic()
-                if e.code == ErrorCode.UNKNOWN_MAP and self.map_changed.wait(max(0.0, map_end - now)):
+                now = clock.monotonic()
+                if e.code == ErrorCode.UNKNOWN_MAP and clock.wait(self.map_changed, map_end - now):
                     self.map_changed.clear()
                     continue
                 if not hold or e.code not in RETRIED or now + backoff > service_end:
                     raise
                 print(f"  waiting for the planning service ({e.code.value}): retrying in {backoff:.2f} s, "
                       f"{service_end - now:.0f} s of the outage grace left", file=sys.stderr, flush=True)
-                t0 = time.monotonic()
+                t0 = clock.monotonic()
                 self._hold_still(backoff)
-                result.outage_time += time.monotonic() - t0
+                result.outage_time += clock.monotonic() - t0
                 backoff = min(2 * backoff, RETRY_MAX)
         result.plans.append(reply.path)
         result.plan_time += reply.planning_time
@@ -304,7 +304,7 @@ class Controller:
                 result.reason = f"no plan: {e.code.value}: {e.message}"
                 result.planning_error = e
                 return result
-        t0 = time.monotonic()
+        t0 = clock.monotonic()
         next_tick, last_progress = t0, t0
         quiet_since = None  # while the pose is stale: when it went quiet
         service_seen = bool(self.client and self.client.instances())
@@ -316,7 +316,7 @@ class Controller:
                 result.reason = interrupted
                 break
             pose, age = self.poses.get()
-            now = time.monotonic()
+            now = clock.monotonic()
             elapsed = now - t0
             if age > POSE_STALE:  # never move on a stale pose: hold still, wait out the grace
                 self.send(0.0, 0.0)
@@ -390,7 +390,7 @@ class Controller:
                 print(f"  {elapsed:5.1f} s  left {command['left']:5.2f} m  v {command['v']:5.2f} m/s  "
                       f"cross-track {command['cross_track']:.3f} m", file=sys.stderr, flush=True)
             next_tick = self._tick(next_tick)
-        result.drive_time = result.drive_time or (time.monotonic() - t0)
+        result.drive_time = result.drive_time or (clock.monotonic() - t0)
         result.held_commands = self.held_commands
         return result
 
@@ -398,13 +398,13 @@ class Controller:
     def _tick(next_tick: float) -> float:
         """Sleep to the next control period (a period, not synchronisation); its start."""
         next_tick += 1.0 / CONTROL_RATE
-        time.sleep(max(0.0, next_tick - time.monotonic()))
+        clock.sleep(next_tick - clock.monotonic())
         return next_tick
 
     def _hold_still(self, seconds: float) -> None:
         """Zero velocity at the control rate for ``seconds`` (waiting for the service)."""
-        end, next_tick = time.monotonic() + seconds, time.monotonic()
-        while time.monotonic() < end:
+        end, next_tick = clock.monotonic() + seconds, clock.monotonic()
+        while clock.monotonic() < end:
             self.send(0.0, 0.0)
             next_tick = self._tick(next_tick)
 
@@ -439,7 +439,7 @@ class Controller:
         try:
             return self.plan_from(pose, result, previous=tracker.rest_poses())
         except PlannerError as e:
-            self._replan_after = time.monotonic() + RETRY_MAX
+            self._replan_after = clock.monotonic() + RETRY_MAX
             print(f"  replanning failed ({e.code.value}); keeping the current path", file=sys.stderr, flush=True)
             return None
 
@@ -661,6 +661,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def drive_from_flags(args: argparse.Namespace) -> int:
+    clock.speed()  # a bad PLANNER_SIM_SPEED is reported before anything starts
     settings = settings_from_args(args)
     result = run(settings, session_settings(args))
     if args.result:

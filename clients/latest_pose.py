@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import threading
-import time
+
+from . import clock
 
 
 class LatestPose:
@@ -15,7 +16,7 @@ class LatestPose:
 
     def store(self, pose: dict) -> None:
         with self._cond:
-            self.latest, self.received = pose, time.monotonic()
+            self.latest, self.received = pose, clock.monotonic()
             self._cond.notify_all()
         if self.on_pose is not None:
             self.on_pose(pose)
@@ -27,4 +28,4 @@ class LatestPose:
 
     def get(self) -> tuple[dict | None, float]:
         with self._cond:
-            return self.latest, time.monotonic() - self.received
+            return self.latest, clock.monotonic() - self.received

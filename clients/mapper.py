@@ -13,7 +13,6 @@ import argparse
 import json
 import sys
 import threading
-import time
 from dataclasses import dataclass
 
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
@@ -24,6 +23,7 @@ from planner_service.service.zenoh_config import SessionSettings
 from planner_service.service.zenoh_flags import add_session_flags, renamed_flags, session_settings
 from planner_service.tools.program import run_program
 
+from . import clock
 from .mapping import GridSpec, OccupancyGridMapper
 
 UPLOAD_WAIT = 5.0  # s an upload may take to reach every planning instance (then it is logged, not retried)
@@ -118,12 +118,12 @@ class MapperNode:
             print(f"planner-mapper: saved {path}", flush=True)
 
     def run(self) -> None:
-        last_save = time.monotonic()
-        while not self.stop_event.wait(self.settings.period):
+        last_save = clock.monotonic()
+        while not clock.wait(self.stop_event, self.settings.period):
             self.upload()
-            if self.settings.save and time.monotonic() - last_save >= self.settings.save_every:
+            if self.settings.save and clock.monotonic() - last_save >= self.settings.save_every:
                 self.save()
-                last_save = time.monotonic()
+                last_save = clock.monotonic()
 
     def close(self) -> None:
         self.stop_event.set()
@@ -171,6 +171,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def run_node(node_class, settings: MapperSettings, session: SessionSettings, prog: str) -> int:
     """Open the session, run the node's upload loop until SIGINT / SIGTERM, save, close."""
+    clock.speed()  # a bad PLANNER_SIM_SPEED is reported before anything starts
     signals = StopSignals()
     session = session.open(timestamping=settings.wire is not None)
     node = node_class(session, settings)

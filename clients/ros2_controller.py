@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 
@@ -20,6 +19,7 @@ from planner_service.ros2.node import Node
 from planner_service.ros2.tf import compose
 from planner_service.ros2.wire import Wire
 
+from . import clock
 from .geometry import nearest_per_sector
 from .latest_pose import LatestPose
 
@@ -57,7 +57,7 @@ class RosRobot(LatestPose):
             return
         x, y, heading = compose(self.map_to_odom, values)
         self.store({"x": x, "y": y, "yaw": heading, "v": float(odom.twist.twist.linear.x),
-                    "w": float(odom.twist.twist.angular.z), "t": time.monotonic()})
+                    "w": float(odom.twist.twist.angular.z), "t": clock.monotonic()})
 
     def _on_tf(self, message) -> None:
         for t in message.transforms:

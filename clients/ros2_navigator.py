@@ -17,13 +17,14 @@ import logging
 import math
 import queue
 import threading
-import time
 
 import numpy as np
 
 from planner_service.ros2.actions import ActionServer, Goal
 from planner_service.ros2.messages import T, planar_pose, pose_stamped, yaw_of
 from planner_service.ros2.nav2_codes import FOLLOW_PATH, TO_POSE_CODES, nav2_code
+
+from . import clock
 
 log = logging.getLogger("clients.navigator")
 
@@ -159,7 +160,7 @@ class Navigator:
             if isinstance(path, str):
                 return goal.abort(self._result(FOLLOW, FOLLOW_PATH["invalid_path"], path))
             c.goal, c.given_path = tuple(path[-1]), path
-        self._started, self._goal = time.monotonic(), goal
+        self._started, self._goal = clock.monotonic(), goal
         print(f"planner-controller: {action.rsplit('/', 1)[-1]} to {tuple(round(v, 3) for v in c.goal)}",
               flush=True)
         result = c.drive()
@@ -216,7 +217,7 @@ class Navigator:
     # ---------------------------------------------------------------- feedback
 
     def _on_tick(self, pose: dict, command: dict, elapsed: float, result) -> None:
-        now = time.monotonic()
+        now = clock.monotonic()
         goal = self._goal
         if goal is None or not goal.active or now - self._last_feedback < 1.0 / FEEDBACK_RATE:
             return

@@ -15,7 +15,6 @@ import argparse
 import json
 import math
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,7 @@ from planner_service.ros2.flags import add_ros2_flags, wire_from_args
 from planner_service.service.zenoh_flags import add_session_flags, session_settings
 from planner_service.tools.program import run_program
 
+from . import clock
 from .geometry import ObstacleGeometry
 
 BURGER_SPEED, BURGER_TURN_RATE = 0.22, 2.84
@@ -114,7 +114,7 @@ class SimNode:
         self.lidar = lidar
         self.scan_every = max(1, round(rate / lidar.settings.rate)) if lidar else 0
         self.scans = session.declare_publisher(f"robot/{robot_id}/scan") if lidar else None
-        self.t0 = time.monotonic()
+        self.t0 = clock.monotonic()
         self.stop_event = threading.Event()
         self.publisher = session.declare_publisher(f"robot/{robot_id}/pose")
         self.subscriber = session.declare_subscriber(f"robot/{robot_id}/cmd_vel", self._on_cmd)
@@ -122,7 +122,7 @@ class SimNode:
         self.thread: threading.Thread | None = None
 
     def now(self) -> float:
-        return time.monotonic() - self.t0
+        return clock.monotonic() - self.t0
 
     def _on_cmd(self, sample) -> None:
         try:
@@ -134,7 +134,7 @@ class SimNode:
     def run(self) -> None:
         dt = 1.0 / self.rate
         tick = 0
-        next_time = time.monotonic()
+        next_time = clock.monotonic()
         last = self.now()
         while not self.stop_event.is_set():
             now = self.now()
@@ -157,7 +157,7 @@ class SimNode:
                     face.on_scan(scan)
             tick += 1
             next_time += dt
-            self.stop_event.wait(max(0.0, next_time - time.monotonic()))
+            clock.wait(self.stop_event, next_time - clock.monotonic())
 
     def _odometry(self, pose: dict) -> dict:
         with self.robot.lock:  # from the true pose, not the noisy one --noise publishes
@@ -225,6 +225,7 @@ def run(args: argparse.Namespace) -> int:
     from planner_service.planning.catalog import resolve_map
     from planner_service.service.daemon import StopSignals
 
+    clock.speed()  # a bad PLANNER_SIM_SPEED is reported before anything starts
     signals = StopSignals()
     if args.rate < 100 or args.pose_rate < 20:
         raise ValueError("--rate must be >= 100 Hz and --pose-rate >= 20 Hz")

@@ -93,6 +93,21 @@ def test_drive_the_classic_query_on_turtlebot3_world(network, tmp_path):
     assert counts["/robot/pose"] >= 20 * summary["drive_time"]
 
 
+def test_a_drive_three_times_faster_than_real_time_is_the_same_drive(network, monkeypatch):
+    """PLANNER_SIM_SPEED=3 for the simulator and the controller: the classic query still reaches its
+    goal as closely tracked, in as many robot seconds."""
+    monkeypatch.setenv("PLANNER_SIM_SPEED", "3")
+    robot = sim(network, "turtlebot3_world", (-1.5, -1.5, 0.0))
+    try:
+        code, first, summary, err = finish(controller(network, "--map", "turtlebot3_world", "--goal", "1.5", "1.5",
+                                                      "--seed", "3"))
+    finally:
+        robot.stop()
+    assert code == 0 and summary["reached"], err
+    assert summary["max_cross_track"] <= 0.05 and summary["min_clearance"] >= 0.01
+    assert summary["drive_time"] <= 1.3 * summary["path_length"] / 0.22
+
+
 def door_with_a_box() -> dict:
     """The door map as an OccupancyGrid, with a box in the second room on the line to the goal."""
     door = load_map(MAPS / "door.yaml")

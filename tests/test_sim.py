@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -115,3 +118,44 @@ def test_the_simulator_process_drives_on_commands_and_stops_without_them():
             assert np.median(rates) <= 1 / 20, "at least 20 poses a second"
     finally:
         assert sim.stop() == 0
+
+
+def test_at_a_sim_speed_robot_time_runs_that_many_times_faster_with_the_same_physics(monkeypatch):
+    """PLANNER_SIM_SPEED (clients/clock.py): the poses' robot time runs 4 x wall time, and the robot
+    still covers v x robot time."""
+    monkeypatch.setenv("PLANNER_SIM_SPEED", "4")
+    port = free_port()
+    sim = Process("--map", "door", "--pose", "1.0", "1.5", "0.0", "--mode", "peer", "--listen", endpoint(port),
+                  module="clients.sim").wait_ready()
+    poses: list[tuple[float, dict]] = []
+    got = threading.Condition()
+
+    def on_pose(sample):
+        with got:
+            poses.append((time.monotonic(), json.loads(sample.payload.to_bytes())))
+            got.notify_all()
+
+    try:
+        with zenoh.open(make_config(mode="client", connect=[endpoint(port)])) as session:
+            session.declare_subscriber("robot/robot1/pose", on_pose)
+            cmd = session.declare_publisher("robot/robot1/cmd_vel")
+            for _ in range(40):  # commands at 40 Hz of robot time, 0.25 s of it between them at most
+                cmd.put(json.dumps({"v": 0.2, "w": 0.0}))
+                with got:
+                    target = len(poses) + 2
+                    got.wait_for(lambda target=target: len(poses) >= target, 5)
+            with got:
+                moving = [(wall, pose) for wall, pose in poses if pose["v"] > 0.19]
+        (wall0, first), (wall1, last) = moving[0], moving[-1]
+        assert (last["t"] - first["t"]) / (wall1 - wall0) == pytest.approx(4.0, rel=0.2)
+        assert last["x"] - first["x"] == pytest.approx(0.2 * (last["t"] - first["t"]), abs=0.01)
+    finally:
+        assert sim.stop() == 0
+
+
+@pytest.mark.parametrize("value", ["fast", "nan", "0", "1e9"])
+def test_a_bad_sim_speed_is_refused_before_the_robot_starts(monkeypatch, value):
+    monkeypatch.setenv("PLANNER_SIM_SPEED", value)
+    run = subprocess.run([sys.executable, "-m", "clients.sim", "--map", "door", "--pose", "1", "1.5", "0",
+                          "--connect", endpoint(free_port())], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and run.stderr.startswith("planner-sim: PLANNER_SIM_SPEED must be")
