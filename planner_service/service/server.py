@@ -65,6 +65,7 @@ class PlannerService:
         self._token = None
         self._publisher = None
         self._stop_load = threading.Event()
+        self._load_changed = threading.Event()  # a change came too soon after the last publication
         pool.on_change = self.publish_load
         self.uploads = UploadRate()
 
@@ -89,6 +90,7 @@ class PlannerService:
         """Stop taking queries, answer or fail what is in flight, then leave the network."""
         self._closing = True
         self._stop_load.set()
+        self._load_changed.set()
         if self._token is not None:
             self._token.undeclare()
         self.pool.close(grace)
@@ -240,9 +242,15 @@ class PlannerService:
         self._guard(query, "health", lambda: self._reply(query, self.health()))
 
     def publish_load(self, force: bool = False) -> None:
-        """Publish the load, at most every LOAD_MIN_INTERVAL unless forced (the heartbeat)."""
+        """Publish the load, at most every LOAD_MIN_INTERVAL unless forced (the heartbeat). A change
+        that comes sooner is published by the heartbeat thread once the interval is over: dropped,
+        an instance that went idle just after a publication looked busy until the next heartbeat,
+        a second on, and clients sent everything to the other instances meanwhile."""
         now = time.monotonic()
-        if self._publisher is None or self._closing or (not force and now - self._last_load < LOAD_MIN_INTERVAL):
+        if self._publisher is None or self._closing:
+            return
+        if not force and now - self._last_load < LOAD_MIN_INTERVAL:
+            self._load_changed.set()
             return
         self._last_load = now
         stats = self.pool.stats()
@@ -253,8 +261,12 @@ class PlannerService:
             pass
 
     def _load_heartbeat(self) -> None:
-        while not self._stop_load.wait(LOAD_PERIOD):
-            self.publish_load(force=True)
+        while not self._stop_load.is_set():
+            if self._load_changed.wait(LOAD_PERIOD):
+                self._load_changed.clear()
+                self._stop_load.wait(max(0.0, self._last_load + LOAD_MIN_INTERVAL - time.monotonic()))
+            if not self._stop_load.is_set():
+                self.publish_load(force=True)
 
 
 def _payload(query: zenoh.Query) -> bytes:
