@@ -1,8 +1,9 @@
 """Every planner name we advertise, with every motion model: it plans (a path the independent
 checker accepts) or it is refused up front with ``unknown_planner`` and the reason.
 
-Each planner runs in a process of its own, so a crash inside OMPL fails one case instead of the
-suite; the generous process timeout catches a planner that ignores its time limit.
+Each planner plans each motion in a process of its own (forked from one that imported everything
+once), so a crash inside OMPL fails one case instead of the suite; an alarm in that process catches
+a planner that ignores its time limit.
 """
 
 from __future__ import annotations
@@ -18,16 +19,23 @@ from planner_service.planning.planners import MOTIONS, OMPL_PLANNERS, OPTIMIZING
 from tests.conftest import CLASSIC, TB3_YAML
 from tests.exact_geometry import check_path
 
+# The planners are planned once for the module (one process importing OMPL once): one worker.
+pytestmark = pytest.mark.xdist_group("test_planners")
+
 # An optimiser's time limit: a converging one stops sooner; the others need a first path within it,
 # and under the suite's load on a slow afternoon 0.3 s was once too little for BITstar with
 # Reeds-Shepp (seeded, it finds one in about 0.25 s on an idle machine).
 TIME_LIMIT = 1.0
+# A planner stops at its first path shorter than this (the classic query's shortest is 4.24 m): what
+# is judged is that it plans a valid path, and the time an optimiser (or PRM, which grows its
+# roadmap to the time limit) would spend improving it is not.
+TARGET_LENGTH = 8.0
 FIRST_PATH_LIMIT = 3.0  # for planners that stop at their first path: it costs nothing when they find one
 PER_MOTION = FIRST_PATH_LIMIT + 3.0 + 1.0  # the longest time limit, the worker pool's deadline grace, a fresh process
 
-# Each motion is planned in a child forked before any planning (OMPL takes the seed only there):
-# a crash inside OMPL kills that child alone, and the imports are paid once, not once per motion
-# (a seeded plan in a process that already planned would start a forkserver of its own).
+# Each planner's plan of each motion runs in a child forked before any planning (OMPL takes the seed
+# only there): a crash inside OMPL kills that child alone, and the imports are paid once for all
+# planners (a seeded plan in a process that already planned would start a forkserver of its own).
 PLAN_EACH_MOTION = """
 import json, os, signal, sys, traceback
 from ompl import util as ou
@@ -36,49 +44,60 @@ from planner_service.planning.catalog import resolve_map
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
-request = json.loads(sys.argv[1])
-world = resolve_map(request["map"])
-crashed = []
-for motion in json.loads(sys.argv[2]):
-    sys.stdout.flush()
-    child = os.fork()
-    if child == 0:
-        signal.alarm(int(sys.argv[3]))  # a planner that ignores its time limit dies here, not orphaned
-        code = 0
-        try:
-            reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply.wire()
-            print(json.dumps({"motion": motion, "reply": reply}), flush=True)
-        except PlanningError as e:
-            print(json.dumps({"motion": motion, "error": e.to_dict()["error"]}), flush=True)
-        except BaseException:
-            traceback.print_exc()
-            code = 1
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os._exit(code)
-    _, status = os.waitpid(child, 0)
-    if status != 0:
-        crashed.append(f"{motion}: wait status {status}")
-sys.exit("; ".join(crashed) if crashed else 0)
+requests, motions, alarm = json.loads(sys.argv[1]), json.loads(sys.argv[2]), int(sys.argv[3])
+world = resolve_map(requests[0]["map"])
+for request in requests:
+    for motion in motions:
+        said = {"planner": request["planner"], "motion": motion}
+        sys.stdout.flush()
+        child = os.fork()
+        if child == 0:
+            signal.alarm(alarm)  # a planner that ignores its time limit dies here, not orphaned
+            code = 0
+            try:
+                reply = plan(parse_plan_request({**request, "motion": motion}), {world.name: world}).reply.wire()
+                print(json.dumps({**said, "reply": reply}), flush=True)
+            except PlanningError as e:
+                print(json.dumps({**said, "error": e.to_dict()["error"]}), flush=True)
+            except BaseException:
+                traceback.print_exc()
+                code = 1
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(code)
+        _, status = os.waitpid(child, 0)
+        if status != 0:
+            print(json.dumps({**said, "crashed": f"wait status {status}"}), flush=True)
 """
+PLANNERS = list(REGISTRY) + list(OMPL_PLANNERS)
 
 
-@pytest.mark.parametrize("planner", list(REGISTRY) + list(OMPL_PLANNERS))
-def test_each_planner_plans_or_is_refused_with_each_motion(planner, tb3):
+def planner_request(planner: str) -> dict:
     optimizing = planner in REGISTRY and REGISTRY[planner].optimizing or planner in OPTIMIZING
     # Seeded, so a run is reproducible; a planner that stops at its first path gets more time,
     # which costs nothing when it finds one (BFMT with Reeds-Shepp misses a quarter of 0.3 s runs,
     # and under the suite's load it once took more than 1 s).
-    request = {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT if optimizing else FIRST_PATH_LIMIT,
-               "seed": 7}
-    run = subprocess.run([sys.executable, "-c", PLAN_EACH_MOTION, json.dumps(request), json.dumps(MOTIONS),
-                          str(math.ceil(2 * PER_MOTION))],
-                         capture_output=True, text=True, timeout=PER_MOTION * len(MOTIONS) + 10)
-    assert run.returncode == 0, f"{planner} crashed (exit {run.returncode}): {run.stderr[-500:]}"
-    outcomes = {o["motion"]: o for o in map(json.loads, run.stdout.splitlines())}
-    assert set(outcomes) == set(MOTIONS)
-    for motion, outcome in outcomes.items():
+    return {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT if optimizing else FIRST_PATH_LIMIT,
+            "target_length": TARGET_LENGTH, "seed": 7}
+
+
+@pytest.fixture(scope="module")
+def outcomes() -> dict[tuple[str, str], dict]:
+    """Every planner with every motion, planned once for the module: (planner, motion) -> outcome."""
+    run = subprocess.run([sys.executable, "-c", PLAN_EACH_MOTION, json.dumps([planner_request(p) for p in PLANNERS]),
+                          json.dumps(MOTIONS), str(math.ceil(2 * PER_MOTION))],
+                         capture_output=True, text=True, timeout=PER_MOTION * len(MOTIONS) * len(PLANNERS) + 10)
+    assert run.returncode == 0, run.stderr[-2000:]
+    return {(o["planner"], o["motion"]): o for o in map(json.loads, run.stdout.splitlines())}
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_each_planner_plans_or_is_refused_with_each_motion(planner, outcomes):
+    request = planner_request(planner)
+    for motion in MOTIONS:
+        outcome = outcomes.get((planner, motion))
+        assert outcome is not None and "crashed" not in outcome, f"{planner} with {motion}: {outcome}"
         ompl_class = REGISTRY[planner].ompl_class if planner in REGISTRY else planner
         if (ompl_class, motion) in UNSUPPORTED:
             assert outcome["error"]["code"] == "unknown_planner", outcome
