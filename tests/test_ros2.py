@@ -91,6 +91,10 @@ def rmw():
 
             sdk.get_registry(str(write_definitions(folder)))
             port = int(connect.rsplit(":", 1)[1])
+            # The SDK keeps one session, opened by its first call that needs one: load_message_type
+            # opens it to its default, tcp/127.0.0.1:7447 (another test's service, or nobody), and
+            # every later router_port is then ignored. Opened here, to this module's router.
+            sdk.ZenohSession.get_instance(router_port=port)
             yield sdk, port, connect, group
             sdk.ZenohSession.get_instance(router_port=port).close()
     finally:
@@ -99,10 +103,14 @@ def rmw():
 
 
 def get_plan_client(sdk, port: int):
+    """The SDK's GetPlan client, once its querier has matched the server (a ROS client's
+    wait_for_service; the SDK's call does not wait for the server, it waits for an answer)."""
     sdk.load_message_type("nav_msgs/msg/Path")  # the SDK's service client does not load nested types itself
     request, response = DEFINITIONS["nav_msgs/srv/GetPlan.srv"].split("---\n")
-    return sdk.ROS2ServiceClient("/planner/get_plan", GET_PLAN, request_definition=request,
-                                 response_definition=response, router_port=port, timeout=20)
+    client = sdk.ROS2ServiceClient("/planner/get_plan", GET_PLAN, request_definition=request,
+                                   response_definition=response, router_port=port, timeout=20)
+    wait_until(lambda: client.querier.matching_status.matching, 10, "the SDK's client to see /planner/get_plan")
+    return client
 
 
 def start_ros_drive(group, connect: str, robot: str, result_file: Path):
