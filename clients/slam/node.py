@@ -200,7 +200,7 @@ def run_slam_node(args: argparse.Namespace) -> int:
 
 def run_replay(args) -> int:
     say = lambda line: print(f"planner-slam: {line}", file=sys.stderr, flush=True)  # noqa: E731
-    progress = lambda n: n % 500 == 0 and say(f"{n} scans ...")  # noqa: E731
+    progress = lambda n: (n == 100 or n % 500 == 0) and say(f"{n} scans ...")  # noqa: E731 - early, then steady
     relations = read_relations(args.relations) if getattr(args, "relations", None) else None
     log = open_log(args.log, getattr(args, "scan_topic", None), getattr(args, "odom_topic", None), warn=say)
     mount, mount_from = scanner_mount(args.scanner_mount, log)
