@@ -4,8 +4,7 @@
 robot-side program that drives it (simulator, controller, navigator, mapper): with 2, a second of
 robot time passes in half a second of wall time, so the robot drives the same path with the same
 commands in half the time. Each program reads it once, from the environment, so every process of
-one run shares it. Service-side time (a plan's time limit,
-a request's timeout) stays wall time.
+one run shares it. Service-side time (a plan's time limit, a request's timeout) stays wall time.
 """
 
 from __future__ import annotations

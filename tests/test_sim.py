@@ -139,15 +139,16 @@ def test_at_a_sim_speed_robot_time_runs_that_many_times_faster_with_the_same_phy
         with zenoh.open(make_config(mode="client", connect=[endpoint(port)])) as session:
             session.declare_subscriber("robot/robot1/pose", on_pose)
             cmd = session.declare_publisher("robot/robot1/cmd_vel")
-            for _ in range(40):  # commands at 40 Hz of robot time, 0.25 s of it between them at most
+            for _ in range(100):  # a command every 2 poses (25 Hz of robot time): 4 s of it, 1 s of wall time
                 cmd.put(json.dumps({"v": 0.2, "w": 0.0}))
                 with got:
                     target = len(poses) + 2
                     got.wait_for(lambda target=target: len(poses) >= target, 5)
             with got:
                 moving = [(wall, pose) for wall, pose in poses if pose["v"] > 0.19]
-        (wall0, first), (wall1, last) = moving[0], moving[-1]
-        assert (last["t"] - first["t"]) / (wall1 - wall0) == pytest.approx(4.0, rel=0.2)
+        wall, robot = np.array([w for w, _ in moving]), np.array([pose["t"] for _, pose in moving])
+        assert np.polyfit(wall, robot, 1)[0] == pytest.approx(4.0, rel=0.2), "robot seconds per wall second"
+        first, last = moving[0][1], moving[-1][1]
         assert last["x"] - first["x"] == pytest.approx(0.2 * (last["t"] - first["t"]), abs=0.01)
     finally:
         assert sim.stop() == 0
