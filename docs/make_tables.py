@@ -23,7 +23,16 @@ sys.path.insert(0, str(ROOT))  # run as a script from anywhere
 from clients import mapping_bench  # noqa: E402
 from clients.slam import bench as slam_bench  # noqa: E402
 from clients.slam import real_bench  # noqa: E402
-from planner_service.tools import bench, chaos_bench, clearance_bench, demo, ros2_bench, service_bench, suite  # noqa: E402, E501
+from planner_service.tools import (  # noqa: E402
+    bench,
+    chaos_bench,
+    clearance_bench,
+    demo,
+    maze_bench,
+    ros2_bench,
+    service_bench,
+    suite,
+)
 
 
 def printed(function, *args) -> str:
@@ -48,6 +57,8 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
     "suite-results.json": ("planner-service bench --suite --runs 40 --json docs/suite-results.json", suite.report),
     "clearance-results.json": ("planner-service bench --suite --clearance 0.15 --runs 10 "
                                "--json docs/clearance-results.json", clearance_bench.report),
+    "maze-results.json": ("planner-service bench --mazes 8 --runs 5 --json docs/maze-results.json",
+                          maze_bench.report),
     "slam-results.json": ("planner-service bench --slam --runs 20 --solvers --json docs/slam-results.json",
                           slam_tables),
     "slam-scanners.json": ("planner-service bench --slam --scanners hokuyo rplidar front180 sparse90 "

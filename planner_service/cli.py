@@ -43,7 +43,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the benchmark suite instead: every case of maps/suite.json x motion x planner (with "
                         "--clearance M: the default request with and without that preferred clearance)")
     b.add_argument("--cases", help="with --suite: only these cases (comma-separated)")
-    b.add_argument("--motions", default="dubins,holonomic", help="with --suite: motion models")
+    b.add_argument("--motions", help="with --suite: motion models (default dubins,holonomic; with --mazes: "
+                                     "dubins,reeds_shepp)")
+    b.add_argument("--mazes", type=int, metavar="N",
+                   help="car-like motion in N random perfect mazes of 0.4 m corridors instead (seeds from "
+                        "--first-seed; --maze-cells, --runs per maze, planner and motion)")
+    b.add_argument("--maze-cells", type=int, default=6, help="with --mazes: cells along each side (0.5 m each)")
     b.add_argument("--scans", type=int, metavar="N", help="with --slam --real: only each log's first N scans")
     b.add_argument("--ablation", action="store_true",
                    help="with --suite: also each half of the default on its own; with --slam --real: FR079 again "
@@ -334,6 +339,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from planner_service.tools.ros2_bench import run_ros2_bench
 
         return run_ros2_bench(args)
+    if args.mazes:
+        from planner_service.tools.maze_bench import run_maze_bench
+
+        return run_maze_bench(args)
     if args.suite and args.clearance is not None:
         from planner_service.tools.clearance_bench import run_clearance_bench
 

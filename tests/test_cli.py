@@ -99,6 +99,8 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
     (["--mapping", "--runs", "2"], {"scans", "uploads"}),
     (["--suite", "--clearance", "0.15", "--cases", "classic", "--motions", "holonomic", "--runs", "1"],
      {"preferred", "rows"}),
+    (["--mazes", "1", "--maze-cells", "3", "--runs", "1", "--planners", "informed_rrtstar_lattice", "--time-limit",
+      "0.5"], {"mazes", "rows", "unsolved_by_every_planner"}),
 ])
 def test_each_benchmark_runs_end_to_end_on_a_small_budget(tmp_path, flags, keys):
     """The benchmark commands the README's figures come from still run (a changed API breaks

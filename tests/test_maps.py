@@ -195,3 +195,24 @@ def test_bad_occupancy_grids_are_refused(grid, expected):
     with pytest.raises(PlanningError) as info:
         map_from_occupancy_grid(grid, "g")
     assert info.value.code is ErrorCode.INVALID_MAP and expected in info.value.message
+
+
+@pytest.mark.parametrize("cells, seed", [(2, 0), (5, 3), (8, 11)])
+def test_a_random_perfect_maze_is_a_tree_of_corridors_with_free_ends(cells, seed):
+    """bench --mazes: every cell open, exactly cells^2 - 1 walls removed (one route between any
+    two cells), 0.4 m corridors, the start and goal in free cells."""
+    from planner_service.tools.maze_bench import CELL, RESOLUTION, WALL, perfect_maze
+
+    world, start, goal = perfect_maze(cells, seed)
+    step, wall = round(CELL / RESOLUTION), round(WALL / RESOLUTION)
+    free = world.cells == 0
+    centre = wall + (step - wall) // 2
+    assert all(free[centre + r * step, centre + c * step] for r in range(cells) for c in range(cells))
+    mid_wall = wall // 2  # the middle of the wall between two cells, at the middle of their shared side
+    openings = sum(free[centre + r * step, (c + 1) * step + mid_wall] for r in range(cells) for c in range(cells - 1)) \
+        + sum(free[(r + 1) * step + mid_wall, centre + c * step] for r in range(cells - 1) for c in range(cells))
+    assert openings == cells * cells - 1
+    assert free[:, centre].sum() >= step - wall  # a corridor is 0.4 m wide: 20 cells at 0.02 m
+    for x, y in (start[:2], goal[:2]):
+        row, col = int((world.height * RESOLUTION - y) / RESOLUTION), int(x / RESOLUTION)
+        assert free[row, col]

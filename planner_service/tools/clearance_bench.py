@@ -58,7 +58,7 @@ def run_clearance_bench(args) -> int:
     cases = [c for c in load_cases(suite_file(args.maps)) if c.solvable]
     if args.cases:
         cases = [c for c in cases if c.name in set(args.cases.split(","))]
-    motions = [m.strip() for m in args.motions.split(",")]
+    motions = [m.strip() for m in (args.motions or "dubins,holonomic").split(",")]
     common = {"time_limit": args.time_limit}
     rows = []
     progress, done = Progress("clearance: plans with and without", len(cases) * len(motions) * args.runs), 0

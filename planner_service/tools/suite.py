@@ -132,7 +132,7 @@ def run_suite(args) -> int:
         return update_references(cases, args)
     planners = [p.strip() for p in args.planners.split(",")] if args.planners else \
         list(PLANNERS) + (list(ABLATION) if args.ablation else [])
-    motions = [m.strip() for m in args.motions.split(",")]
+    motions = [m.strip() for m in (args.motions or "dubins,holonomic").split(",")]
     # The planners' rows run to the time limit (what each reaches in it); the default runs once
     # more as a client sends it, stopping when its cost has converged (PROTOCOL.md, "converge").
     common = {"time_limit": args.time_limit, "converge": False}
