@@ -22,7 +22,7 @@ from planner_service.planning.pipeline import plan
 from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.tools.progress import Progress
-from planner_service.tools.suite import load_cases, references, suite_file
+from planner_service.tools.suite import load_cases, references, suite_file, suite_motions
 
 
 def one_plan(case, occupancy_map, request: dict) -> dict:
@@ -58,7 +58,7 @@ def run_clearance_bench(args) -> int:
     cases = [c for c in load_cases(suite_file(args.maps)) if c.solvable]
     if args.cases:
         cases = [c for c in cases if c.name in set(args.cases.split(","))]
-    motions = [m.strip() for m in (args.motions or "dubins,holonomic").split(",")]
+    motions = suite_motions(args)
     common = {"time_limit": args.time_limit}
     rows = []
     progress, done = Progress("clearance: plans with and without", len(cases) * len(motions) * args.runs), 0

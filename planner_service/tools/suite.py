@@ -53,6 +53,11 @@ class Case:
         return {"map": self.map, "start": self.start, "goal": self.goal, **fields}
 
 
+def suite_motions(args) -> list[str]:
+    """``--motions``, or the suite's own: a car and a robot that turns in place."""
+    return [m.strip() for m in (args.motions or "dubins,holonomic").split(",")]
+
+
 def suite_file(maps_dir=None) -> Path:
     return Path(maps_dir or default_maps_dir()) / "suite.json"
 
@@ -132,7 +137,7 @@ def run_suite(args) -> int:
         return update_references(cases, args)
     planners = [p.strip() for p in args.planners.split(",")] if args.planners else \
         list(PLANNERS) + (list(ABLATION) if args.ablation else [])
-    motions = [m.strip() for m in (args.motions or "dubins,holonomic").split(",")]
+    motions = suite_motions(args)
     # The planners' rows run to the time limit (what each reaches in it); the default runs once
     # more as a client sends it, stopping when its cost has converged (PROTOCOL.md, "converge").
     common = {"time_limit": args.time_limit, "converge": False}
