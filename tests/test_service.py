@@ -153,12 +153,17 @@ def test_upload_then_plan_on_it(svc):
 
 
 def plan_concurrently(client, seeds, **fields) -> tuple[list, list]:
-    """One client per seed, each in a thread, all at once, on ``client``'s session: (replies, errors)."""
+    """One client per seed, each in a thread, all at once, on ``client``'s session: (replies, errors).
+    Each first sees the instances ``client`` sees: a client that has not yet heard their liveliness
+    tokens sends to the generic key, which zenoh gives to one of them, and the spread would then say
+    how fast the tokens came, not how the client picks."""
     replies, errors = [], []
+    instances = len(client.instances())
 
     def one(seed):
         with PlannerClient(session=client.session, prefix=client.prefix, timeout=client.timeout) as own:
             try:
+                own.wait_for_service(count=max(1, instances))
                 replies.append(own.plan(**{**RRT, **fields}, seed=seed))
             except PlannerError as e:
                 errors.append(e)
