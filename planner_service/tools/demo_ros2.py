@@ -93,7 +93,7 @@ def ros2_world(say, bag: Path, *serve_flags: str):
             recorder = BagRecorder(session, wire, bag)
             node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
                 map_to_occupancy_grid(resolve_map("turtlebot3_world")))
-            _wait_for_the_service_to_have(connect, "map")
+            _wait_for_the_service_to_have(session, "map")
             try:
                 yield connect, node, recorder
             finally:
@@ -101,7 +101,7 @@ def ros2_world(say, bag: Path, *serve_flags: str):
                 node.close()
 
 
-def _wait_for_the_service_to_have(connect: str, name: str, timeout: float = 30.0) -> None:
+def _wait_for_the_service_to_have(session, name: str, timeout: float = 30.0) -> None:
     """As a user waits for RViz to show the map before sending a goal: a goal sent while the service
     is still loading /map would be refused ``unknown_map``."""
     def has_it() -> bool:
@@ -110,7 +110,7 @@ def _wait_for_the_service_to_have(connect: str, name: str, timeout: float = 30.0
         except PlannerError:
             return False
 
-    with PlannerClient(connect) as client:
+    with PlannerClient(session=session) as client:  # the demo's own session, left open
         try:
             wait_until(has_it, timeout, f"the service to load /map as map {name!r}")
         except AssertionError as e:
