@@ -8,11 +8,14 @@ STAMP := $(VENV)/.installed
 install: $(STAMP)
 
 # uv resolves and installs the same versions as pip, about four times faster (16 s against 63 s
-# on a machine with an empty cache); pip takes over if uv cannot be had.
+# on a machine with an empty cache); pip takes over if uv cannot be had. uv does not compile
+# bytecode unless told, and where PYTHONDONTWRITEBYTECODE is set (as on our CI machines) nothing
+# ever caches it: every process the suite starts then compiled numpy, scipy and pydantic again,
+# 2.0 CPU-s to import the service instead of 1.0. Compiling at install costs 7 s once.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet "uv>=0.5" && \
-		$(BIN)/python -m uv pip install --quiet --python $(BIN)/python -e ".[test,docs]" || \
+		$(BIN)/python -m uv pip install --quiet --compile-bytecode --python $(BIN)/python -e ".[test,docs]" || \
 		$(BIN)/python -m pip install --quiet -e ".[test,docs]"
 	touch $(STAMP)
 
