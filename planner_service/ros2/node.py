@@ -180,11 +180,14 @@ class ServiceClient:
     def call(self, request, timeout: float = 10.0):
         """The response; TimeoutError when no server answered, ValueError when one refused or
         answered bytes that do not decode."""
+        payload = self.call_cdr(self.node.types.encode(request, f"{self.srvtype}_Request"), timeout)
+        return self.node.types.decode(payload, f"{self.srvtype}_Response")
+
+    def call_cdr(self, request: bytes, timeout: float = 10.0) -> bytes:
+        """``call`` on CDR already written: the response's bytes, not decoded."""
         attachment = self.gid.attachment() if self.gid is not None else None
-        replies = self.node.session.get(self.key, payload=self.node.types.encode(request, f"{self.srvtype}_Request"),
-                                        attachment=attachment, timeout=timeout)
-        for reply in replies:
+        for reply in self.node.session.get(self.key, payload=request, attachment=attachment, timeout=timeout):
             if reply.ok is None:
                 raise ValueError(f"{self.service}: {reply.err.payload.to_bytes().decode(errors='replace')}")
-            return self.node.types.decode(reply.ok.payload.to_bytes(), f"{self.srvtype}_Response")
+            return reply.ok.payload.to_bytes()
         raise TimeoutError(f"{self.service}: no answer within {timeout:g} s")

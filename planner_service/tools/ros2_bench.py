@@ -9,14 +9,16 @@
    ``compute_time``: OMPL set-up, planning, simplification, waypoints) measured in this process;
    and the JSON key's round trip in the same run, for comparison.
 3. ComputePathToPose (issue #20): goal sent and result received (send_goal, then get_result, as
-   Nav2's behaviour tree does) against the same worker's time; and cancel: a running RRT* goal
-   (``converge`` off, 3 s) canceled, timed to the CANCELED status on ``_action/status``, then
-   the time to the next goal's result, which needs the one worker that was running it.
+   Nav2's behaviour tree does; bytes to bytes, as GetPlan's) against the same worker's time; and
+   cancel: a running RRT* goal (``converge`` off, 3 s) canceled, timed to the CANCELED status on
+   ``_action/status``, then the time to the next goal's result, which needs the one worker that
+   was running it.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import sys
 import time
@@ -36,6 +38,7 @@ from planner_service.ros2.messages import (
     map_to_occupancy_grid,
     occupancy_grid_to_map,
     pose_stamped,
+    uuid_message,
 )
 from planner_service.ros2.node import Node
 from planner_service.ros2.wire import Gid, Wire
@@ -92,18 +95,36 @@ def to_pose_goal(planner_id: str = ""):
                                 planner_id=planner_id, use_start=True)
 
 
-def compute_path_round_trips(actions: ActionClient, runs: int) -> tuple[list[float], list[float]]:
-    """Round trips, and each one minus the planning time its result reports (the service's time
+def compute_path_round_trips(node: Node, runs: int) -> tuple[list[float], list[float], list[float]]:
+    """Round trips (send_goal, then get_result, as Nav2's behaviour tree calls them) timed from the
+    first request's bytes to the result's, as GetPlan's are: a C++ client's CDR takes microseconds,
+    rosbags' decode of the result's Path takes this process about a millisecond, so it is timed on
+    its own. Also each round trip minus the planning time its result reports (the service's time
     from the goal to its path: queue, worker, pipe)."""
-    times, beyond_planning = [], []
+    prefix = "/compute_path_to_pose/_action"
+    send = node.client(f"{prefix}/send_goal", f"{TO_POSE}_SendGoal")
+    get_result = node.client(f"{prefix}/get_result", f"{TO_POSE}_GetResult")
+    times, beyond_planning, decoding = [], [], []
     for _ in range(runs):
+        goal_id = uuid_message(os.urandom(16))
+        send_request = node.types.encode(T[f"{TO_POSE}_SendGoal_Request"](goal_id=goal_id, goal=to_pose_goal()),
+                                         f"{TO_POSE}_SendGoal_Request")
+        result_request = node.types.encode(T[f"{TO_POSE}_GetResult_Request"](goal_id=goal_id),
+                                           f"{TO_POSE}_GetResult_Request")
         t0 = time.perf_counter()
-        status, result = actions.result(actions.send_goal(to_pose_goal()))
+        accepted = send.call_cdr(send_request)
+        answer = get_result.call_cdr(result_request, timeout=60.0)
         times.append(time.perf_counter() - t0)
-        if status != SUCCEEDED or not result.path.poses:
-            raise ProgramError(f"bench --ros2: ComputePathToPose ended with status {status}: {result.error_msg}")
+        response = node.types.decode(answer, f"{TO_POSE}_GetResult_Response")
+        decoding.append(time.perf_counter() - t0 - times[-1])
+        result = response.result
+        if not node.types.decode(accepted, f"{TO_POSE}_SendGoal_Response").accepted:
+            raise ProgramError("bench --ros2: ComputePathToPose refused a goal")
+        if response.status != SUCCEEDED or not result.path.poses:
+            raise ProgramError(f"bench --ros2: ComputePathToPose ended with status {response.status}: "
+                               f"{result.error_msg}")
         beyond_planning.append(times[-1] - (result.planning_time.sec + result.planning_time.nanosec * 1e-9))
-    return times, beyond_planning
+    return times, beyond_planning, decoding
 
 
 def cancel_times(actions: ActionClient, runs: int) -> dict:
@@ -158,8 +179,8 @@ def run_ros2_bench(args) -> int:
                     json_overhead.append(rtt - reply.stats.compute_time)
             actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
             say("  ComputePathToPose round trips and cancels ...")
-            compute_path_round_trips(actions, 5)
-            to_pose, beyond_planning = compute_path_round_trips(actions, args.runs)
+            compute_path_round_trips(node, 5)
+            to_pose, beyond_planning, decoding = compute_path_round_trips(node, args.runs)
             results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
             node.close()
     planner = statistics.median(planning)
@@ -175,7 +196,8 @@ def run_ros2_bench(args) -> int:
         "round_trip_p99_ms": ms(percentile(to_pose, 99)), "overhead_p50_ms": ms(percentile(to_pose, 50) - planner),
         "overhead_p99_ms": ms(percentile(to_pose, 99) - planner),
         "beyond_planning_time_p50_ms": ms(percentile(beyond_planning, 50)),
-        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99))}
+        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99)),
+        "client_decode_p50_ms": ms(percentile(decoding, 50))}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:
@@ -206,6 +228,8 @@ def report(results: dict) -> str:
               *([f"- minus each result's own planning_time (the service's time from goal to path): p50 "
                  f"{a['beyond_planning_time_p50_ms']:.2f} ms, p99 {a['beyond_planning_time_p99_ms']:.2f} ms"]
                 if "beyond_planning_time_p50_ms" in a else []),
+              *([f"- not in the round trip: this Python client's decode of the result (rosbags), p50 "
+                 f"{a['client_decode_p50_ms']:.2f} ms"] if "client_decode_p50_ms" in a else []),
               f"- cancel of a running goal ({c['runs']}): CANCELED on the status topic p50 "
               f"{c['canceled_p50_ms']:.1f} ms, worst {c['canceled_worst_ms']:.1f} ms (target <= 100: "
               f"{'met' if c['canceled_worst_ms'] <= 100 else 'MISSED'}); the next goal's result "
