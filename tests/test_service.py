@@ -153,17 +153,15 @@ def test_upload_then_plan_on_it(svc):
 
 
 def plan_concurrently(client, seeds, **fields) -> tuple[list, list]:
-    """One client per seed, each in a thread, all at once, on ``client``'s session: (replies, errors).
-    Each first sees the instances ``client`` sees: a client that has not yet heard their liveliness
-    tokens sends to the generic key, which zenoh gives to one of them, and the spread would then say
-    how fast the tokens came, not how the client picks."""
+    """One fresh client per seed, each in a thread, all at once, on ``client``'s session: (replies,
+    errors). Each plans at once, before its liveliness subscriber has heard the instances' tokens:
+    the client must ask for them itself, or its plan goes to the generic key, which zenoh gives to
+    one instance (3 of 20 fresh clients did so on a calm machine)."""
     replies, errors = [], []
-    instances = len(client.instances())
 
     def one(seed):
         with PlannerClient(session=client.session, prefix=client.prefix, timeout=client.timeout) as own:
             try:
-                own.wait_for_service(count=max(1, instances))
                 replies.append(own.plan(**{**RRT, **fields}, seed=seed))
             except PlannerError as e:
                 errors.append(e)
@@ -219,6 +217,7 @@ def test_two_instances_behind_a_router_answer_each_request_once_and_share_the_lo
                 replies += done
                 errors += failed
             assert not errors and len(replies) == 20
+            assert all(r.instance in ids for r in replies), "each fresh client picked an instance, none the generic key"
             served = {i: client.health(i).served for i in ids}
             assert sum(served.values()) == 20, "each request answered exactly once"
             assert min(served.values()) >= 4, f"both instances share the work: {served}"

@@ -78,6 +78,7 @@ class ServiceUnavailable(PlannerError):
 
 SOFTMIN = 2.0  # how sharply the client prefers the less loaded instance (per request a worker)
 POLL = 0.02  # s between asking the instances whether an upload has reached them
+TOKEN_QUERY_TIMEOUT = 0.5  # s; a router answers a liveliness query from its own table at once
 
 
 class PlannerClient:
@@ -105,6 +106,7 @@ class PlannerClient:
         self._inflight: dict[str, int] = {}
         self._dead: set[str] = set()
         self._stop = threading.Event()  # set on close: ends a wait
+        self._asked_for_tokens = False
         self._subs = [
             self.session.liveliness().declare_subscriber(f"{prefix}/instances/*", self._on_token, history=True),
             self.session.declare_subscriber(f"{prefix}/instances/*/load", self._on_load),
@@ -165,7 +167,24 @@ class PlannerClient:
                 self._changed.wait(left)
             return sorted(self._instances)
 
+    def _ask_for_tokens(self) -> None:
+        """Once, before a client's first plan while it knows no instance: fetch the live tokens
+        rather than wait for the subscriber's history, which arrives some milliseconds after the
+        client is made (a fresh client's first plan otherwise went to the generic key, which zenoh
+        gives to one instance, unbalanced)."""
+        if self._asked_for_tokens:
+            return
+        self._asked_for_tokens = True
+        try:
+            for reply in self.session.liveliness().get(f"{self.prefix}/instances/*", timeout=TOKEN_QUERY_TIMEOUT):
+                if reply.ok is not None:
+                    self._on_token(reply.ok)
+        except zenoh.ZError:
+            pass  # the session is closing or cut off: the subscriber will hear the tokens
+
     def _pick(self, exclude: Iterable[str]) -> str | None:
+        if not self._instances:
+            self._ask_for_tokens()
         with self._lock:
             candidates = [i for i in self._instances if i not in exclude and i not in self._dead]
             if not candidates:

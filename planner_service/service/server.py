@@ -66,6 +66,7 @@ class PlannerService:
         self._publisher = None
         self._stop_load = threading.Event()
         self._load_changed = threading.Event()  # a change came too soon after the last publication
+        self._load_lock = threading.Lock()  # read and put as one: an older load must not follow a newer
         pool.on_change = self.publish_load
         self.uploads = UploadRate()
 
@@ -246,19 +247,20 @@ class PlannerService:
         that comes sooner is published by the heartbeat thread once the interval is over: dropped,
         an instance that went idle just after a publication looked busy until the next heartbeat,
         a second on, and clients sent everything to the other instances meanwhile."""
-        now = time.monotonic()
         if self._publisher is None or self._closing:
             return
-        if not force and now - self._last_load < LOAD_MIN_INTERVAL:
-            self._load_changed.set()
-            return
-        self._last_load = now
-        stats = self.pool.stats()
-        try:
-            self._publisher.put(orjson.dumps({"instance": self.instance, "workers": stats["workers"],
-                                              "busy": stats["busy"], "queued": stats["queued"]}))
-        except zenoh.ZError:
-            pass
+        with self._load_lock:
+            now = time.monotonic()
+            if not force and now - self._last_load < LOAD_MIN_INTERVAL:
+                self._load_changed.set()
+                return
+            self._last_load = now
+            stats = self.pool.stats()
+            try:
+                self._publisher.put(orjson.dumps({"instance": self.instance, "workers": stats["workers"],
+                                                  "busy": stats["busy"], "queued": stats["queued"]}))
+            except zenoh.ZError:
+                pass
 
     def _load_heartbeat(self) -> None:
         while not self._stop_load.is_set():

@@ -170,13 +170,14 @@ def run_ros2_bench(args) -> int:
                 wait_until(lambda: any(m.name == "map" for m in client.maps()), 20, "/map installed")
                 get_plan_round_trips(session, 20)  # warm up: the worker maps the map, imports settle
                 ros = get_plan_round_trips(session, args.runs)
-                json_rtt, json_overhead = [], []
+                json_rtt, json_overhead, in_worker = [], [], []
                 for _ in range(args.runs):
                     t0 = time.perf_counter()
                     reply = client.plan("map", START, GOAL, **ROS_REQUEST)
                     rtt = time.perf_counter() - t0
                     json_rtt.append(rtt)
                     json_overhead.append(rtt - reply.stats.compute_time)
+                    in_worker.append(reply.stats.compute_time)
             actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
             say("  ComputePathToPose round trips and cancels ...")
             compute_path_round_trips(node, 5)
@@ -184,20 +185,25 @@ def run_ros2_bench(args) -> int:
             results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
             node.close()
     planner = statistics.median(planning)
+    worker = statistics.median(in_worker)  # the same request's time as the service's worker reports it
     results["get_plan"] = {
         "runs": args.runs, "request": ROS_REQUEST, "planner_median_ms": ms(planner),
         "round_trip_p50_ms": ms(percentile(ros, 50)), "round_trip_p99_ms": ms(percentile(ros, 99)),
         "overhead_p50_ms": ms(percentile(ros, 50) - planner), "overhead_p99_ms": ms(percentile(ros, 99) - planner),
         "json_round_trip_p50_ms": ms(percentile(json_rtt, 50)),
         "json_overhead_p50_ms": ms(percentile(json_overhead, 50)),
-        "json_overhead_p99_ms": ms(percentile(json_overhead, 99))}
+        "json_overhead_p99_ms": ms(percentile(json_overhead, 99)),
+        "worker_median_ms": ms(worker), "over_worker_p50_ms": ms(percentile(ros, 50) - worker),
+        "over_worker_p99_ms": ms(percentile(ros, 99) - worker)}
     results["compute_path_to_pose"] = {
         "runs": args.runs, "round_trip_p50_ms": ms(percentile(to_pose, 50)),
         "round_trip_p99_ms": ms(percentile(to_pose, 99)), "overhead_p50_ms": ms(percentile(to_pose, 50) - planner),
         "overhead_p99_ms": ms(percentile(to_pose, 99) - planner),
         "beyond_planning_time_p50_ms": ms(percentile(beyond_planning, 50)),
         "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99)),
-        "client_decode_p50_ms": ms(percentile(decoding, 50))}
+        "client_decode_p50_ms": ms(percentile(decoding, 50)),
+        "over_worker_p50_ms": ms(percentile(to_pose, 50) - worker),
+        "over_worker_p99_ms": ms(percentile(to_pose, 99) - worker)}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:
@@ -218,7 +224,8 @@ def report(results: dict) -> str:
               f"{'met' if g['overhead_p50_ms'] <= 2 else 'MISSED'}), p99 {g['overhead_p99_ms']:.2f} ms (target <= 10: "
               f"{'met' if g['overhead_p99_ms'] <= 10 else 'MISSED'})",
               f"- the JSON key, same run: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms, overhead p50 "
-              f"{g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms"]
+              f"{g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms",
+              *over_worker(g)]
     a, c = results["compute_path_to_pose"], results["cancel"]
     lines += ["", f"ComputePathToPose ({a['runs']} goals, send_goal + get_result, same request):", "",
               f"- round trip p50 {a['round_trip_p50_ms']:.2f} ms, p99 {a['round_trip_p99_ms']:.2f} ms",
@@ -228,6 +235,7 @@ def report(results: dict) -> str:
               *([f"- minus each result's own planning_time (the service's time from goal to path): p50 "
                  f"{a['beyond_planning_time_p50_ms']:.2f} ms, p99 {a['beyond_planning_time_p99_ms']:.2f} ms"]
                 if "beyond_planning_time_p50_ms" in a else []),
+              *over_worker(a, g),
               *([f"- not in the round trip: this Python client's decode of the result (rosbags), p50 "
                  f"{a['client_decode_p50_ms']:.2f} ms"] if "client_decode_p50_ms" in a else []),
               f"- cancel of a running goal ({c['runs']}): CANCELED on the status topic p50 "
@@ -235,3 +243,15 @@ def report(results: dict) -> str:
               f"{'met' if c['canceled_worst_ms'] <= 100 else 'MISSED'}); the next goal's result "
               f"p50 {c['next_result_p50_ms']:.1f} ms, worst {c['next_result_worst_ms']:.1f} ms after the cancel"]
     return "\n".join(lines)
+
+
+def over_worker(row: dict, timing: dict | None = None) -> list[str]:
+    """The round trip minus the same request's time as the service's worker reports it (the JSON
+    replies' ``compute_time``, same run): in-process planning in this bench's own process runs
+    about a millisecond faster than in a worker, so the line above counts that millisecond as
+    overhead. Older saved runs do not have it."""
+    timing = timing or row
+    if "over_worker_p50_ms" not in row:
+        return []
+    return [f"- minus the worker's time as the worker reports it (median {timing['worker_median_ms']:.2f} ms): "
+            f"p50 {row['over_worker_p50_ms']:.2f} ms, p99 {row['over_worker_p99_ms']:.2f} ms"]
