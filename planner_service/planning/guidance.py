@@ -23,7 +23,7 @@ uniformly, as without guidance.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse
@@ -53,6 +53,17 @@ class CoarseGrid:
     x0: float
     y_top: float
     graph: scipy.sparse.csr_matrix
+    _searches: dict = field(default_factory=dict, compare=False, repr=False)  # the last search only
+
+    def search_from(self, cell: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """One Dijkstra from ``cell`` over the graph: (cost of every cell, its predecessor). The
+        lattice's heuristic and the guide's corridor both search from the goal's cell: the second
+        asks again and gets the first's (a tenth of a second on the 60 m warehouse)."""
+        index = cell[0] * self.free.shape[1] + cell[1]
+        if index not in self._searches:
+            self._searches.clear()
+            self._searches[index] = dijkstra(self.graph, directed=False, indices=index, return_predecessors=True)
+        return self._searches[index]
 
     @classmethod
     def build(cls, field: ClearanceField, radius: float) -> CoarseGrid:
@@ -154,7 +165,7 @@ def find_corridor(field: ClearanceField, radius: float, start: tuple[float, floa
         return None
     cols = grid.free.shape[1]
     source, target = b[0] * cols + b[1], a[0] * cols + a[1]
-    distances, predecessors = dijkstra(grid.graph, directed=False, indices=source, return_predecessors=True)
+    distances, predecessors = grid.search_from(b)
     if not np.isfinite(distances[target]):
         return None
     cells = [target]

@@ -25,7 +25,6 @@ import math
 import time
 
 import numpy as np
-from scipy.sparse.csgraph import dijkstra
 
 from planner_service.planning.guidance import GRIDS
 
@@ -44,9 +43,7 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
     goal_cell = grid.nearest_free(*goal_xy)
     if goal_cell is None:
         return None
-    rows, cols = grid.free.shape
-    cost_to_go = dijkstra(grid.graph, directed=False, indices=goal_cell[0] * cols + goal_cell[1]).reshape(rows, cols)
-    cost_to_go *= grid.cell
+    cost_to_go = grid.search_from(goal_cell)[0].reshape(grid.free.shape) * grid.cell
     r = model.turning_radius
     bin_angle = 2 * math.pi / HEADINGS
     step = r * bin_angle
