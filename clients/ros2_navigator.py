@@ -9,6 +9,10 @@ Feedback goes out at most ``FEEDBACK_RATE`` times a second.
 
 Error codes follow Nav2's behaviour tree: a navigation that fails to plan carries the planner's
 code (ComputePathToPose's 2xx), one that fails while driving the controller's (FollowPath's 1xx).
+A plan that fails for a reason the world or the map can change (no path yet, a start or goal
+not clear yet, the map not loaded yet, no service) is tried again, as Nav2's default tree retries
+its navigation after a recovery: up to ``RECOVERIES`` times, the robot held still for
+``RECOVERY_WAIT`` before each, and each counted in the feedback's ``number_of_recoveries``.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import threading
 
 import numpy as np
 
+from planner_service.protocol.errors import ErrorCode
 from planner_service.ros2.actions import ActionServer, Goal
 from planner_service.ros2.messages import T, planar_pose, pose_stamped, yaw_of
 from planner_service.ros2.nav2_codes import FOLLOW_PATH, TO_POSE_CODES, nav2_code
@@ -33,6 +38,11 @@ FEEDBACK_RATE = 5.0  # [Hz]
 GOAL_FRAMES = ("map", "")
 NAVIGATE_TF_ERROR = 9002  # NavigateToPose's TF_ERROR (bt_navigator)
 PREEMPTED = "preempted by a newer goal"
+RECOVERIES = 6  # Nav2's navigate_to_pose_w_replanning_and_recovery.xml: RecoveryNode number_of_retries="6"
+RECOVERY_WAIT = 1.0  # [s] held still before planning again (Nav2's tree clears its costmaps, spins, waits)
+RECOVERABLE = {ErrorCode.NO_SOLUTION, ErrorCode.START_INVALID, ErrorCode.GOAL_INVALID, ErrorCode.UNKNOWN_MAP,
+               ErrorCode.BUSY, ErrorCode.TIMEOUT, ErrorCode.UNAVAILABLE, ErrorCode.INTERNAL}
+HOLD_PERIOD = 0.1  # [s] between the zero commands of a recovery's wait (the control period)
 
 
 def duration(seconds: float):
@@ -55,6 +65,7 @@ class Navigator:
         self.ros.goal_pose_interrupts = False
         self._goal: Goal | None = None  # the goal whose feedback the ticks send
         self._started = self._last_feedback = 0.0
+        self._recoveries = 0  # of the running NavigateToPose goal
         self.last_result = None
 
     # ---------------------------------------------------------------- goals in
@@ -160,13 +171,36 @@ class Navigator:
             if isinstance(path, str):
                 return goal.abort(self._result(FOLLOW, FOLLOW_PATH["invalid_path"], path))
             c.goal, c.given_path = tuple(path[-1]), path
-        self._started, self._goal = clock.monotonic(), goal
+        self._started, self._goal, self._recoveries = clock.monotonic(), goal, 0
         print(f"planner-controller: {action.rsplit('/', 1)[-1]} to {tuple(round(v, 3) for v in c.goal)}",
               flush=True)
         result = c.drive()
+        while action == NAVIGATE and self._recoverable(result) and self._recoveries < RECOVERIES:
+            self._recoveries += 1
+            print(f"planner-controller: {result.reason}; recovery {self._recoveries} of {RECOVERIES}: "
+                  f"holding still {RECOVERY_WAIT:g} s, then planning again", flush=True)
+            if not self._hold_still(goal, RECOVERY_WAIT):
+                break  # canceled or preempted meanwhile: ended below as such
+            result = c.drive()
         self.last_result = result
         print(f"planner-controller: {result.reason}", flush=True)
         self._end(action, goal, result)
+
+    def _recoverable(self, result) -> bool:
+        error = result.planning_error
+        return error is not None and error.code in RECOVERABLE and not self.ros.stop_reason
+
+    def _hold_still(self, goal: Goal, seconds: float) -> bool:
+        """Zero on /cmd_vel for ``seconds``, the count of recoveries in the feedback; False when the
+        goal was canceled or preempted meanwhile."""
+        self._navigate_feedback(goal, None, 0.0)
+        end = clock.monotonic() + seconds
+        while clock.monotonic() < end:
+            if self.ros.interrupted():
+                return False
+            self.controller.send(0.0, 0.0)
+            clock.sleep(min(HOLD_PERIOD, end - clock.monotonic()))
+        return not self.ros.interrupted()
 
     def _end(self, action: str, goal: Goal, result) -> None:
         stopped = self.ros.stop_reason
@@ -224,10 +258,22 @@ class Navigator:
         self._last_feedback = now
         left, speed = float(command["left"]), abs(float(pose.get("v", 0.0)))
         if goal.server is self.navigate:
-            goal.publish_feedback(T[f"{NAVIGATE}_Feedback"](
-                current_pose=pose_stamped(pose["x"], pose["y"], pose["yaw"]),
-                navigation_time=duration(now - self._started),
-                estimated_time_remaining=duration(left / max(speed, self.controller.settings.tracker.max_speed / 2)),
-                number_of_recoveries=result.replans, distance_remaining=left))
+            self._navigate_feedback(goal, left, speed, pose, result.replans)
         else:
             goal.publish_feedback(T[f"{FOLLOW}_Feedback"](distance_to_goal=left, speed=speed))
+
+    def _navigate_feedback(self, goal: Goal, left: float | None, speed: float, pose: dict | None = None,
+                           replans: int = 0) -> None:
+        """NavigateToPose's feedback; ``number_of_recoveries``: this goal's recoveries and the
+        running drive's replans. Without a pose, the newest one the controller has; without a
+        path (``left`` None), the distance left is the straight one to the goal."""
+        pose = pose or self.controller.poses.get()[0]
+        if pose is None:
+            return
+        if left is None:
+            left = math.dist((pose["x"], pose["y"]), self.controller.goal[:2])
+        goal.publish_feedback(T[f"{NAVIGATE}_Feedback"](
+            current_pose=pose_stamped(pose["x"], pose["y"], pose["yaw"]),
+            navigation_time=duration(clock.monotonic() - self._started),
+            estimated_time_remaining=duration(left / max(speed, self.controller.settings.tracker.max_speed / 2)),
+            number_of_recoveries=self._recoveries + replans, distance_remaining=left))

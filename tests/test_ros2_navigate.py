@@ -114,6 +114,28 @@ def test_cancel_stops_the_robot_within_a_control_period_and_a_new_goal_preempts(
     assert navigate.get_result(bytes(range(16)))[0] == 0, "an unknown goal id: status UNKNOWN"
 
 
+def test_a_goal_it_cannot_plan_to_is_retried_as_nav2_recovers_then_aborted_with_the_planners_code(navigator):
+    """As Nav2's default tree: a failed plan is tried again after a recovery (here: the robot held
+    still), six times, each counted in the feedback; then the goal is aborted with the planner's
+    code. A cancel during a recovery ends the goal at once."""
+    from clients.ros2_navigator import RECOVERIES
+    from planner_service.ros2.nav2_codes import TO_POSE_CODES
+
+    navigate, _, robot, _, _ = navigator
+    t0 = time.monotonic()
+    in_a_pillar, accepted = navigate.send_goal(nav_goal(1.1, 0.0))
+    status, result = navigate.get_result(in_a_pillar, timeout=60)
+    assert accepted and status == ABORTED and result.error_code == TO_POSE_CODES.goal_occupied, result.error_msg
+    counts = [m.feedback.number_of_recoveries for m in navigate.feedback.messages
+              if bytes(m.goal_id.uuid) == in_a_pillar]
+    assert counts == list(range(1, RECOVERIES + 1)), "each recovery once in the feedback, in order"
+    assert all(v == w == 0.0 for _, v, w in robot.commands_since(t0)), "held still all along"
+    again, _ = navigate.send_goal(nav_goal(1.1, 0.0))
+    navigate.feedback.wait_for(lambda m: bytes(m.goal_id.uuid) == again, 30)
+    assert navigate.cancel(again).return_code == 0
+    assert navigate.get_result(again, timeout=5)[0] == CANCELED
+
+
 def test_a_goal_in_another_frame_is_aborted_and_follow_path_drives_a_given_path(navigator):
     navigate, follow, robot, connect, _ = navigator
     goal_id, _ = navigate.send_goal(nav_goal(0.0, 0.0, frame="odom"))
