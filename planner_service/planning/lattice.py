@@ -49,6 +49,8 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
     step = r * bin_angle
     reverse = model.name == "reeds_shepp"
     primitives = [(turn, way) for way in ((1, -1) if reverse else (1,)) for turn in (-1, 0, 1)]
+    offsets = _offsets(primitives, r, step)  # (P, 3 points, dx dy dyaw) in the robot's frame
+    step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
     cell = max(step * 0.7, grid.cell)
 
     def key(x, y, yaw):
@@ -62,8 +64,10 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
     def shot(pose) -> np.ndarray | None:
         """The motion model's own curve from ``pose`` to the goal, when the field says it is clear."""
         yaw = goal_yaw if goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
-        poses = model.sample(model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw), SHOT_SPACING)
-        return poses if (field.at_many(poses[:, 0], poses[:, 1]) > radius).all() else None
+        s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
+        points = model.positions(s1, s2, SHOT_SPACING)  # most shots are blocked: checked cheaply first
+        return model.sample(s1, s2, SHOT_SPACING) if (field.at_many(points[:, 0], points[:, 1]) > radius).all() \
+            else None
 
     start = tuple(float(v) for v in start)
     if not math.isfinite(h(*start)):
@@ -84,12 +88,14 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
             tail = shot((x, y, yaw))
             if tail is not None:
                 return _chain(nodes, i, tail)
-        for turn, way in primitives:
-            pose, points = _drive(x, y, yaw, turn, way, r, step)
-            if not (field.at_many(points[:, 0], points[:, 1]) > radius).all():
-                continue
+        c, s = math.cos(yaw), math.sin(yaw)  # every primitive's points, checked in one lookup
+        xs = x + c * offsets[:, :, 0] - s * offsets[:, :, 1]
+        ys = y + s * offsets[:, :, 0] + c * offsets[:, :, 1]
+        clear = (field.at_many(xs, ys) > radius).all(axis=1)
+        for p in np.flatnonzero(clear):
+            pose = (float(xs[p, -1]), float(ys[p, -1]), math.remainder(yaw + offsets[p, -1, 2], 2 * math.pi))
             k = key(*pose)
-            cost = g + step * (REVERSE_PENALTY if way < 0 else 1.0)
+            cost = g + step_costs[p]
             if cost >= best.get(k, math.inf) - 1e-9:
                 continue
             hv = h(*pose)
@@ -101,18 +107,18 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
     return None
 
 
-def _drive(x, y, yaw, turn: int, way: int, r: float, step: float):
-    """The pose after one primitive, and points along it (a third, two thirds, the end)."""
-    s = np.array([step / 3, 2 * step / 3, step]) * way
-    if turn == 0:
-        xs, ys, yaws = x + s * math.cos(yaw), y + s * math.sin(yaw), np.full(3, yaw)
-    else:
-        k = turn / r
-        yaws = yaw + k * s
-        xs = x + (np.sin(yaws) - math.sin(yaw)) / k
-        ys = y - (np.cos(yaws) - math.cos(yaw)) / k
-    end = (float(xs[-1]), float(ys[-1]), float(math.remainder(yaws[-1], 2 * math.pi)))
-    return end, np.column_stack((xs, ys))
+def _offsets(primitives: list[tuple[int, int]], r: float, step: float) -> np.ndarray:
+    """Each primitive's points (a third, two thirds, the end) from a pose at the origin heading
+    along x: (P, 3, [dx, dy, dyaw]). A primitive from any pose is these, rotated and moved."""
+    table = np.zeros((len(primitives), 3, 3))
+    for i, (turn, way) in enumerate(primitives):
+        s = np.array([step / 3, 2 * step / 3, step]) * way
+        if turn == 0:
+            table[i, :, 0] = s
+        else:
+            k = turn / r
+            table[i, :, 0], table[i, :, 1], table[i, :, 2] = np.sin(k * s) / k, (1 - np.cos(k * s)) / k, k * s
+    return table
 
 
 def _chain(nodes, i: int, tail: np.ndarray | None) -> np.ndarray:

@@ -103,8 +103,15 @@ class _SE2Model:
 
     def sample(self, s1, s2, spacing: float) -> np.ndarray:
         """Poses (N x 3) along the motion, at most ``spacing`` apart, both ends included."""
+        return self._poses_at(s1, s2, self.fractions(s1, s2, spacing))
+
+    def positions(self, s1, s2, spacing: float) -> np.ndarray:
+        """Poses along the motion at most ``spacing`` apart, for a coarse clearance check: as
+        ``sample`` but without the cusps a Reeds-Shepp sample searches for (ten times its cost)."""
+        return self._poses_at(s1, s2, _SE2Model.fractions(self, s1, s2, spacing))
+
+    def _poses_at(self, s1, s2, ts: list[float]) -> np.ndarray:
         out = self._scratch
-        ts = self.fractions(s1, s2, spacing)
         poses = np.empty((len(ts), 3))
         for i, t in enumerate(ts):
             self.space.interpolate(s1, s2, t, out)
@@ -151,6 +158,8 @@ class DubinsModel(_SE2Model):
         xs, ys, ths, _ = dubins.sample(s1.getX(), s1.getY(), s1.getYaw(), s2.getX(), s2.getY(),
                                        s2.getYaw(), self.turning_radius, spacing)
         return np.column_stack((xs, ys, ths))
+
+    positions = sample
 
 
 CUSP_PROBES = 64
