@@ -33,6 +33,7 @@ REVERSE_PENALTY = 2.0
 SHOT_EVERY = 8  # expansions between analytic expansions
 SHOT_NEAR = 2.0  # [m] of grid cost-to-go within which every expansion tries one
 SHOT_SPACING = 0.025  # [m] between the points of a shot that the field checks
+SHOT_COARSE = 4  # a shot is first checked at this many times the spacing: a blocked one is cheaper
 
 
 def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float,
@@ -65,9 +66,11 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
         """The motion model's own curve from ``pose`` to the goal, when the field says it is clear."""
         yaw = goal_yaw if goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
         s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
-        points = model.positions(s1, s2, SHOT_SPACING)  # most shots are blocked: checked cheaply first
-        return model.sample(s1, s2, SHOT_SPACING) if (field.at_many(points[:, 0], points[:, 1]) > radius).all() \
-            else None
+        for spacing in (SHOT_SPACING * SHOT_COARSE, SHOT_SPACING):  # most shots are blocked: seen coarsely
+            points = model.positions(s1, s2, spacing)
+            if not (field.at_many(points[:, 0], points[:, 1]) > radius).all():
+                return None
+        return model.sample(s1, s2, SHOT_SPACING)
 
     start = tuple(float(v) for v in start)
     if not math.isfinite(h(*start)):
