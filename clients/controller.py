@@ -267,7 +267,7 @@ class Controller:
                 print(f"  waiting for the planning service ({e.code.value}): retrying in {backoff:.2f} s, "
                       f"{service_end - now:.0f} s of the outage grace left", file=sys.stderr, flush=True)
                 t0 = clock.monotonic()
-                self._hold_still(backoff)
+                self.hold_still(backoff)
                 result.outage_time += clock.monotonic() - t0
                 backoff = min(2 * backoff, RETRY_MAX)
         result.plans.append(reply.path)
@@ -401,12 +401,16 @@ class Controller:
         clock.sleep(next_tick - clock.monotonic())
         return next_tick
 
-    def _hold_still(self, seconds: float) -> None:
-        """Zero velocity at the control rate for ``seconds`` (waiting for the service)."""
+    def hold_still(self, seconds: float, stop: Callable[[], object] | None = None) -> bool:
+        """Zero velocity at the control rate for ``seconds`` (waiting for the service, or a
+        navigator's recovery); False as soon as ``stop()`` is true."""
         end, next_tick = clock.monotonic() + seconds, clock.monotonic()
         while clock.monotonic() < end:
+            if stop is not None and stop():
+                return False
             self.send(0.0, 0.0)
             next_tick = self._tick(next_tick)
+        return stop is None or not stop()
 
     def _service_answers(self) -> bool:
         return self.client is not None and bool(self.client.instances())

@@ -42,7 +42,6 @@ RECOVERIES = 6  # Nav2's navigate_to_pose_w_replanning_and_recovery.xml: Recover
 RECOVERY_WAIT = 1.0  # [s] held still before planning again (Nav2's tree clears its costmaps, spins, waits)
 RECOVERABLE = {ErrorCode.NO_SOLUTION, ErrorCode.START_INVALID, ErrorCode.GOAL_INVALID, ErrorCode.UNKNOWN_MAP,
                ErrorCode.BUSY, ErrorCode.TIMEOUT, ErrorCode.UNAVAILABLE, ErrorCode.INTERNAL}
-HOLD_PERIOD = 0.1  # [s] between the zero commands of a recovery's wait (the control period)
 
 
 def duration(seconds: float):
@@ -179,7 +178,7 @@ class Navigator:
             self._recoveries += 1
             print(f"planner-controller: {result.reason}; recovery {self._recoveries} of {RECOVERIES}: "
                   f"holding still {RECOVERY_WAIT:g} s, then planning again", flush=True)
-            if not self._hold_still(goal, RECOVERY_WAIT):
+            if not self._recover(goal):
                 break  # canceled or preempted meanwhile: ended below as such
             result = c.drive()
         self.last_result = result
@@ -190,17 +189,11 @@ class Navigator:
         error = result.planning_error
         return error is not None and error.code in RECOVERABLE and not self.ros.stop_reason
 
-    def _hold_still(self, goal: Goal, seconds: float) -> bool:
-        """Zero on /cmd_vel for ``seconds``, the count of recoveries in the feedback; False when the
-        goal was canceled or preempted meanwhile."""
+    def _recover(self, goal: Goal) -> bool:
+        """One recovery: the count in the feedback, then the robot held still; False when the goal
+        was canceled or preempted meanwhile."""
         self._navigate_feedback(goal, None, 0.0)
-        end = clock.monotonic() + seconds
-        while clock.monotonic() < end:
-            if self.ros.interrupted():
-                return False
-            self.controller.send(0.0, 0.0)
-            clock.sleep(min(HOLD_PERIOD, end - clock.monotonic()))
-        return not self.ros.interrupted()
+        return self.controller.hold_still(RECOVERY_WAIT, stop=self.ros.interrupted)
 
     def _end(self, action: str, goal: Goal, result) -> None:
         stopped = self.ros.stop_reason
