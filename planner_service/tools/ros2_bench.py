@@ -247,9 +247,9 @@ def report(results: dict) -> str:
 
 def over_worker(row: dict, timing: dict | None = None) -> list[str]:
     """The round trip minus the same request's time as the service's worker reports it (the JSON
-    replies' ``compute_time``, same run): in-process planning in this bench's own process runs
-    about a millisecond faster than in a worker, so the line above counts that millisecond as
-    overhead. Older saved runs do not have it."""
+    replies' ``compute_time``, same run). The line above subtracts this bench's own in-process
+    planning instead, which differed from the worker's by 0.5 to 4.5 ms across runs on one
+    machine (2026-12-17), and counts that difference as overhead. Older saved runs lack it."""
     timing = timing or row
     if "over_worker_p50_ms" not in row:
         return []
