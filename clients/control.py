@@ -73,6 +73,7 @@ class PathTracker:
         self.end_s = self.s[-2]  # the real end, before the extension
         self.curvature = self._curvature()
         self.index = 0
+        self.stop_at: float | None = None  # arc length to stop at, short of a blocked stretch
 
     def _curvature(self) -> np.ndarray:
         xy = self.xy
@@ -114,19 +115,22 @@ class PathTracker:
         left = self.end_s - s_axle
         if left <= st.arrive:
             return {"v": 0.0, "w": 0.0, "done": True, "cross_track": cross_track, "left": max(left, 0.0)}
+        to_stop = left if self.stop_at is None else min(left, self.stop_at - s_axle)
+        if to_stop <= st.arrive:  # held short of a blocked stretch, until it clears or a new plan comes
+            return {"v": 0.0, "w": 0.0, "done": False, "held": True, "cross_track": cross_track, "left": left}
         ahead = (self.s >= s_axle) & (self.s <= s_axle + 0.3)
         kappa = float(self.curvature[ahead].max()) if ahead.any() else 0.0
         speed = st.max_speed
         if kappa > 1e-6:
             speed = min(speed, st.turn_fraction * st.max_turn_rate / kappa)
-        speed = max(st.min_speed, min(speed, st.goal_slowdown * left))
+        speed = max(st.min_speed, min(speed, st.goal_slowdown * to_stop))
         target, tangent = self.point_at(s_axle + st.epsilon)
         px, py = unicycle_point(x, y, theta, st.epsilon)
         vx = speed * tangent[0] + st.gain * (target[0] - px)
         vy = speed * tangent[1] + st.gain * (target[1] - py)
         u, w = feedback_linearization(vx, vy, theta, st.epsilon)
         u, w = clip_command(u, w, st.max_speed, st.max_turn_rate)
-        return {"v": u, "w": w, "done": False, "cross_track": cross_track, "left": left}
+        return {"v": u, "w": w, "done": False, "held": False, "cross_track": cross_track, "left": left}
 
 
 class CuspTracker:
@@ -160,6 +164,28 @@ class CuspTracker:
         tracker = self.stretches[self.current][0]
         later = [t.xy[:-1] for t, _ in self.stretches[self.current + 1:]]
         return np.vstack([tracker.xy[tracker.index:-1], *later]) if later else tracker.xy[tracker.index:-1]
+
+    def stop_short(self, blocked: int, margin: float) -> None:
+        """Stop ``margin`` before the stretch that ends at ``blocked``, an index into :meth:`rest`
+        (a validation's ``first_invalid``): the robot may drive up to there, not into it."""
+        self.drive_on()
+        k = max(blocked - 1, 0)  # the last waypoint whose stretch is clear
+        for tracker, _ in self.stretches[self.current:]:
+            first = tracker.index if tracker is self.stretches[self.current][0] else 0
+            count = len(tracker.xy) - 1 - first
+            if k < count or tracker is self.stretches[-1][0]:
+                tracker.stop_at = float(tracker.s[min(first + k, len(tracker.s) - 2)]) - margin
+                return
+            k -= count
+
+    def drive_on(self) -> None:
+        """Forget any stop short of a blocked stretch (the way is clear again)."""
+        for tracker, _ in self.stretches:
+            tracker.stop_at = None
+
+    @property
+    def stopped_short(self) -> bool:
+        return any(tracker.stop_at is not None for tracker, _ in self.stretches)
 
     def command(self, x: float, y: float, theta: float) -> dict:
         tracker, way = self.stretches[self.current]

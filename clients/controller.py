@@ -52,6 +52,9 @@ POSE_STALE = 1.0
 # A plan that fails because no planning instance answers (or all are busy) is tried again after
 # these waits, doubling, while the outage grace lasts.
 RETRY_FIRST, RETRY_MAX = 0.25, 2.0
+# How far short of a blocked stretch the robot stops when no new plan gets round it [m]: the
+# validation already counts the robot's disc; this is for localisation error and braking.
+STOP_SHORT = 0.10
 RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
 POSE_TOPICS = ("pose", "slam_pose")
@@ -358,17 +361,17 @@ class Controller:
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
                 break
             if elapsed > st.timeout:
-                result.reason = (f"timed out after {st.timeout:g} s, {math.dist((x, y), self.goal[:2]):.2f} m "
+                held = ", held short of a blocked stretch" if tracker is not None and tracker.stopped_short else ""
+                result.reason = (f"timed out after {st.timeout:g} s{held}, {math.dist((x, y), self.goal[:2]):.2f} m "
                                  "from the goal")
                 break
             if tracker is not None and self.map_changed.is_set() and self._service_answers():
                 self.map_changed.clear()
-                valid = self._still_valid(tracker)
-                if valid is None:
-                    self.map_changed.set()  # not answered: asked again at a later tick
-                elif not valid:
-                    tracker = self._replan(pose, result, "the new map blocks the path", tracker) or tracker
+                tracker = self._check_the_rest(pose, result, tracker)
             command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
+            if command.get("held") and now >= self._replan_after:  # stopped short: is there a way round now?
+                tracker = self._replan(pose, result, "the path ahead is blocked", tracker) or tracker
+                command = tracker.command(x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
                 tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path", tracker) or tracker
@@ -423,14 +426,32 @@ class Controller:
         radius = self.settings.radius
         return all(self.geometry.clearance(x, y, up_to=radius + 0.01) > radius for x, y in rest[:, :2])
 
-    def _still_valid(self, tracker: CuspTracker) -> bool | None:
-        """Is the rest of the path clear on the service's newest map (None: no answer now)?"""
+    def _check_the_rest(self, pose: dict, result: DriveResult, tracker: CuspTracker) -> CuspTracker:
+        """The rest of the path against the service's newest map: kept while clear (driven on in
+        full if it had been stopped short); replanned where blocked; and when no new plan comes,
+        driven only up to STOP_SHORT before the first blocked stretch (a replan is tried again
+        there), never into it."""
         st = self.settings
-        rest = tracker.rest()
         try:
-            return self.client.validate(st.map, rest, st.radius, st.unknown_is_free).valid
+            check = self.client.validate(st.map, tracker.rest(), st.radius, st.unknown_is_free)
         except PlannerError as e:
-            return None if e.code in RETRIED else False
+            if e.code in RETRIED:
+                self.map_changed.set()  # not answered: asked again at a later tick
+                return tracker
+            print(f"  the path could not be checked ({e.code.value}): holding here", file=sys.stderr, flush=True)
+            tracker.stop_short(0, 0.0)
+            return tracker
+        if check.valid:
+            if tracker.stopped_short:
+                print("  the path is clear again: driving on", file=sys.stderr, flush=True)
+                tracker.drive_on()
+            return tracker
+        replanned = self._replan(pose, result, "the new map blocks the path", tracker)
+        if replanned is not None:
+            return replanned
+        tracker.stop_short(check.first_invalid or 0, STOP_SHORT)
+        print(f"  stopping {STOP_SHORT:g} m short of the blocked stretch", file=sys.stderr, flush=True)
+        return tracker
 
     def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker) -> CuspTracker | None:
         """A new plan from where the robot is, sending the rest of the current path as its
@@ -444,7 +465,7 @@ class Controller:
             return self.plan_from(pose, result, previous=tracker.rest_poses())
         except PlannerError as e:
             self._replan_after = clock.monotonic() + RETRY_MAX
-            print(f"  replanning failed ({e.code.value}); keeping the current path", file=sys.stderr, flush=True)
+            print(f"  replanning failed ({e.code.value}: {e.message})", file=sys.stderr, flush=True)
             return None
 
     def _log_step(self, t, x, y, theta, command, sent: tuple[float, float, float]) -> None:

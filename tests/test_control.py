@@ -122,3 +122,32 @@ def test_a_reeds_shepp_plan_with_a_cusp_is_driven_backwards_then_forwards_to_its
     assert max(c["cross_track"] for c in commands) < 0.03
     xy = np.array([(x, y) for x, y, *_ in trajectory])
     assert ExactObstacles(MAPS / "turtlebot3_world.yaml").clearance(xy, 0.06).min() >= 0.0525  # the Burger's disc
+
+
+def test_stopped_short_the_robot_holds_before_the_blocked_stretch_and_drives_on_when_told(open_field):
+    """A validation's first_invalid (an index into the rest of the path) stops the robot the
+    margin before the last clear waypoint, held there (not done); drive_on lets it finish."""
+    path = np.column_stack((np.linspace(0.5, 3.0, 126), np.full(126, 1.0), np.zeros(126)))  # 2 cm apart
+    tracker = CuspTracker(path, TrackerSettings())
+    tracker.stop_short(75, 0.1)  # waypoint 75's stretch is blocked: 74 (x = 1.98) is the last clear one
+    robot = SimRobot(open_field, 0.5, 1.0, 0.0)
+    trajectory = drive(robot, tracker.command, 30.0)
+    assert not any(c["done"] for *_, c in trajectory) and trajectory[-1][3]["held"]
+    assert 1.98 - 0.1 - 0.02 <= max(x for x, *_ in trajectory) <= 1.98 - 0.1 + 0.005
+    tracker.drive_on()
+    assert drive(robot, tracker.command, 30.0)[-1][3]["done"] and robot.x == pytest.approx(3.0, abs=0.02)
+
+
+def test_stopped_short_in_a_later_stretch_the_robot_drives_to_the_cusp_and_reverses_to_the_stop(open_field):
+    """The blocked waypoint in the reversing stretch of a path with a cusp: the forward stretch is
+    driven to its end, then the robot backs up to the stop and holds."""
+    forward = np.column_stack((np.linspace(0.5, 1.5, 51), np.full(51, 1.0), np.zeros(51)))
+    backward = np.column_stack((np.linspace(1.48, 0.5, 50), np.full(50, 1.0), np.zeros(50)))
+    tracker = CuspTracker(np.vstack((forward, backward)), TrackerSettings())
+    assert tracker.cusps == 1
+    tracker.stop_short(51 + 30, 0.1)  # rest(): 51 forward points, then the reverse stretch from the cusp
+    robot = SimRobot(open_field, 0.5, 1.0, 0.0)
+    trajectory = drive(robot, tracker.command, 40.0)
+    xs = [x for x, *_ in trajectory]
+    assert max(xs) == pytest.approx(1.5, abs=0.02), "the forward stretch to its end"
+    assert trajectory[-1][3]["held"] and 0.92 + 0.1 - 0.005 <= robot.x <= 0.92 + 0.1 + 0.02

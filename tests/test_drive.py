@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import queue
 import subprocess
 import sys
 import threading
@@ -12,6 +13,7 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
+from clients.sim import BURGER_RADIUS
 from planner_service.planning.maps import load_map, occupancy_grid
 from planner_service.service.client import PlannerClient
 from planner_service.service.zenoh_config import make_config
@@ -163,6 +165,58 @@ def test_the_controller_fails_with_a_one_line_reason(network, args, words):
     finally:
         robot.stop()
     assert code == 1 and words in first and not summary["reached"]
+
+
+def door_closed() -> dict:
+    """The door map with its doorway (x 2.95 to 3.05, y 1.35 to 1.65) walled up: no way through."""
+    door = load_map(MAPS / "door.yaml")
+    occupancy = door.occupancy.copy()
+    occupancy[27:33, 59:61] = 100
+    return occupancy_grid(occupancy, door.resolution, door.origin)
+
+
+def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_opens(network):
+    """The door is shut by an upload while the robot drives to it: no new plan gets round, so
+    the robot stops short of the door (not at it, and not into it, as it did when a failed replan
+    kept the path), retries its replan while it waits, and drives on through once an upload
+    opens the door again."""
+    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
+    xs, lines = [], queue.Queue()
+
+    def next_line(words: str, timeout: float = 30) -> None:
+        while True:
+            line = lines.get(timeout=timeout)
+            if line is None:
+                raise AssertionError(f"the controller ended before saying {words!r}")
+            if words in line:
+                return
+
+    try:
+        with zenoh.open(make_config(mode="client", connect=[network])) as session:
+            session.declare_subscriber("robot/robot1/pose", lambda s: xs.append(json.loads(s.payload.to_bytes())["x"]))
+            proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4")
+            err = []
+            threading.Thread(target=lambda: ([lines.put(line) or err.append(line) for line in proc.stderr],
+                                             lines.put(None)), daemon=True).start()
+            with PlannerClient(session=session) as client:
+                client.wait_for_service()
+                next_line("cross-track")  # driving
+                try:
+                    client.upload_map("door", occupancy_grid=door_closed())
+                    next_line("short of the blocked stretch")
+                    next_line("replanning: the path ahead is blocked")  # at the stop, retrying
+                    next_line("replanning failed")
+                    held_at = max(xs)
+                finally:
+                    client.upload_map("door", MAPS / "door.yaml")  # open again (and as the module had it)
+                next_line("the path is clear again: driving on")
+            code = proc.wait(timeout=120)
+            summary = json.loads(proc.stdout.read().strip().splitlines()[-1])
+    finally:
+        robot.stop()
+    door_face = 2.95
+    assert 2.4 < held_at <= door_face - BURGER_RADIUS - 0.05, "stopped short of the shut door, close to it"
+    assert code == 0 and summary["reached"], "".join(err)
 
 
 def test_driving_on_a_map_only_the_service_has(network):
