@@ -19,7 +19,7 @@ import math
 import sys
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -42,6 +42,7 @@ from planner_service.tools.program import EXIT_FAILED, EXIT_OK, run_program
 from planner_service.tools.request_flags import add_clearance_flag, add_planner_flag, clearance_fields
 
 from . import clock
+from .back_out import BACK_OUT, BACK_OUT_SPEED, MAX_BACK_OUTS, Trail
 from .control import CuspTracker, FieldController, FieldSettings, TrackerSettings
 from .geometry import ObstacleGeometry
 from .latest_pose import LatestPose
@@ -205,6 +206,10 @@ class Controller:
         self.log = open(settings.log, "w") if settings.log else None  # noqa: SIM115 - closed in close()
         self.goal = tuple(settings.goal) if settings.goal else None
         self._replan_after = 0.0  # a failed replan is not tried again before this
+        self._replan_error: ErrorCode | None = None  # why the last replan failed
+        self.trail = Trail()  # where the robot drove: what it backs out along (back_out.py)
+        self._backing_out: CuspTracker | None = None  # the back-out being driven, or ended, with no plan since
+        self._back_outs = 0  # in a row, with no plan since
         self.held_commands = 0
         self.given_path: np.ndarray | None = None  # a path to follow as it is (FollowPath): no plan, no replan
         self.on_tick: Callable[[dict, dict, float, DriveResult], None] | None = None  # (pose, command, t, result)
@@ -356,21 +361,27 @@ class Controller:
                 clearance = self.geometry.clearance(x, y, up_to=st.radius + 1.0) - st.radius
                 result.min_clearance = min(result.min_clearance, clearance)
             result.trajectory.append((elapsed, x, y, abs(pose.get("v", 0.0))))
+            if tracker is not self._backing_out:
+                self.trail.add(x, y, theta)
             if pose.get("collided"):
                 result.collision = (x, y)
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
                 break
             if elapsed > st.timeout:
-                held = ", held short of a blocked stretch" if tracker is not None and tracker.stopped_short else ""
+                held = ", held short of a blocked stretch" if tracker is not None and (
+                    tracker.stopped_short or tracker is self._backing_out) else ""
                 result.reason = (f"timed out after {st.timeout:g} s{held}, {math.dist((x, y), self.goal[:2]):.2f} m "
                                  "from the goal")
                 break
-            if tracker is not None and self.map_changed.is_set() and self._service_answers():
+            if tracker is not None and tracker is not self._backing_out and self.map_changed.is_set() \
+                    and self._service_answers():
                 self.map_changed.clear()
                 tracker = self._check_the_rest(pose, result, tracker)
             command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
+            if command["done"] and tracker is not None and tracker is self._backing_out:
+                command.update(done=False, held=True)  # backed out: here it waits for a plan
             if command.get("held") and now >= self._replan_after:  # stopped short: is there a way round now?
-                tracker = self._replan(pose, result, "the path ahead is blocked", tracker) or tracker
+                tracker = self._replan(pose, result, "the path ahead is blocked", tracker) or self._back_out(tracker)
                 command = tracker.command(x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
@@ -430,7 +441,7 @@ class Controller:
         """The rest of the path against the service's newest map: kept while clear (driven on in
         full if it had been stopped short); replanned where blocked; and when no new plan comes,
         driven only up to STOP_SHORT before the first blocked stretch (a replan is tried again
-        there), never into it."""
+        there), never into it; backed out instead when the map puts the robot on an obstacle."""
         st = self.settings
         try:
             check = self.client.validate(st.map, tracker.rest(), st.radius, st.unknown_is_free)
@@ -450,8 +461,10 @@ class Controller:
         if replanned is not None:
             return replanned
         tracker.stop_short(check.first_invalid or 0, STOP_SHORT)
-        print(f"  stopping {STOP_SHORT:g} m short of the blocked stretch", file=sys.stderr, flush=True)
-        return tracker
+        backing_out = self._back_out(tracker)
+        if backing_out is tracker:
+            print(f"  stopping {STOP_SHORT:g} m short of the blocked stretch", file=sys.stderr, flush=True)
+        return backing_out
 
     def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker) -> CuspTracker | None:
         """A new plan from where the robot is, sending the rest of the current path as its
@@ -461,12 +474,32 @@ class Controller:
             return None
         result.replans += 1
         print(f"  replanning: {why}", file=sys.stderr, flush=True)
+        previous = tracker.rest_poses() if tracker is not self._backing_out else None  # not the way back
         try:
-            return self.plan_from(pose, result, previous=tracker.rest_poses())
+            replanned = self.plan_from(pose, result, previous=previous)
         except PlannerError as e:
             self._replan_after = clock.monotonic() + RETRY_MAX
+            self._replan_error = e.code
             print(f"  replanning failed ({e.code.value}: {e.message})", file=sys.stderr, flush=True)
             return None
+        self._replan_error, self._backing_out, self._back_outs = None, None, 0
+        return replanned
+
+    def _back_out(self, tracker: CuspTracker) -> CuspTracker:
+        """When the map puts the robot's disc on an obstacle (the replan failed ``start_invalid``),
+        a path back along the robot's own trail (back_out.py), at most MAX_BACK_OUTS in a row;
+        otherwise ``tracker``, held where it is."""
+        if self._replan_error != ErrorCode.START_INVALID or self._back_outs >= MAX_BACK_OUTS:
+            return tracker
+        path = self.trail.take_back(BACK_OUT)
+        if path is None:
+            return tracker
+        self._back_outs += 1
+        print(f"  backing out {BACK_OUT:g} m along the way the robot came (the map puts it on an obstacle)",
+              file=sys.stderr, flush=True)
+        slow = replace(self.settings.tracker, max_speed=min(BACK_OUT_SPEED, self.settings.tracker.max_speed))
+        self._backing_out = CuspTracker(path, slow)
+        return self._backing_out
 
     def _log_step(self, t, x, y, theta, command, sent: tuple[float, float, float]) -> None:
         """One line per tick; ``pose_age`` is the pose's age when the command went out."""

@@ -167,6 +167,16 @@ def test_the_controller_fails_with_a_one_line_reason(network, args, words):
     assert code == 1 and words in first and not summary["reached"]
 
 
+def next_line(lines: queue.Queue, words: str, timeout: float = 30) -> None:
+    """Read the controller's stderr lines (None: it ended) until one says ``words``."""
+    while True:
+        line = lines.get(timeout=timeout)
+        if line is None:
+            raise AssertionError(f"the controller ended before saying {words!r}")
+        if words in line:
+            return
+
+
 def door_closed() -> dict:
     """The door map with its doorway (x 2.95 to 3.05, y 1.35 to 1.65) walled up: no way through."""
     door = load_map(MAPS / "door.yaml")
@@ -182,15 +192,6 @@ def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_op
     opens the door again."""
     robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
     xs, lines = [], queue.Queue()
-
-    def next_line(words: str, timeout: float = 30) -> None:
-        while True:
-            line = lines.get(timeout=timeout)
-            if line is None:
-                raise AssertionError(f"the controller ended before saying {words!r}")
-            if words in line:
-                return
-
     try:
         with zenoh.open(make_config(mode="client", connect=[network])) as session:
             session.declare_subscriber("robot/robot1/pose", lambda s: xs.append(json.loads(s.payload.to_bytes())["x"]))
@@ -200,16 +201,16 @@ def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_op
                                              lines.put(None)), daemon=True).start()
             with PlannerClient(session=session) as client:
                 client.wait_for_service()
-                next_line("cross-track")  # driving
+                next_line(lines, "cross-track")  # driving
                 try:
                     client.upload_map("door", occupancy_grid=door_closed())
-                    next_line("short of the blocked stretch")
-                    next_line("replanning: the path ahead is blocked")  # at the stop, retrying
-                    next_line("replanning failed")
+                    next_line(lines, "short of the blocked stretch")
+                    next_line(lines, "replanning: the path ahead is blocked")  # at the stop, retrying
+                    next_line(lines, "replanning failed")
                     held_at = max(xs)
                 finally:
                     client.upload_map("door", MAPS / "door.yaml")  # open again (and as the module had it)
-                next_line("the path is clear again: driving on")
+                next_line(lines, "the path is clear again: driving on")
             code = proc.wait(timeout=120)
             summary = json.loads(proc.stdout.read().strip().splitlines()[-1])
     finally:
@@ -217,6 +218,49 @@ def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_op
     door_face = 2.95
     assert 2.4 < held_at <= door_face - BURGER_RADIUS - 0.05, "stopped short of the shut door, close to it"
     assert code == 0 and summary["reached"], "".join(err)
+
+
+def door_with_a_post(x: float, y: float) -> dict:
+    """The door map with a 0.35 m x 0.1 m post from 5 cm ahead of (x, y) along +x: on the disc
+    of a robot driving east through (x, y) by the time the map reaches it."""
+    door = load_map(MAPS / "door.yaml")
+    occupancy = door.occupancy.copy()
+    rows, height = slice(None), door.occupancy.shape[0]
+    rows = slice(height - round((y + 0.05) / door.resolution), height - round((y - 0.05) / door.resolution))
+    occupancy[rows, round((x + 0.05) / door.resolution):round((x + 0.40) / door.resolution)] = 100
+    return occupancy_grid(occupancy, door.resolution, door.origin)
+
+
+def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_plan_round(network):
+    """An upload puts a post on the robot as it drives (as SLAM noise can): every plan from
+    there fails start_invalid, so the robot backs out along the way it came and plans round the
+    post from there, to the goal."""
+    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
+    poses, lines = [], queue.Queue()
+    try:
+        with zenoh.open(make_config(mode="client", connect=[network])) as session:
+            session.declare_subscriber("robot/robot1/pose", lambda s: poses.append(json.loads(s.payload.to_bytes())))
+            proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4")
+            err = []
+            threading.Thread(target=lambda: ([lines.put(line) or err.append(line) for line in proc.stderr],
+                                             lines.put(None)), daemon=True).start()
+            with PlannerClient(session=session) as client:
+                client.wait_for_service()
+                next_line(lines, "cross-track")  # driving
+                try:
+                    client.upload_map("door", occupancy_grid=door_with_a_post(poses[-1]["x"], poses[-1]["y"]))
+                    next_line(lines, "backing out")
+                    reversing = len(poses)
+                    next_line(lines, "cross-track")  # driving again, on a new plan
+                finally:
+                    client.upload_map("door", MAPS / "door.yaml")
+            code = proc.wait(timeout=120)
+            summary = json.loads(proc.stdout.read().strip().splitlines()[-1])
+    finally:
+        robot.stop()
+    assert code == 0 and summary["reached"], "".join(err)
+    assert min(p["v"] for p in poses[reversing:]) < -0.02, "it drove backwards"
+    assert "start_invalid" in "".join(err)
 
 
 def test_driving_on_a_map_only_the_service_has(network):

@@ -1,0 +1,43 @@
+"""The back-out's trail (clients/back_out.py): what a robot the map puts on an obstacle retraces."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clients.back_out import SPACING, Trail
+from clients.control import CuspTracker, TrackerSettings
+
+
+def trail_along(points) -> Trail:
+    trail = Trail()
+    for x, y, yaw in points:
+        trail.add(x, y, yaw)
+    return trail
+
+
+def test_the_way_back_retraces_the_last_stretch_reversing_and_leaves_the_rest_for_a_second():
+    trail = trail_along((0.002 * i, 0.0, 0.0) for i in range(501))  # 1 m east, poses 2 mm apart
+    assert all(math.dist(a[:2], b[:2]) >= SPACING - 1e-12 for a, b in zip(trail.poses, list(trail.poses)[1:]))
+    back = trail.take_back(0.3)
+    assert back[0, 0] == pytest.approx(1.0, abs=SPACING) and back[-1, 0] == pytest.approx(back[0, 0] - 0.3, abs=SPACING)
+    assert np.all(np.diff(back[:, 0]) < 0) and np.all(back[:, 2] == 0.0), "westwards, still facing east"
+    tracker = CuspTracker(back, TrackerSettings())
+    assert tracker.cusps == 0 and tracker.stretches[0][1] == -1, "driven in reverse"
+    again = trail.take_back(0.3)
+    assert again[0, 0] == pytest.approx(back[-1, 0]) and again[-1, 0] == pytest.approx(back[-1, 0] - 0.3, abs=SPACING)
+
+
+def test_a_trail_too_short_to_back_out_along_is_kept_and_refused():
+    trail = trail_along([(0.0, 0.0, 0.0), (0.02, 0.0, 0.0), (0.04, 0.0, 0.0)])
+    assert trail.take_back(0.3) is None
+    assert len(trail.poses) == 3, "kept as it was"
+    assert Trail().take_back(0.3) is None
+
+
+def test_a_stretch_driven_backwards_is_retraced_forwards():
+    trail = trail_along((1.0 - 0.01 * i, 0.0, 0.0) for i in range(60))  # reversing west, facing east
+    tracker = CuspTracker(trail.take_back(0.3), TrackerSettings())
+    assert tracker.stretches[0][1] == +1
