@@ -299,6 +299,7 @@ class Controller:
             result.reason = f"no pose from robot {st.robot!r} within {st.pose_timeout:g} s"
             return result
         tracker = None
+        self._backing_out, self._back_outs, self._replan_error = None, 0, None  # a navigator's next drive
         obstacles = self.ros if self.ros is not None else self.geometry  # with ROS 2, what /scan shows
         field = FieldController(obstacles, self.goal[:2], FieldSettings(
             epsilon=st.tracker.epsilon, max_speed=st.tracker.max_speed, max_turn_rate=st.tracker.max_turn_rate),
