@@ -19,6 +19,7 @@ BACK_OUT = 0.30  # [m] retraced per back-out
 BACK_OUT_SPEED = 0.10  # [m/s]
 MAX_BACK_OUTS = 2  # in a row, before the robot just waits where it is
 SPACING = 0.01  # [m] between the trail's poses
+JUMP = 0.05  # [m] a step between two poses longer than this was not driven (the robot moves < 1 cm a tick)
 TRAIL_LENGTH = MAX_BACK_OUTS * BACK_OUT + 0.1  # [m] kept
 
 
@@ -39,7 +40,10 @@ class Trail:
         back = [self.poses.pop()] if self.poses else []
         covered = 0.0
         while self.poses and covered < distance:
-            covered += math.dist(back[-1][:2], self.poses[-1][:2])
+            step = math.dist(back[-1][:2], self.poses[-1][:2])
+            if step > JUMP:  # the pose jumped (a localisation correction): not a way the robot drove
+                break
+            covered += step
             back.append(self.poses.pop())
         if covered < 0.05:
             self.poses.extend(reversed(back))

@@ -114,7 +114,7 @@ class PathTracker:
         _, s_axle, cross_track = self.nearest(x, y)
         left = self.end_s - s_axle
         if left <= st.arrive:
-            return {"v": 0.0, "w": 0.0, "done": True, "cross_track": cross_track, "left": max(left, 0.0)}
+            return {"v": 0.0, "w": 0.0, "done": True, "held": False, "cross_track": cross_track, "left": max(left, 0.0)}
         to_stop = left if self.stop_at is None else min(left, self.stop_at - s_axle)
         if to_stop <= st.arrive:  # held short of a blocked stretch, until it clears or a new plan comes
             return {"v": 0.0, "w": 0.0, "done": False, "held": True, "cross_track": cross_track, "left": left}
@@ -170,11 +170,17 @@ class CuspTracker:
         (a validation's ``first_invalid``): the robot may drive up to there, not into it."""
         self.drive_on()
         k = max(blocked - 1, 0)  # the last waypoint whose stretch is clear
-        for tracker, _ in self.stretches[self.current:]:
-            first = tracker.index if tracker is self.stretches[self.current][0] else 0
+        ahead = [tracker for tracker, _ in self.stretches[self.current:]]
+        for n, tracker in enumerate(ahead):
+            first = tracker.index if n == 0 else 0
             count = len(tracker.xy) - 1 - first
-            if k < count or tracker is self.stretches[-1][0]:
-                tracker.stop_at = float(tracker.s[min(first + k, len(tracker.s) - 2)]) - margin
+            if k < count or n == len(ahead) - 1:
+                stop = float(tracker.s[min(first + k, len(tracker.s) - 2)]) - margin
+                while stop < 0 and n > 0:  # within the margin of a cusp: the rest of it before the cusp
+                    n -= 1
+                    tracker = ahead[n]
+                    stop += tracker.end_s
+                tracker.stop_at = stop
                 return
             k -= count
 

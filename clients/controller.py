@@ -300,6 +300,7 @@ class Controller:
             return result
         tracker = None
         self._backing_out, self._back_outs, self._replan_error = None, 0, None  # a navigator's next drive
+        self.trail = Trail()  # and the way it came: this drive's
         obstacles = self.ros if self.ros is not None else self.geometry  # with ROS 2, what /scan shows
         field = FieldController(obstacles, self.goal[:2], FieldSettings(
             epsilon=st.tracker.epsilon, max_speed=st.tracker.max_speed, max_turn_rate=st.tracker.max_turn_rate),
@@ -362,8 +363,6 @@ class Controller:
                 clearance = self.geometry.clearance(x, y, up_to=st.radius + 1.0) - st.radius
                 result.min_clearance = min(result.min_clearance, clearance)
             result.trajectory.append((elapsed, x, y, abs(pose.get("v", 0.0))))
-            if tracker is not self._backing_out:
-                self.trail.add(x, y, theta)
             if pose.get("collided"):
                 result.collision = (x, y)
                 result.reason = f"the robot collided at ({x:.2f}, {y:.2f})"
@@ -378,16 +377,14 @@ class Controller:
                     and self._service_answers():
                 self.map_changed.clear()
                 tracker = self._check_the_rest(pose, result, tracker)
-            command = tracker.command(x, y, theta) if tracker else field.command(x, y, theta)
-            if command["done"] and tracker is not None and tracker is self._backing_out:
-                command.update(done=False, held=True)  # backed out: here it waits for a plan
+            command = self._command(tracker, field, x, y, theta)
             if command.get("held") and now >= self._replan_after:  # stopped short: is there a way round now?
                 tracker = self._replan(pose, result, "the path ahead is blocked", tracker) or self._back_out(tracker)
-                command = tracker.command(x, y, theta)
+                command = self._command(tracker, field, x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
                 tracker = self._replan(pose, result, f"{command['cross_track']:.2f} m off the path", tracker) or tracker
-                command = tracker.command(x, y, theta)
+                command = self._command(tracker, field, x, y, theta)
             if command["done"]:
                 self.send(0.0, 0.0)
                 result.drive_time = elapsed
@@ -396,6 +393,8 @@ class Controller:
                 result.reason = (f"reached the goal ({error:.3f} m from it) in {elapsed:.1f} s" if result.reached
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
                 break
+            if tracker is not None and tracker is not self._backing_out and not command.get("held"):
+                self.trail.add(x, y, theta)  # where it drove on a plan: the way a back-out may retrace
             sent = self.send(command["v"], command["w"])
             self._log_step(elapsed, x, y, theta, command, sent)
             if self.on_tick is not None:
@@ -408,6 +407,16 @@ class Controller:
         result.drive_time = result.drive_time or (clock.monotonic() - t0)
         result.held_commands = self.held_commands
         return result
+
+    def _command(self, tracker: CuspTracker | None, field, x: float, y: float, theta: float) -> dict:
+        """The tracker's command (the field's, without one); at the end of a back-out, held: the
+        robot waits there for a plan, it has not arrived anywhere."""
+        if tracker is None:
+            return field.command(x, y, theta)
+        command = tracker.command(x, y, theta)
+        if command["done"] and tracker is self._backing_out:
+            command.update(done=False, held=True)
+        return command
 
     @staticmethod
     def _tick(next_tick: float) -> float:
@@ -458,10 +467,15 @@ class Controller:
                 print("  the path is clear again: driving on", file=sys.stderr, flush=True)
                 tracker.drive_on()
             return tracker
+        blocked = check.first_invalid or 0  # none said: from where the robot is
+        rest = tracker.rest()
+        ahead = float(np.hypot(*np.diff(rest[:max(blocked, 1)], axis=0).T).sum())  # to the last clear waypoint
+        if ahead - STOP_SHORT < st.tracker.max_speed * (st.time_limit + POSE_STALE):
+            self.send(0.0, 0.0)  # the replan takes up to its time limit: not meanwhile into the blocked stretch
         replanned = self._replan(pose, result, "the new map blocks the path", tracker)
         if replanned is not None:
             return replanned
-        tracker.stop_short(check.first_invalid or 0, STOP_SHORT)
+        tracker.stop_short(blocked, STOP_SHORT)
         backing_out = self._back_out(tracker)
         if backing_out is tracker:
             print(f"  stopping {STOP_SHORT:g} m short of the blocked stretch", file=sys.stderr, flush=True)

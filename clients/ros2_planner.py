@@ -44,6 +44,7 @@ class RosPlan:
 @dataclass
 class RosValidity:
     valid: bool
+    first_invalid: int | None = None  # the first of IsPathValid's invalid_pose_indices (Humble has none)
 
 
 class RosPlanner:
@@ -88,7 +89,9 @@ class RosPlanner:
         request = self.types.message(f"{IS_PATH_VALID}_Request", path=path_message(poses.tolist()),
                                      consider_unknown_as_obstacle=not unknown_is_free, max_cost=254)
         try:
-            return RosValidity(bool(self.is_path_valid.call(request, timeout=2.0).is_valid))
+            response = self.is_path_valid.call(request, timeout=2.0)
+            invalid = list(getattr(response, "invalid_pose_indices", []))
+            return RosValidity(bool(response.is_valid), int(invalid[0]) if invalid else None)
         except TimeoutError as e:
             raise PlannerError(ErrorCode.UNAVAILABLE, str(e)) from None
         except ValueError as e:

@@ -41,3 +41,12 @@ def test_a_stretch_driven_backwards_is_retraced_forwards():
     trail = trail_along((1.0 - 0.01 * i, 0.0, 0.0) for i in range(60))  # reversing west, facing east
     tracker = CuspTracker(trail.take_back(0.3), TrackerSettings())
     assert tracker.stretches[0][1] == +1
+
+
+def test_the_way_back_stops_where_the_pose_jumped():
+    """A localisation correction moves the pose 20 cm at once: the robot never drove that step,
+    so the way back ends where the jump is."""
+    before = [(0.01 * i, 0.0, 0.0) for i in range(50)]  # to x = 0.49 ...
+    after = [(0.69 + 0.01 * i, 0.0, 0.0) for i in range(10)]  # ... then from x = 0.69 (a jump) to 0.78
+    back = trail_along(before + after).take_back(0.3)
+    assert back[0, 0] == pytest.approx(0.78) and back[-1, 0] == pytest.approx(0.69)

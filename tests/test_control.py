@@ -151,3 +151,16 @@ def test_stopped_short_in_a_later_stretch_the_robot_drives_to_the_cusp_and_rever
     xs = [x for x, *_ in trajectory]
     assert max(xs) == pytest.approx(1.5, abs=0.02), "the forward stretch to its end"
     assert trajectory[-1][3]["held"] and 0.92 + 0.1 - 0.005 <= robot.x <= 0.92 + 0.1 + 0.02
+
+
+def test_a_stop_within_the_margin_after_a_cusp_keeps_its_margin_before_the_cusp(open_field):
+    """Blocked just after a cusp: the margin is not lost at the cusp (a stop before the reversing
+    stretch begins), it is taken on the forward stretch, short of the cusp."""
+    forward = np.column_stack((np.linspace(0.5, 1.5, 51), np.full(51, 1.0), np.zeros(51)))
+    backward = np.column_stack((np.linspace(1.48, 0.5, 50), np.full(50, 1.0), np.zeros(50)))
+    tracker = CuspTracker(np.vstack((forward, backward)), TrackerSettings())
+    tracker.stop_short(51 + 3, 0.1)  # the reversing stretch's third waypoint: 4 cm after the cusp
+    robot = SimRobot(open_field, 0.5, 1.0, 0.0)
+    trajectory = drive(robot, tracker.command, 40.0)
+    assert trajectory[-1][3]["held"] and tracker.current == 0, "held on the forward stretch"
+    assert 1.5 - 0.06 - 0.02 <= max(x for x, *_ in trajectory) <= 1.5 - 0.06 + 0.005

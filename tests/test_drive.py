@@ -177,12 +177,16 @@ def next_line(lines: queue.Queue, words: str, timeout: float = 30) -> None:
             return
 
 
+def shut(door_occupancy: np.ndarray) -> np.ndarray:
+    """The door map's occupancy with its doorway (x 2.95 to 3.05, y 1.35 to 1.65) walled up."""
+    door_occupancy[27:33, 59:61] = 100
+    return door_occupancy
+
+
 def door_closed() -> dict:
-    """The door map with its doorway (x 2.95 to 3.05, y 1.35 to 1.65) walled up: no way through."""
+    """The door map with no way through."""
     door = load_map(MAPS / "door.yaml")
-    occupancy = door.occupancy.copy()
-    occupancy[27:33, 59:61] = 100
-    return occupancy_grid(occupancy, door.resolution, door.origin)
+    return occupancy_grid(shut(door.occupancy.copy()), door.resolution, door.origin)
 
 
 def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_opens(network):
@@ -220,21 +224,23 @@ def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_op
     assert code == 0 and summary["reached"], "".join(err)
 
 
-def door_with_a_post(x: float, y: float) -> dict:
-    """The door map with a 0.35 m x 0.1 m post from 5 cm ahead of (x, y) along +x: on the disc
-    of a robot driving east through (x, y) by the time the map reaches it."""
+def door_shut_with_a_post(x: float, y: float) -> dict:
+    """The door map with its doorway walled up and a 0.35 m x 0.1 m post from 5 cm ahead of
+    (x, y) along +x: on the disc of a robot driving east through (x, y) by the time the map
+    reaches it."""
     door = load_map(MAPS / "door.yaml")
-    occupancy = door.occupancy.copy()
-    rows, height = slice(None), door.occupancy.shape[0]
+    occupancy = shut(door.occupancy.copy())
+    height = door.occupancy.shape[0]
     rows = slice(height - round((y + 0.05) / door.resolution), height - round((y - 0.05) / door.resolution))
     occupancy[rows, round((x + 0.05) / door.resolution):round((x + 0.40) / door.resolution)] = 100
     return occupancy_grid(occupancy, door.resolution, door.origin)
 
 
-def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_plan_round(network):
-    """An upload puts a post on the robot as it drives (as SLAM noise can): every plan from
-    there fails start_invalid, so the robot backs out along the way it came and plans round the
-    post from there, to the goal."""
+def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_wait_there(network):
+    """An upload puts a post on the robot as it drives (as SLAM noise can) and shuts the door:
+    every plan from there fails start_invalid, so the robot backs out along the way it came; from
+    there no plan gets through the shut door, so it waits where it backed out to (it has arrived
+    nowhere), and once an upload opens the door it plans round the post and reaches the goal."""
     robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
     poses, lines = [], queue.Queue()
     try:
@@ -248,10 +254,11 @@ def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_plan_rou
                 client.wait_for_service()
                 next_line(lines, "cross-track")  # driving
                 try:
-                    client.upload_map("door", occupancy_grid=door_with_a_post(poses[-1]["x"], poses[-1]["y"]))
+                    client.upload_map("door", occupancy_grid=door_shut_with_a_post(poses[-1]["x"], poses[-1]["y"]))
                     next_line(lines, "backing out")
                     reversing = len(poses)
-                    next_line(lines, "cross-track")  # driving again, on a new plan
+                    next_line(lines, "replanning failed (no_solution")  # backed out, and waiting
+                    assert proc.poll() is None, "waiting, not ended"
                 finally:
                     client.upload_map("door", MAPS / "door.yaml")
             code = proc.wait(timeout=120)
