@@ -279,6 +279,26 @@ def test_is_path_valid_on_a_planned_path_and_on_one_through_a_wall(face, to_pose
         assert not strict.is_valid and len(strict.invalid_pose_indices) > 0
 
 
+def test_the_controllers_ros_planner_reads_where_a_path_is_blocked(face, to_pose):
+    """``planner-controller --ros-planner`` checks its path through /is_path_valid: the first
+    invalid pose is where it stops short (clients/controller.py); a valid path has none."""
+    from clients.ros2_planner import RosPlanner, RosValidity
+    from planner_service.ros2.node import Node
+    from planner_service.ros2.wire import Wire
+
+    node = Node(face.session, Wire(face.mode, distro=face.distro), "controller_test")
+    try:
+        planner = RosPlanner(node, timeout=10.0)
+        _, status, result = plan(to_pose)
+        assert status == SUCCEEDED
+        through_wall = [(-1.5, -1.5, 0.0), (-1.3, -1.3, 0.8), (-1.1, -1.1, 0.8), (-0.9, -0.9, 0.8)]
+        assert planner.validate("turtlebot3_world", through_wall, 0.0525, False) == RosValidity(False, 2)
+        path = [(p.pose.position.x, p.pose.position.y, 0.0) for p in result.path.poses]
+        assert planner.validate("turtlebot3_world", path, 0.0525, False) == RosValidity(True, None)
+    finally:
+        node.close()
+
+
 def test_nav2_cost_follows_the_inflation_layer():
     cost = nav2_cost(np.array([0.0, 0.05, 0.0525, 0.1, 0.3, 0.56]), 0.0525)
     assert list(cost[:3]) == [254, 253, 253] and 0 < cost[4] < cost[3] < 253 and cost[5] == 0
