@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 import subprocess
 import sys
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -167,6 +169,20 @@ def test_the_controller_fails_with_a_one_line_reason(network, args, words):
     assert code == 1 and words in first and not summary["reached"]
 
 
+def read_stderr(proc: subprocess.Popen) -> tuple[queue.Queue, list[str]]:
+    """The controller's stderr lines as they come (None when it ends), and every line so far."""
+    lines, err = queue.Queue(), []
+
+    def read() -> None:
+        for line in proc.stderr:
+            err.append(line)
+            lines.put(line)
+        lines.put(None)
+
+    threading.Thread(target=read, daemon=True).start()
+    return lines, err
+
+
 def next_line(lines: queue.Queue, words: str, timeout: float = 30) -> None:
     """Read the controller's stderr lines (None: it ended) until one says ``words``."""
     while True:
@@ -189,39 +205,59 @@ def door_closed() -> dict:
     return occupancy_grid(shut(door.occupancy.copy()), door.resolution, door.origin)
 
 
+@dataclass
+class DoorDrive:
+    """A drive from the door map's first room to (5, 1.5) in the second, as it goes."""
+
+    client: PlannerClient
+    controller: subprocess.Popen
+    poses: list  # what the simulator published
+    lines: queue.Queue  # the controller's stderr lines as they come (read_stderr)
+    err: list
+
+    def finish(self) -> tuple[int, dict]:
+        """Once the door map is back as the module had it: the exit code and the summary."""
+        code = self.controller.wait(timeout=120)
+        return code, json.loads(self.controller.stdout.read().strip().splitlines()[-1])
+
+
+@contextlib.contextmanager
+def driving_through_the_door(network):
+    """The robot driving to the door: the drive, once the controller says it drives."""
+    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
+    poses = []
+    try:
+        with zenoh.open(make_config(mode="client", connect=[network])) as session:
+            session.declare_subscriber("robot/robot1/pose", lambda s: poses.append(json.loads(s.payload.to_bytes())))
+            proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4")
+            lines, err = read_stderr(proc)
+            with PlannerClient(session=session) as client:
+                client.wait_for_service()
+                next_line(lines, "cross-track")
+                yield DoorDrive(client, proc, poses, lines, err)
+    finally:
+        robot.stop()
+
+
 def test_a_path_blocked_with_no_way_round_stops_the_robot_short_until_the_way_opens(network):
     """The door is shut by an upload while the robot drives to it: no new plan gets round, so
     the robot stops short of the door (not at it, and not into it, as it did when a failed replan
     kept the path), retries its replan while it waits, and drives on through once an upload
     opens the door again."""
-    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
-    xs, lines = [], queue.Queue()
-    try:
-        with zenoh.open(make_config(mode="client", connect=[network])) as session:
-            session.declare_subscriber("robot/robot1/pose", lambda s: xs.append(json.loads(s.payload.to_bytes())["x"]))
-            proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4")
-            err = []
-            threading.Thread(target=lambda: ([lines.put(line) or err.append(line) for line in proc.stderr],
-                                             lines.put(None)), daemon=True).start()
-            with PlannerClient(session=session) as client:
-                client.wait_for_service()
-                next_line(lines, "cross-track")  # driving
-                try:
-                    client.upload_map("door", occupancy_grid=door_closed())
-                    next_line(lines, "short of the blocked stretch")
-                    next_line(lines, "replanning: the path ahead is blocked")  # at the stop, retrying
-                    next_line(lines, "replanning failed")
-                    held_at = max(xs)
-                finally:
-                    client.upload_map("door", MAPS / "door.yaml")  # open again (and as the module had it)
-                next_line(lines, "the path is clear again: driving on")
-            code = proc.wait(timeout=120)
-            summary = json.loads(proc.stdout.read().strip().splitlines()[-1])
-    finally:
-        robot.stop()
+    with driving_through_the_door(network) as drive:
+        try:
+            drive.client.upload_map("door", occupancy_grid=door_closed())
+            next_line(drive.lines, "short of the blocked stretch")
+            next_line(drive.lines, "replanning: the path ahead is blocked")  # at the stop, retrying
+            next_line(drive.lines, "replanning failed")
+            held_at = max(p["x"] for p in drive.poses)
+        finally:
+            drive.client.upload_map("door", MAPS / "door.yaml")  # open again (and as the module had it)
+        next_line(drive.lines, "the path is clear again: driving on")
+        code, summary = drive.finish()
     door_face = 2.95
     assert 2.4 < held_at <= door_face - BURGER_RADIUS - 0.05, "stopped short of the shut door, close to it"
-    assert code == 0 and summary["reached"], "".join(err)
+    assert code == 0 and summary["reached"], "".join(drive.err)
 
 
 def door_shut_with_a_post(x: float, y: float) -> dict:
@@ -241,33 +277,20 @@ def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_wait_the
     every plan from there fails start_invalid, so the robot backs out along the way it came; from
     there no plan gets through the shut door, so it waits where it backed out to (it has arrived
     nowhere), and once an upload opens the door it plans round the post and reaches the goal."""
-    robot = sim(network, "door", (1.0, 1.5, 0.0), "--max-speed", "0.4")
-    poses, lines = [], queue.Queue()
-    try:
-        with zenoh.open(make_config(mode="client", connect=[network])) as session:
-            session.declare_subscriber("robot/robot1/pose", lambda s: poses.append(json.loads(s.payload.to_bytes())))
-            proc = controller(network, "--map", "door", "--goal", "5.0", "1.5", "--max-speed", "0.4")
-            err = []
-            threading.Thread(target=lambda: ([lines.put(line) or err.append(line) for line in proc.stderr],
-                                             lines.put(None)), daemon=True).start()
-            with PlannerClient(session=session) as client:
-                client.wait_for_service()
-                next_line(lines, "cross-track")  # driving
-                try:
-                    client.upload_map("door", occupancy_grid=door_shut_with_a_post(poses[-1]["x"], poses[-1]["y"]))
-                    next_line(lines, "backing out")
-                    reversing = len(poses)
-                    next_line(lines, "replanning failed (no_solution")  # backed out, and waiting
-                    assert proc.poll() is None, "waiting, not ended"
-                finally:
-                    client.upload_map("door", MAPS / "door.yaml")
-            code = proc.wait(timeout=120)
-            summary = json.loads(proc.stdout.read().strip().splitlines()[-1])
-    finally:
-        robot.stop()
-    assert code == 0 and summary["reached"], "".join(err)
-    assert min(p["v"] for p in poses[reversing:]) < -0.02, "it drove backwards"
-    assert "start_invalid" in "".join(err)
+    with driving_through_the_door(network) as drive:
+        try:
+            here = drive.poses[-1]
+            drive.client.upload_map("door", occupancy_grid=door_shut_with_a_post(here["x"], here["y"]))
+            next_line(drive.lines, "backing out")
+            reversing = len(drive.poses)
+            next_line(drive.lines, "replanning failed (no_solution")  # backed out, and waiting
+            assert drive.controller.poll() is None, "waiting, not ended"
+        finally:
+            drive.client.upload_map("door", MAPS / "door.yaml")
+        code, summary = drive.finish()
+    assert code == 0 and summary["reached"], "".join(drive.err)
+    assert min(p["v"] for p in drive.poses[reversing:]) < -0.02, "it drove backwards"
+    assert "start_invalid" in "".join(drive.err)
 
 
 def test_driving_on_a_map_only_the_service_has(network):
