@@ -56,6 +56,10 @@ RETRY_FIRST, RETRY_MAX = 0.25, 2.0
 # How far short of a blocked stretch the robot stops when no new plan gets round it [m]: the
 # validation already counts the robot's disc; this is for localisation error and braking.
 STOP_SHORT = 0.10
+# A robot held there has time: each replan that fails doubles the next one's time limit, up to this
+# [s] (a planner that found nothing in its time may in more; the service's diagnosis says so).
+HELD_TIME_LIMIT = 4.0
+NO_ROOM_AFTER = 3  # failed replans in a row (no_solution) before a held robot backs out for room
 RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
 POSE_TOPICS = ("pose", "slam_pose")
@@ -210,6 +214,7 @@ class Controller:
         self.trail = Trail()  # where the robot drove: what it backs out along (back_out.py)
         self._backing_out: CuspTracker | None = None  # the back-out being driven, or ended, with no plan since
         self._back_outs = 0  # in a row, with no plan since
+        self._failed_replans = 0  # in a row
         self.held_commands = 0
         self.given_path: np.ndarray | None = None  # a path to follow as it is (FollowPath): no plan, no replan
         self.on_tick: Callable[[dict, dict, float, DriveResult], None] | None = None  # (pose, command, t, result)
@@ -248,12 +253,13 @@ class Controller:
     # ---------------------------------------------------------------- planning
 
     def plan_from(self, pose: dict, result: DriveResult, hold: bool = False,
-                  previous: np.ndarray | None = None) -> CuspTracker:
+                  previous: np.ndarray | None = None, patience: float = 1.0) -> CuspTracker:
         """A plan from ``pose`` to the goal. A map not on the service yet (a mapper builds it) is
         waited for up to ``map_timeout``; with ``hold``, no planning instance (or a busy one) is
         retried with backoff for up to ``outage_grace``, the robot held still meanwhile."""
         st = self.settings
         request = st.plan_request()
+        request["time_limit"] *= patience
         if st.seed is not None:
             request["seed"] = st.seed + result.replans
         if previous is not None and len(previous):  # where still valid, the service starts from it
@@ -300,6 +306,7 @@ class Controller:
             return result
         tracker = None
         self._backing_out, self._back_outs, self._replan_error = None, 0, None  # a navigator's next drive
+        self._failed_replans = 0
         self.trail = Trail()  # and the way it came: this drive's
         obstacles = self.ros if self.ros is not None else self.geometry  # with ROS 2, what /scan shows
         field = FieldController(obstacles, self.goal[:2], FieldSettings(
@@ -379,7 +386,8 @@ class Controller:
                 tracker = self._check_the_rest(pose, result, tracker)
             command = self._command(tracker, field, x, y, theta)
             if command.get("held") and now >= self._replan_after:  # stopped short: is there a way round now?
-                tracker = self._replan(pose, result, "the path ahead is blocked", tracker) or self._back_out(tracker)
+                tracker = self._replan(pose, result, "the path ahead is blocked", tracker,
+                                       patience=self._held_patience()) or self._back_out(tracker)
                 command = self._command(tracker, field, x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
@@ -481,37 +489,49 @@ class Controller:
             print(f"  stopping {STOP_SHORT:g} m short of the blocked stretch", file=sys.stderr, flush=True)
         return backing_out
 
-    def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker) -> CuspTracker | None:
+    def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker,
+                patience: float = 1.0) -> CuspTracker | None:
         """A new plan from where the robot is, sending the rest of the current path as its
         previous path, or None (the current path kept): a failed replan is tried again after
         RETRY_MAX, not at every tick. A given path (FollowPath) is never replanned."""
         if self.given_path is not None:
             return None
         result.replans += 1
-        print(f"  replanning: {why}", file=sys.stderr, flush=True)
+        longer = f" (time limit {patience * self.settings.time_limit:g} s)" if patience > 1.0 else ""
+        print(f"  replanning: {why}{longer}", file=sys.stderr, flush=True)
         previous = tracker.rest_poses() if tracker is not self._backing_out else None  # not the way back
         try:
-            replanned = self.plan_from(pose, result, previous=previous)
+            replanned = self.plan_from(pose, result, previous=previous, patience=patience)
         except PlannerError as e:
             self._replan_after = clock.monotonic() + RETRY_MAX
             self._replan_error = e.code
+            self._failed_replans += 1
             print(f"  replanning failed ({e.code.value}: {e.message})", file=sys.stderr, flush=True)
             return None
-        self._replan_error, self._backing_out, self._back_outs = None, None, 0
+        self._replan_error, self._backing_out, self._back_outs, self._failed_replans = None, None, 0, 0
         return replanned
 
+    def _held_patience(self) -> float:
+        """How much longer than its time limit a held robot's replan may take (HELD_TIME_LIMIT)."""
+        most = max(1.0, HELD_TIME_LIMIT / self.settings.time_limit)
+        return min(2.0 ** self._failed_replans, most)
+
     def _back_out(self, tracker: CuspTracker) -> CuspTracker:
-        """When the map puts the robot's disc on an obstacle (the replan failed ``start_invalid``),
-        a path back along the robot's own trail (back_out.py), at most MAX_BACK_OUTS in a row;
-        otherwise ``tracker``, held where it is."""
-        if self._replan_error != ErrorCode.START_INVALID or self._back_outs >= MAX_BACK_OUTS:
+        """A path back along the robot's own trail (back_out.py), at most MAX_BACK_OUTS in a row,
+        when the map puts the robot's disc on an obstacle (the replan failed ``start_invalid``) or
+        when NO_ROOM_AFTER replans in a row found no way from where it stands (a car-like robot
+        stopped close to an obstacle may have no room to turn); otherwise ``tracker``, held."""
+        on_an_obstacle = self._replan_error == ErrorCode.START_INVALID
+        no_room = self._replan_error == ErrorCode.NO_SOLUTION and self._failed_replans >= NO_ROOM_AFTER
+        if not (on_an_obstacle or no_room) or self._back_outs >= MAX_BACK_OUTS:
             return tracker
         path = self.trail.take_back(BACK_OUT)
         if path is None:
             return tracker
         self._back_outs += 1
-        print(f"  backing out {BACK_OUT:g} m along the way the robot came (the map puts it on an obstacle)",
-              file=sys.stderr, flush=True)
+        why = "the map puts it on an obstacle" if on_an_obstacle else \
+            f"no plan from here in {self._failed_replans} tries"
+        print(f"  backing out {BACK_OUT:g} m along the way the robot came ({why})", file=sys.stderr, flush=True)
         slow = replace(self.settings.tracker, max_speed=min(BACK_OUT_SPEED, self.settings.tracker.max_speed))
         self._backing_out = CuspTracker(path, slow)
         return self._backing_out

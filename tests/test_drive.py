@@ -276,7 +276,8 @@ def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_wait_the
     """An upload puts a post on the robot as it drives (as SLAM noise can) and shuts the door:
     every plan from there fails start_invalid, so the robot backs out along the way it came; from
     there no plan gets through the shut door, so it waits where it backed out to (it has arrived
-    nowhere), and once an upload opens the door it plans round the post and reaches the goal."""
+    nowhere, and its replans there get more time), and once an upload opens the door it plans round
+    the post and reaches the goal."""
     with driving_through_the_door(network) as drive:
         try:
             here = drive.poses[-1]
@@ -291,6 +292,7 @@ def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_wait_the
     assert code == 0 and summary["reached"], "".join(drive.err)
     assert min(p["v"] for p in drive.poses[reversing:]) < -0.02, "it drove backwards"
     assert "start_invalid" in "".join(drive.err)
+    assert "the path ahead is blocked (time limit 2 s)" in "".join(drive.err), "a held robot's replans get longer"
 
 
 def test_driving_on_a_map_only_the_service_has(network):
