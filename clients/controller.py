@@ -59,6 +59,7 @@ STOP_SHORT = 0.10
 # A robot held there has time: each replan that fails doubles the next one's time limit, up to this
 # [s] (a planner that found nothing in its time may in more; the service's diagnosis says so).
 HELD_TIME_LIMIT = 4.0
+HELD_PLANNER = "informed_rrtstar_lattice"
 NO_ROOM_AFTER = 3  # failed replans in a row (no_solution) before a held robot backs out for room
 RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
@@ -253,13 +254,13 @@ class Controller:
     # ---------------------------------------------------------------- planning
 
     def plan_from(self, pose: dict, result: DriveResult, hold: bool = False,
-                  previous: np.ndarray | None = None, patience: float = 1.0) -> CuspTracker:
+                  previous: np.ndarray | None = None, held: dict | None = None) -> CuspTracker:
         """A plan from ``pose`` to the goal. A map not on the service yet (a mapper builds it) is
         waited for up to ``map_timeout``; with ``hold``, no planning instance (or a busy one) is
         retried with backoff for up to ``outage_grace``, the robot held still meanwhile."""
         st = self.settings
         request = st.plan_request()
-        request["time_limit"] *= patience
+        request.update(held or {})
         if st.seed is not None:
             request["seed"] = st.seed + result.replans
         if previous is not None and len(previous):  # where still valid, the service starts from it
@@ -387,7 +388,7 @@ class Controller:
             command = self._command(tracker, field, x, y, theta)
             if command.get("held") and now >= self._replan_after:  # stopped short: is there a way round now?
                 tracker = self._replan(pose, result, "the path ahead is blocked", tracker,
-                                       patience=self._held_patience()) or self._back_out(tracker)
+                                       held=self._held_request()) or self._back_out(tracker)
                 command = self._command(tracker, field, x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
@@ -490,18 +491,18 @@ class Controller:
         return backing_out
 
     def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker,
-                patience: float = 1.0) -> CuspTracker | None:
+                held: dict | None = None) -> CuspTracker | None:
         """A new plan from where the robot is, sending the rest of the current path as its
         previous path, or None (the current path kept): a failed replan is tried again after
         RETRY_MAX, not at every tick. A given path (FollowPath) is never replanned."""
         if self.given_path is not None:
             return None
         result.replans += 1
-        longer = f" (time limit {patience * self.settings.time_limit:g} s)" if patience > 1.0 else ""
-        print(f"  replanning: {why}{longer}", file=sys.stderr, flush=True)
+        asked = ", ".join(f"time limit {v:g} s" if k == "time_limit" else f"{k} {v}" for k, v in (held or {}).items())
+        print(f"  replanning: {why}{f' ({asked})' if asked else ''}", file=sys.stderr, flush=True)
         previous = tracker.rest_poses() if tracker is not self._backing_out else None  # not the way back
         try:
-            replanned = self.plan_from(pose, result, previous=previous, patience=patience)
+            replanned = self.plan_from(pose, result, previous=previous, held=held)
         except PlannerError as e:
             self._replan_after = clock.monotonic() + RETRY_MAX
             self._replan_error = e.code
@@ -511,10 +512,18 @@ class Controller:
         self._replan_error, self._backing_out, self._back_outs, self._failed_replans = None, None, 0, 0
         return replanned
 
-    def _held_patience(self) -> float:
-        """How much longer than its time limit a held robot's replan may take (HELD_TIME_LIMIT)."""
-        most = max(1.0, HELD_TIME_LIMIT / self.settings.time_limit)
-        return min(2.0 ** self._failed_replans, most)
+    def _held_request(self) -> dict:
+        """What a held robot's replan asks differently after failed ones: more time (twice the
+        last, up to HELD_TIME_LIMIT) and, for car-like motion with the default planner, the
+        default with a Hybrid-A* first path, which solves the tight mazes the default misses
+        (docs/benchmarks.md)."""
+        st = self.settings
+        if not self._failed_replans:
+            return {}
+        changes = {"time_limit": min(st.time_limit * 2.0 ** self._failed_replans, max(st.time_limit, HELD_TIME_LIMIT))}
+        if st.planner == DEFAULT_PLANNER and st.motion != "holonomic":
+            changes["planner"] = HELD_PLANNER
+        return changes
 
     def _back_out(self, tracker: CuspTracker) -> CuspTracker:
         """A path back along the robot's own trail (back_out.py), at most MAX_BACK_OUTS in a row,
