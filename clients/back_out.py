@@ -1,8 +1,9 @@
-"""Backing out: the way out for a robot that the map puts on an obstacle.
+"""Backing out: the way out for a robot that the map puts on an obstacle, or that has no room.
 
 A SLAM map's noise, or a map uploaded while the robot drives, can mark cells within the robot's
 disc as occupied. A plan from there fails ``start_invalid``, and it keeps failing while the robot
-stands still. Nav2 answers with its BackUp recovery (a straight reverse, 0.15 m by default). Here
+stands still; a car-like robot stopped close to an obstacle may have no room to turn, and its plans
+fail ``no_solution``. Nav2 answers with its BackUp recovery (a straight reverse, 0.15 m by default). Here
 the robot retraces the last :data:`BACK_OUT` metres of its own trail, slowly: ground it covered
 moments ago, so the one motion known to be free whatever the map says, and one that a robot on
 a curve can make too. From there the controller plans again.

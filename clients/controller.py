@@ -211,11 +211,7 @@ class Controller:
         self.log = open(settings.log, "w") if settings.log else None  # noqa: SIM115 - closed in close()
         self.goal = tuple(settings.goal) if settings.goal else None
         self._replan_after = 0.0  # a failed replan is not tried again before this
-        self._replan_error: ErrorCode | None = None  # why the last replan failed
-        self.trail = Trail()  # where the robot drove: what it backs out along (back_out.py)
-        self._backing_out: CuspTracker | None = None  # the back-out being driven, or ended, with no plan since
-        self._back_outs = 0  # in a row, with no plan since
-        self._failed_replans = 0  # in a row
+        self._start_afresh()
         self.held_commands = 0
         self.given_path: np.ndarray | None = None  # a path to follow as it is (FollowPath): no plan, no replan
         self.on_tick: Callable[[dict, dict, float, DriveResult], None] | None = None  # (pose, command, t, result)
@@ -254,13 +250,13 @@ class Controller:
     # ---------------------------------------------------------------- planning
 
     def plan_from(self, pose: dict, result: DriveResult, hold: bool = False,
-                  previous: np.ndarray | None = None, held: dict | None = None) -> CuspTracker:
+                  previous: np.ndarray | None = None, changes: dict | None = None) -> CuspTracker:
         """A plan from ``pose`` to the goal. A map not on the service yet (a mapper builds it) is
         waited for up to ``map_timeout``; with ``hold``, no planning instance (or a busy one) is
-        retried with backoff for up to ``outage_grace``, the robot held still meanwhile."""
+        retried with backoff for up to ``outage_grace``, the robot held still meanwhile. ``changes``:
+        fields asked differently from the settings' request (a held robot's, ``_held_request``)."""
         st = self.settings
-        request = st.plan_request()
-        request.update(held or {})
+        request = {**st.plan_request(), **(changes or {})}
         if st.seed is not None:
             request["seed"] = st.seed + result.replans
         if previous is not None and len(previous):  # where still valid, the service starts from it
@@ -306,9 +302,7 @@ class Controller:
             result.reason = f"no pose from robot {st.robot!r} within {st.pose_timeout:g} s"
             return result
         tracker = None
-        self._backing_out, self._back_outs, self._replan_error = None, 0, None  # a navigator's next drive
-        self._failed_replans = 0
-        self.trail = Trail()  # and the way it came: this drive's
+        self._start_afresh()  # a navigator's next drive
         obstacles = self.ros if self.ros is not None else self.geometry  # with ROS 2, what /scan shows
         field = FieldController(obstacles, self.goal[:2], FieldSettings(
             epsilon=st.tracker.epsilon, max_speed=st.tracker.max_speed, max_turn_rate=st.tracker.max_turn_rate),
@@ -388,7 +382,7 @@ class Controller:
             command = self._command(tracker, field, x, y, theta)
             if command.get("held") and now >= self._replan_after:  # stopped short: is there a way round now?
                 tracker = self._replan(pose, result, "the path ahead is blocked", tracker,
-                                       held=self._held_request()) or self._back_out(tracker)
+                                       changes=self._held_request()) or self._back_out(tracker)
                 command = self._command(tracker, field, x, y, theta)
             result.max_cross_track = max(result.max_cross_track, command["cross_track"])
             if tracker is not None and command["cross_track"] > st.replan_distance and now >= self._replan_after:
@@ -416,6 +410,14 @@ class Controller:
         result.drive_time = result.drive_time or (clock.monotonic() - t0)
         result.held_commands = self.held_commands
         return result
+
+    def _start_afresh(self) -> None:
+        """What a drive knows of its failed replans and back-outs: nothing yet."""
+        self._replan_error: ErrorCode | None = None  # why the last replan failed
+        self._failed_replans = 0  # in a row
+        self.trail = Trail()  # where the robot drove on a plan: what it backs out along (back_out.py)
+        self._backing_out: CuspTracker | None = None  # the back-out being driven, or ended, with no plan since
+        self._back_outs = 0  # in a row, with no plan since
 
     def _command(self, tracker: CuspTracker | None, field, x: float, y: float, theta: float) -> dict:
         """The tracker's command (the field's, without one); at the end of a back-out, held: the
@@ -491,18 +493,19 @@ class Controller:
         return backing_out
 
     def _replan(self, pose: dict, result: DriveResult, why: str, tracker: CuspTracker,
-                held: dict | None = None) -> CuspTracker | None:
+                changes: dict | None = None) -> CuspTracker | None:
         """A new plan from where the robot is, sending the rest of the current path as its
-        previous path, or None (the current path kept): a failed replan is tried again after
-        RETRY_MAX, not at every tick. A given path (FollowPath) is never replanned."""
+        previous path, or None (the caller decides what the robot does then): a failed replan is
+        tried again after RETRY_MAX, not at every tick. A given path (FollowPath) is never replanned."""
         if self.given_path is not None:
             return None
         result.replans += 1
-        asked = ", ".join(f"time limit {v:g} s" if k == "time_limit" else f"{k} {v}" for k, v in (held or {}).items())
+        asked = ", ".join(f"time limit {v:g} s" if k == "time_limit" else f"{k} {v}"
+                          for k, v in (changes or {}).items())
         print(f"  replanning: {why}{f' ({asked})' if asked else ''}", file=sys.stderr, flush=True)
         previous = tracker.rest_poses() if tracker is not self._backing_out else None  # not the way back
         try:
-            replanned = self.plan_from(pose, result, previous=previous, held=held)
+            replanned = self.plan_from(pose, result, previous=previous, changes=changes)
         except PlannerError as e:
             self._replan_after = clock.monotonic() + RETRY_MAX
             self._replan_error = e.code
