@@ -464,8 +464,9 @@ class Controller:
         driven only up to STOP_SHORT before the first blocked stretch (a replan is tried again
         there), never into it; backed out instead when the map puts the robot on an obstacle."""
         st = self.settings
+        rest = tracker.rest()
         try:
-            check = self.client.validate(st.map, tracker.rest(), st.radius, st.unknown_is_free)
+            check = self.client.validate(st.map, rest, st.radius, st.unknown_is_free)
         except PlannerError as e:
             if e.code in RETRIED:
                 self.map_changed.set()  # not answered: asked again at a later tick
@@ -479,7 +480,6 @@ class Controller:
                 tracker.drive_on()
             return tracker
         blocked = check.first_invalid or 0  # none said: from where the robot is
-        rest = tracker.rest()
         ahead = float(np.hypot(*np.diff(rest[:max(blocked, 1)], axis=0).T).sum())  # to the last clear waypoint
         if ahead - STOP_SHORT < st.tracker.max_speed * (st.time_limit + POSE_STALE):
             self.send(0.0, 0.0)  # the replan takes up to its time limit: not meanwhile into the blocked stretch
