@@ -397,7 +397,9 @@ class Controller:
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
                 break
             if tracker is not None and tracker is not self._backing_out and not command.get("held"):
-                self.trail.add(x, y, theta)  # where it drove on a plan: the way a back-out may retrace
+                # where it drove on a plan: the way a back-out may retrace (at the pose's own time: a
+                # pose can reach a loaded controller late, and the next one early)
+                self.trail.add(x, y, theta, pose.get("t", now))
             sent = self.send(command["v"], command["w"])
             self._log_step(elapsed, x, y, theta, command, sent)
             if self.on_tick is not None:
@@ -415,7 +417,7 @@ class Controller:
         """What a drive knows of its failed replans and back-outs: nothing yet."""
         self._replan_error: ErrorCode | None = None  # why the last replan failed
         self._failed_replans = 0  # in a row
-        self.trail = Trail()  # where the robot drove on a plan: what it backs out along (back_out.py)
+        self.trail = Trail(self.settings.tracker.max_speed)  # where it drove on a plan: what it backs out along
         self._backing_out: CuspTracker | None = None  # the back-out being driven, or ended, with no plan since
         self._back_outs = 0  # in a row, with no plan since
 

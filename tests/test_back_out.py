@@ -11,10 +11,13 @@ from clients.back_out import SPACING, Trail
 from clients.control import CuspTracker, TrackerSettings
 
 
-def trail_along(points) -> Trail:
-    trail = Trail()
+def trail_along(points, speed: float = 0.2) -> Trail:
+    """A trail of poses driven at ``speed`` one after the other (a pose's time from the way so far)."""
+    trail, t, last = Trail(max_speed=0.22), 0.0, None
     for x, y, yaw in points:
-        trail.add(x, y, yaw)
+        t += math.dist(last, (x, y)) / speed if last else 0.0
+        trail.add(x, y, yaw, t)
+        last = (x, y)
     return trail
 
 
@@ -34,7 +37,7 @@ def test_a_trail_too_short_to_back_out_along_is_kept_and_refused():
     trail = trail_along([(0.0, 0.0, 0.0), (0.02, 0.0, 0.0), (0.04, 0.0, 0.0)])
     assert trail.take_back(0.3) is None
     assert len(trail.poses) == 3, "kept as it was"
-    assert Trail().take_back(0.3) is None
+    assert Trail(max_speed=0.22).take_back(0.3) is None
 
 
 def test_a_stretch_driven_backwards_is_retraced_forwards():
@@ -46,7 +49,20 @@ def test_a_stretch_driven_backwards_is_retraced_forwards():
 def test_the_way_back_stops_where_the_pose_jumped():
     """A localisation correction moves the pose 20 cm at once: the robot never drove that step,
     so the way back ends where the jump is."""
-    before = [(0.01 * i, 0.0, 0.0) for i in range(50)]  # to x = 0.49 ...
-    after = [(0.69 + 0.01 * i, 0.0, 0.0) for i in range(10)]  # ... then from x = 0.69 (a jump) to 0.78
-    back = trail_along(before + after).take_back(0.3)
+    trail = Trail(max_speed=0.22)
+    for i in range(50):  # to x = 0.49 at 0.2 m/s ...
+        trail.add(0.01 * i, 0.0, 0.0, 0.05 * i)
+    for i in range(10):  # ... then from x = 0.69 a tick later (a jump) to 0.78
+        trail.add(0.69 + 0.01 * i, 0.0, 0.0, 0.05 * (50 + i))
+    back = trail.take_back(0.3)
     assert back[0, 0] == pytest.approx(0.78) and back[-1, 0] == pytest.approx(0.69)
+
+
+def test_steps_as_long_as_the_robot_drives_between_two_late_poses_are_no_jump():
+    """A loaded machine runs the control loop late: at 0.4 m/s, poses 0.2 s apart are 8 cm apart,
+    and that is driven ground, not a jump."""
+    trail = Trail(max_speed=0.4)
+    for i in range(20):
+        trail.add(0.08 * i, 0.0, 0.0, 0.2 * i)
+    back = trail.take_back(0.3)
+    assert back is not None and back[0, 0] - back[-1, 0] == pytest.approx(0.32)

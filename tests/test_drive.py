@@ -185,10 +185,12 @@ def read_stderr(proc: subprocess.Popen) -> tuple[queue.Queue, list[str]]:
 
 def next_line(lines: queue.Queue, words: str, timeout: float = 30) -> None:
     """Read the controller's stderr lines (None: it ended) until one says ``words``."""
+    seen = []
     while True:
         line = lines.get(timeout=timeout)
         if line is None:
-            raise AssertionError(f"the controller ended before saying {words!r}")
+            raise AssertionError(f"the controller ended before saying {words!r}:\n{''.join(seen[-30:])}")
+        seen.append(line)
         if words in line:
             return
 

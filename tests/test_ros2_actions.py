@@ -23,6 +23,7 @@ from planner_service.ros2.messages import (
     T,
     encode,
     path_message,
+    planar_pose,
     pose_stamped,
     tf_message,
     transform,
@@ -293,7 +294,7 @@ def test_the_controllers_ros_planner_reads_where_a_path_is_blocked(face, to_pose
         assert status == SUCCEEDED
         through_wall = [(-1.5, -1.5, 0.0), (-1.3, -1.3, 0.8), (-1.1, -1.1, 0.8), (-0.9, -0.9, 0.8)]
         assert planner.validate("turtlebot3_world", through_wall, 0.0525, False) == RosValidity(False, 2)
-        path = [(p.pose.position.x, p.pose.position.y, 0.0) for p in result.path.poses]
+        path = [planar_pose(p.pose.position, p.pose.orientation) for p in result.path.poses]  # arcs need headings
         assert planner.validate("turtlebot3_world", path, 0.0525, False) == RosValidity(True, None)
     finally:
         node.close()
