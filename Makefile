@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install docs test lint demo demo-explore demo-ros2 demo-nav2 bench bench-suite bench-slam bench-slam-real bench-chaos maps clean
+.PHONY: install bytecode docs test lint demo demo-explore demo-ros2 demo-nav2 bench bench-suite bench-slam bench-slam-real bench-chaos maps clean
 
 install: $(STAMP)
 
@@ -23,8 +23,14 @@ $(STAMP): pyproject.toml
 # whose fixtures start processes for all their tests are each kept on one worker (xdist_group).
 TEST_WORKERS ?= 4
 
-test: install lint
+test: install lint bytecode
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
+
+# Our own sources are not in site-packages, so the install does not compile them either: under
+# PYTHONDONTWRITEBYTECODE each of the suite's ~350 processes compiled them again (0.1 CPU-s each,
+# 0.2 for a service and its forkserver). compileall writes only what changed, whatever that says.
+bytecode: install
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m compileall -q planner_service clients
 
 lint: install
 	$(BIN)/ruff check .
