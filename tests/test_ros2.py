@@ -476,3 +476,38 @@ def test_compose_puts_an_odometry_pose_in_the_map_frame():
     x, y, yaw = compose((1.0, 2.0, math.pi / 2), (1.0, 0.0, 0.0))
     assert (x, y) == pytest.approx((1.0, 3.0)) and yaw == pytest.approx(math.pi / 2)
     assert compose((0.0, 0.0, 0.0), (0.3, -0.2, 1.0)) == pytest.approx((0.3, -0.2, 1.0))
+
+
+def test_a_map_that_a_subscriber_missed_is_fetched_from_the_publishers_cache():
+    """Reliable transient-local topics (/map) as rmw_zenoh sets them up: a subscriber that misses
+    a sample hears of it from the publisher's heartbeat and fetches it from the publisher's cache.
+    The loss is made certain by a publisher whose samples reach no other session (as a congested
+    link drops a large /map); only its heartbeat and its cache do."""
+    import zenoh.ext
+
+    from planner_service.ros2.node import MISS_HEARTBEAT, Node, Publisher
+    from planner_service.tools.processes import endpoint, free_port
+
+    wire, typename = Wire("rmw_zenoh"), "nav_msgs/msg/OccupancyGrid"
+    grid = map_to_occupancy_grid(load_map(TB3_YAML))
+    connect = endpoint(free_port())
+    with zenoh.open(make_config(mode="peer", listen=[connect], timestamping=True)) as server, \
+            zenoh.open(make_config(mode="peer", connect=[connect], timestamping=True)) as robot:
+        heard = []
+        listener = Node(server, wire, "planner")
+        listener.subscribe("/map", typename, heard.append, transient_local=True)
+        map_server = Node(robot, wire, "map_server")
+        raw = zenoh.ext.declare_advanced_publisher(
+            robot, wire.key("/map", typename), cache=zenoh.ext.CacheConfig(max_samples=1),
+            sample_miss_detection=zenoh.ext.MissDetectionConfig(sporadic_heartbeat=MISS_HEARTBEAT),
+            publisher_detection=True, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        publisher = Publisher(raw, typename, Gid(), map_server.types)
+        publisher.publish(grid)
+        wait_until(lambda: heard or None, 10, "the first /map (from the cache: history or recovery)")
+        grid.info.resolution = 0.1  # a second, different map
+        publisher.publish(grid)  # the history query is long done: only a recovery brings this one
+        wait_until(lambda: len(heard) > 1 or None, 10, "the second /map, recovered after its heartbeat")
+        assert [round(m.info.resolution, 3) for m in heard] == [0.05, 0.1]
+        raw.undeclare()
+        map_server.close()
+        listener.close()

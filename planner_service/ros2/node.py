@@ -23,6 +23,12 @@ log = logging.getLogger("planner_service.ros2")
 BRIDGE_QOS = ":::"  # what the bridge's own tokens carry for a default (volatile, reliable) topic
 _NODE_IDS = itertools.count(1)
 TRANSIENT_HISTORY = 1
+# As rmw_zenoh sets a reliable transient-local topic up (rmw_publisher_data.cpp,
+# rmw_subscription_data.cpp): the publisher sends a heartbeat after each sample, this often at
+# most, and a subscriber that hears of a sample it missed (a large /map dropped by a congested
+# link) fetches it from the publisher's cache. Without it such a map was lost for good whenever
+# the subscriber had already asked that cache before the sample was put (a CI run saw this).
+MISS_HEARTBEAT = 0.5  # [s]: rmw_zenoh's SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD (500 ms)
 
 
 class Node:
@@ -61,6 +67,7 @@ class Node:
         if transient_local:  # late subscribers get the last sample (a map)
             raw = zenoh.ext.declare_advanced_publisher(
                 self.session, key, cache=zenoh.ext.CacheConfig(max_samples=TRANSIENT_HISTORY),
+                sample_miss_detection=zenoh.ext.MissDetectionConfig(sporadic_heartbeat=MISS_HEARTBEAT),
                 publisher_detection=True)
         else:
             raw = self.session.declare_publisher(key)
@@ -87,7 +94,9 @@ class Node:
         key = self.wire.key_any_hash(ros_name, typename)
         if transient_local:
             sub = zenoh.ext.declare_advanced_subscriber(
-                self.session, key, on_sample, history=zenoh.ext.HistoryConfig(detect_late_publishers=True))
+                self.session, key, on_sample,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                recovery=zenoh.ext.RecoveryConfig(heartbeat=True), subscriber_detection=True)
         else:
             sub = self.session.declare_subscriber(key, on_sample)
         self._declared.append(sub)
