@@ -59,7 +59,6 @@ STOP_SHORT = 0.10
 # A robot held there has time: each replan that fails doubles the next one's time limit, up to this
 # [s] (a planner that found nothing in its time may in more; the service's diagnosis says so).
 HELD_TIME_LIMIT = 4.0
-HELD_PLANNER = "informed_rrtstar_lattice"
 NO_ROOM_AFTER = 3  # failed replans in a row (no_solution) before a held robot backs out for room
 RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
@@ -519,16 +518,11 @@ class Controller:
 
     def _held_request(self) -> dict:
         """What a held robot's replan asks differently after failed ones: more time (twice the
-        last, up to HELD_TIME_LIMIT) and, for car-like motion with the default planner, the
-        default with a Hybrid-A* first path, which solves the tight mazes the default misses
-        (docs/benchmarks.md)."""
+        last, up to HELD_TIME_LIMIT)."""
         st = self.settings
         if not self._failed_replans:
             return {}
-        changes = {"time_limit": min(st.time_limit * 2.0 ** self._failed_replans, max(st.time_limit, HELD_TIME_LIMIT))}
-        if st.planner == DEFAULT_PLANNER and st.motion != "holonomic":
-            changes["planner"] = HELD_PLANNER
-        return changes
+        return {"time_limit": min(st.time_limit * 2.0 ** self._failed_replans, max(st.time_limit, HELD_TIME_LIMIT))}
 
     def _back_out(self, tracker: CuspTracker) -> CuspTracker:
         """A path back along the robot's own trail (back_out.py), at most MAX_BACK_OUTS in a row,

@@ -294,8 +294,7 @@ def test_a_map_that_puts_an_obstacle_on_the_robot_makes_it_back_out_and_wait_the
     assert code == 0 and summary["reached"], "".join(drive.err)
     assert min(p["v"] for p in drive.poses[reversing:]) < -0.02, "it drove backwards"
     assert "start_invalid" in "".join(drive.err)
-    assert "the path ahead is blocked (time limit 2 s, planner informed_rrtstar_lattice)" in "".join(drive.err), \
-        "a held robot's replans get more time, and the lattice's first path"
+    assert "the path ahead is blocked (time limit 2 s)" in "".join(drive.err), "a held robot's replans get more time"
 
 
 def test_driving_on_a_map_only_the_service_has(network):
