@@ -55,6 +55,9 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
     "service-results.json": ("planner-service bench --service --json docs/service-results.json",
                              service_bench.report),
     "suite-results.json": ("planner-service bench --suite --runs 40 --json docs/suite-results.json", suite.report),
+    "suite-car-results.json": ("planner-service bench --suite --planners informed_rrtstar,RRTConnect "
+                               "--motions dubins,reeds_shepp --runs 40 --json docs/suite-car-results.json",
+                               suite.report),
     "clearance-results.json": ("planner-service bench --suite --clearance 0.15 --runs 10 "
                                "--json docs/clearance-results.json", clearance_bench.report),
     "maze-results.json": ("planner-service bench --mazes 8 --runs 5 --json docs/maze-results.json",

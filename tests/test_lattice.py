@@ -51,3 +51,29 @@ def test_the_lattice_planner_solves_the_narrow_maze_with_a_valid_path(maze, moti
     request = {**NARROW, "planner": "informed_rrtstar_lattice", "motion": motion, "time_limit": 10.0}
     reply = plan(parse_plan_request(request), {maze.name: maze}).reply.wire()
     check_path(reply, request, MAPS / "maze_narrow.yaml")
+
+
+def test_the_search_taken_in_turns_finds_the_path_it_finds_in_one_go(maze):
+    """LatticeSearch resumed in short turns (as the default runs it between RRT-Connect's turns)
+    ends with the same path as one uninterrupted search."""
+    from planner_service.planning.lattice import LatticeSearch
+
+    field = maze.clearance()
+    model = make_motion_model("dubins", 0.2, field.free_bounds)
+    whole = hybrid_astar(field, 0.0525, model, NARROW["start"], NARROW["goal"], None, 0.1, time_budget=10.0)
+    search = LatticeSearch(field, 0.0525, model, NARROW["start"], NARROW["goal"], None, 0.1)
+    turns = 0
+    while not search.run(0.002):
+        turns += 1
+    assert turns > 1 and np.array_equal(search.path, whole)
+
+
+@pytest.mark.parametrize("motion, by", [("dubins", "lattice"), ("reeds_shepp", "lattice"), ("holonomic", "RRTConnect")])
+def test_the_default_starts_car_like_motion_in_a_tight_maze_from_the_lattice(maze, motion, by):
+    """The default request, reproducible (an iteration budget: no wall-clock turns), in the narrow
+    maze: for car-like motion its first path is Hybrid-A*'s, for a robot that turns in place
+    RRT-Connect's; the reply says which, and the path is valid."""
+    request = {**NARROW, "motion": motion, "seed": 3, "max_iterations": 3000}
+    reply = plan(parse_plan_request(request), {maze.name: maze}).reply.wire()
+    check_path(reply, request, MAPS / "maze_narrow.yaml")
+    assert reply["stats"]["first_path_by"] == by

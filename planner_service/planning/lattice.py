@@ -40,74 +40,108 @@ def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | 
                  time_budget: float) -> np.ndarray | None:
     """Poses (N, 3) from start to goal, or None (no path found within ``time_budget`` seconds)."""
     t_end = time.perf_counter() + time_budget
-    grid = GRIDS.get(field, radius)
-    goal_cell = grid.nearest_free(*goal_xy)
-    if goal_cell is None:
-        return None
-    cost_to_go = grid.search_from(goal_cell)[0].reshape(grid.free.shape) * grid.cell
-    r = model.turning_radius
-    bin_angle = 2 * math.pi / HEADINGS
-    step = r * bin_angle
-    reverse = model.name == "reeds_shepp"
-    primitives = [(turn, way) for way in ((1, -1) if reverse else (1,)) for turn in (-1, 0, 1)]
-    offsets = _offsets(primitives, r, step)  # (P, 3 points, dx dy dyaw) in the robot's frame
-    step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
-    cell = max(step * 0.7, grid.cell)
+    search = LatticeSearch(field, radius, model, start, goal_xy, goal_yaw, goal_tolerance)
+    search.run(t_end - time.perf_counter())
+    return search.path
 
-    def key(x, y, yaw):
-        return int(math.floor(x / cell)), int(math.floor(y / cell)), int(round(yaw / bin_angle)) % HEADINGS
 
-    def h(x, y, _yaw=None) -> float:
+class LatticeSearch:
+    """The search, resumable: ``run(seconds)`` searches on for that long, so that it can take turns
+    with another planner (staged_solve.py). ``path`` is the poses (N, 3) once found; ``done`` says
+    the search has ended (found, or no path: the frontier ran out)."""
+
+    def __init__(self, field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float):
+        self.field, self.radius, self.model = field, radius, model
+        self.goal_xy, self.goal_yaw, self.goal_tolerance = goal_xy, goal_yaw, goal_tolerance
+        self.path: np.ndarray | None = None
+        self.done = False
+        grid = GRIDS.get(field, radius)
+        goal_cell = grid.nearest_free(*goal_xy)
+        start = tuple(float(v) for v in start)
+        if goal_cell is None:
+            self.done = True
+            return
+        self.grid = grid
+        self.cost_to_go = grid.search_from(goal_cell)[0].reshape(grid.free.shape) * grid.cell
+        r = model.turning_radius
+        self.bin_angle = 2 * math.pi / HEADINGS
+        step = r * self.bin_angle
+        reverse = model.name == "reeds_shepp"
+        primitives = [(turn, way) for way in ((1, -1) if reverse else (1,)) for turn in (-1, 0, 1)]
+        self.offsets = _offsets(primitives, r, step)  # (P, 3 points, dx dy dyaw) in the robot's frame
+        self.step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
+        self.cell = max(step * 0.7, grid.cell)
+        if not math.isfinite(self.h(*start)):
+            self.done = True
+            return
+        self.nodes = [(start, -1)]  # pose, parent index
+        self.best = {self.key(*start): 0.0}
+        self.frontier = [(self.h(*start), 0.0, 0)]
+        self.expansions = 0
+
+    def key(self, x, y, yaw):
+        return int(math.floor(x / self.cell)), int(math.floor(y / self.cell)), \
+            int(round(yaw / self.bin_angle)) % HEADINGS
+
+    def h(self, x, y, _yaw=None) -> float:
         """The grid's cost-to-go (inf where the grid cannot reach the goal)."""
-        row, col = grid.cell_of(x, y)
-        return float(cost_to_go[row, col])
+        row, col = self.grid.cell_of(x, y)
+        return float(self.cost_to_go[row, col])
 
-    def shot(pose) -> np.ndarray | None:
+    def shot(self, pose) -> np.ndarray | None:
         """The motion model's own curve from ``pose`` to the goal, when the field says it is clear."""
-        yaw = goal_yaw if goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
+        goal_xy, model = self.goal_xy, self.model
+        yaw = self.goal_yaw if self.goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
         s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
         for spacing in (SHOT_SPACING * SHOT_COARSE, SHOT_SPACING):  # most shots are blocked: seen coarsely
             points = model.positions(s1, s2, spacing)
-            if not (field.at_many(points[:, 0], points[:, 1]) > radius).all():
+            if not (self.field.at_many(points[:, 0], points[:, 1]) > self.radius).all():
                 return None
         return model.sample(s1, s2, SHOT_SPACING)
 
-    start = tuple(float(v) for v in start)
-    if not math.isfinite(h(*start)):
-        return None
-    nodes = [(start, -1)]  # pose, parent index
-    best = {key(*start): 0.0}
-    frontier = [(h(*start), 0.0, 0)]
-    expansions = 0
-    while frontier and time.perf_counter() < t_end:
-        _, g, i = heapq.heappop(frontier)
-        x, y, yaw = nodes[i][0]
-        if best.get(key(x, y, yaw), math.inf) < g - 1e-9:
-            continue
-        expansions += 1
-        if math.hypot(x - goal_xy[0], y - goal_xy[1]) <= goal_tolerance and goal_yaw is None:
-            return _chain(nodes, i, None)
-        if expansions % SHOT_EVERY == 0 or h(x, y) < SHOT_NEAR:
-            tail = shot((x, y, yaw))
+    def run(self, seconds: float) -> bool:
+        """Search on for up to ``seconds``; whether the search has ended."""
+        t_end = time.perf_counter() + seconds
+        while not self.done and time.perf_counter() < t_end:
+            self._expand()
+        return self.done
+
+    def _found(self, i: int, tail: np.ndarray | None) -> None:
+        self.path, self.done = _chain(self.nodes, i, tail), True
+
+    def _expand(self) -> None:
+        """Expand the frontier's best node."""
+        if not self.frontier:
+            self.done = True
+            return
+        _, g, i = heapq.heappop(self.frontier)
+        x, y, yaw = self.nodes[i][0]
+        if self.best.get(self.key(x, y, yaw), math.inf) < g - 1e-9:
+            return
+        self.expansions += 1
+        if math.hypot(x - self.goal_xy[0], y - self.goal_xy[1]) <= self.goal_tolerance and self.goal_yaw is None:
+            return self._found(i, None)
+        if self.expansions % SHOT_EVERY == 0 or self.h(x, y) < SHOT_NEAR:
+            tail = self.shot((x, y, yaw))
             if tail is not None:
-                return _chain(nodes, i, tail)
+                return self._found(i, tail)
+        offsets = self.offsets
         c, s = math.cos(yaw), math.sin(yaw)  # every primitive's points, checked in one lookup
         xs = x + c * offsets[:, :, 0] - s * offsets[:, :, 1]
         ys = y + s * offsets[:, :, 0] + c * offsets[:, :, 1]
-        clear = (field.at_many(xs, ys) > radius).all(axis=1)
+        clear = (self.field.at_many(xs, ys) > self.radius).all(axis=1)
         for p in np.flatnonzero(clear):
             pose = (float(xs[p, -1]), float(ys[p, -1]), math.remainder(yaw + offsets[p, -1, 2], 2 * math.pi))
-            k = key(*pose)
-            cost = g + step_costs[p]
-            if cost >= best.get(k, math.inf) - 1e-9:
+            k = self.key(*pose)
+            cost = g + self.step_costs[p]
+            if cost >= self.best.get(k, math.inf) - 1e-9:
                 continue
-            hv = h(*pose)
+            hv = self.h(*pose)
             if not math.isfinite(hv):
                 continue
-            best[k] = cost
-            nodes.append((pose, i))
-            heapq.heappush(frontier, (cost + hv, cost, len(nodes) - 1))
-    return None
+            self.best[k] = cost
+            self.nodes.append((pose, i))
+            heapq.heappush(self.frontier, (cost + hv, cost, len(self.nodes) - 1))
 
 
 def _offsets(primitives: list[tuple[int, int]], r: float, step: float) -> np.ndarray:

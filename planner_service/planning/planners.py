@@ -43,14 +43,16 @@ CURVED = {"range_fraction": 1 / 3, "setFocusSearch": True}
 INFORMED_SETTINGS = {"dubins": CURVED, "reeds_shepp": CURVED}
 
 LATTICE = "lattice"  # first_solution: Hybrid-A*, then RRT-Connect if it finds nothing
+TREE_THEN_LATTICE = "tree_then_lattice"  # RRT-Connect and Hybrid-A* take turns (staged_solve.py)
 
 REGISTRY: dict[str, PlannerConfig] = {
     "rrt": PlannerConfig("rrt", "RRT", optimizing=False),
     "rrtstar": PlannerConfig("rrtstar", "RRTstar", optimizing=True),
-    # The default: RRT-Connect's first path (kept as the fallback), then Informed RRT* guided along
-    # the grid corridor for the rest of the budget (see the README's "Planning that holds up").
+    # The default: a first path (kept as the fallback) from RRT-Connect, for car-like motion from
+    # RRT-Connect and Hybrid-A* taking turns, then Informed RRT* guided along the grid corridor for
+    # the rest of the budget (docs/benchmarks.md, "Planning that holds up").
     "informed_rrtstar": PlannerConfig("informed_rrtstar", "InformedRRTstar", optimizing=True,
-                                      settings=INFORMED_SETTINGS, first_solution="RRTConnect", guided=True),
+                                      settings=INFORMED_SETTINGS, first_solution=TREE_THEN_LATTICE, guided=True),
     # Informed RRT* as OMPL has it (uniform samples), and each half of the default on its own.
     "informed_rrtstar_unguided": PlannerConfig("informed_rrtstar_unguided", "InformedRRTstar", optimizing=True,
                                                settings=INFORMED_SETTINGS),

@@ -102,7 +102,7 @@ def stats(problem: Problem, solved: Solved, raw_length: float, simplify_time: fl
                      raw_length=round(raw_length, 6), simplify_time=round(simplify_time, 6),
                      iterations=planner.numIterations() if hasattr(planner, "numIterations") else None,
                      first_solution_time=None if solved.first_solution_time is None
-                     else round(solved.first_solution_time, 6),
+                     else round(solved.first_solution_time, 6), first_path_by=solved.first_path_by,
                      compute_time=round(time.perf_counter() - started, 6))
 
 

@@ -13,8 +13,8 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from planner_service.planning.guidance import GuidedSampler, find_corridor
-from planner_service.planning.lattice import hybrid_astar
-from planner_service.planning.planners import CONVERGES, LATTICE
+from planner_service.planning.lattice import LatticeSearch
+from planner_service.planning.planners import CONVERGES, LATTICE, TREE_THEN_LATTICE
 from planner_service.planning.problem import Problem
 from planner_service.planning.termination import Convergence, IterationWatch, StopRule, termination_condition
 
@@ -28,7 +28,11 @@ HAND_OVER_SPACING = 0.25
 HAND_OVER_POSES = 60
 HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
 LATTICE_SHARE = 0.3  # of the time limit, for Hybrid-A*'s first path at most ...
-LATTICE_FALLBACK = "RRTConnect"  # ... then this planner's
+FIRST_TREE = "RRTConnect"  # ... the tree planner that takes turns with it, and goes on after it
+# [s] of each turn (TREE_THEN_LATTICE). Where a tree finds the way at once (open maps, the 60 m
+# warehouse: 5 ms at the median, 17 ms at worst over 40 Dubins runs) it finds it in its first
+# turn; where it wanders (mazes: 137-231 ms at the median) the lattice finds it in its second.
+TURN = 0.025
 JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 # The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
@@ -47,6 +51,7 @@ class Solved:
     first_solution_time: float | None = None
     trace: list[tuple[float, float]] | None = field(default=None)  # (seconds, best raw length)
     stopped: str = "time_limit"  # why: see STOPPED
+    first_path_by: str | None = None  # "RRTConnect", "lattice" (Hybrid-A*), "previous_path"; None: the planner
 
 
 class StagedSolve:
@@ -66,28 +71,23 @@ class StagedSolve:
         previous = self._previous_path() if req.previous_path else None
         if previous is not None and previous[1]:  # still valid to the goal: the answer, at once
             return Solved(ob.PlannerStatus.EXACT_SOLUTION, None, [(previous[0], True)],
-                          time.perf_counter() - self.t0, self.trace, "previous_path")
+                          time.perf_counter() - self.t0, self.trace, "previous_path", "previous_path")
         self.still_valid = previous[0] if previous is not None else None
-        lattice = self._lattice_path() if p.config.first_solution == LATTICE else None
-        if lattice is not None:
-            first_solution_time = time.perf_counter() - self.t0
-            found, status, first = [(lattice, True)], ob.PlannerStatus.EXACT_SOLUTION, None
-        elif p.config.first_solution:
-            name = LATTICE_FALLBACK if p.config.first_solution == LATTICE else p.config.first_solution
-            first = getattr(og, name)(p.si)
-            status = self._solve_with(first)
-            if not p.ss.haveExactSolutionPath():
+        by = None
+        if p.config.first_solution:
+            found, status, first = self._first_path()
+            if not found:
                 return Solved(status, first, self._take_paths(), None, self.trace)
             first_solution_time = time.perf_counter() - self.t0
-            found = self._take_paths()
+            by = "lattice" if first is None else type(first).__name__
         if found:
             length = p.length(found[0][0])
             if self.trace is not None:
                 self.trace.append((first_solution_time, length))
             if req.target_length is not None and length <= req.target_length:
-                return Solved(status, first, found, first_solution_time, self.trace, "target_length")
+                return Solved(status, first, found, first_solution_time, self.trace, "target_length", by)
             if time.perf_counter() - self.t0 >= req.time_limit:
-                return Solved(status, first, found, first_solution_time, self.trace, "time_limit")
+                return Solved(status, first, found, first_solution_time, self.trace, "time_limit", by)
         planner = p.config.make(p.si, p.model.name)
         each_iteration = None
         if p.config.guided:
@@ -100,7 +100,7 @@ class StagedSolve:
         if first_solution_time is None and p.ss.haveExactSolutionPath() and self.trace:
             first_solution_time = self.trace[0][0]
         found += self._take_paths()
-        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found))
+        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by)
 
     def _why_stopped(self, found: list) -> str:
         p, req, watch = self.problem, self.problem.request, self.watch
@@ -142,16 +142,55 @@ class StagedSolve:
             path.append(b)
         return path
 
-    def _lattice_path(self):
-        """Hybrid-A*'s path as an OMPL path, when it finds one within LATTICE_SHARE of the time
-        limit and every motion of it passes the exact validator; else None (RRT-Connect then)."""
+    def _first_path(self) -> tuple[list, object, object]:
+        """The first-path stage: (the paths found, OMPL's status, the planner that found them or
+        None). For car-like motion with LATTICE or TREE_THEN_LATTICE, Hybrid-A* first (see
+        _lattice_turns); then, or otherwise, the tree planner for the rest of the time."""
+        p = self.problem
+        mode = p.config.first_solution
+        tree = getattr(og, FIRST_TREE if mode in (LATTICE, TREE_THEN_LATTICE) else mode)(p.si)
+        if mode in (LATTICE, TREE_THEN_LATTICE) and p.model.has_heading:
+            found = self._lattice_turns(tree)
+            if found is not None:
+                return found
+        status = self._solve_with(tree)
+        return (self._take_paths() if p.ss.haveExactSolutionPath() else []), status, tree
+
+    def _lattice_turns(self, tree) -> tuple[list, object, object] | None:
+        """TREE_THEN_LATTICE: the tree planner and Hybrid-A* take turns of TURN seconds, the tree
+        first, until one has a path or Hybrid-A* has had LATTICE_SHARE of the time limit: the
+        first path comes within about twice the time of whichever finds it sooner on this map.
+        LATTICE, or a request with an iteration budget (a wall-clock turn would make its run
+        depend on the machine): Hybrid-A* alone first. None when neither found a path."""
         p, req = self.problem, self.problem.request
-        if not p.model.has_heading:
-            return None
-        poses = hybrid_astar(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
-                             req.goal_tolerance, LATTICE_SHARE * req.time_limit)
-        if poses is None:
-            return None
+        taking_turns = p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None
+        lattice, lattice_left = None, LATTICE_SHARE * req.time_limit
+        while lattice_left > 0 and not (lattice is not None and lattice.done):
+            if taking_turns:
+                status = self._solve_with(tree, seconds=TURN)
+                if p.ss.haveExactSolutionPath():
+                    return self._take_paths(), status, tree
+                p.ss.getProblemDefinition().clearSolutionPaths()  # an approximate one: the tree goes on later
+            t = time.perf_counter()
+            lattice = lattice or self._lattice_search()  # made in the lattice's first turn: its Dijkstra counts
+            turn = min(TURN, lattice_left) if taking_turns else lattice_left
+            lattice.run(turn - (time.perf_counter() - t))
+            lattice_left -= time.perf_counter() - t
+            path = self._exact(lattice.path) if lattice.path is not None else None
+            if path is not None:
+                return [(path, True)], ob.PlannerStatus.EXACT_SOLUTION, None
+        return None
+
+    def _lattice_search(self) -> LatticeSearch:
+        """Hybrid-A* set up from the start to the goal (its grid's Dijkstra is done here)."""
+        p, req = self.problem, self.problem.request
+        return LatticeSearch(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
+                             req.goal_tolerance)
+
+    def _exact(self, poses):
+        """Hybrid-A*'s poses as an OMPL path when every motion of it passes the exact validator and
+        it ends at the goal; else None (its check is the field's, at its primitives' points)."""
+        p = self.problem
         states = [p.model.state(*pose) for pose in poses]
         path = self._valid_prefix(states)
         return path if path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1]) else None
@@ -172,7 +211,8 @@ class StagedSolve:
                 return j
         return None
 
-    def _solve_with(self, planner, each_iteration=None):
+    def _solve_with(self, planner, each_iteration=None, seconds: float | None = None):
+        """Run ``planner`` until the time limit (or ``seconds`` from now, if sooner) or the watch stops it."""
         p = self.problem
         p.ss.setPlanner(planner)
         p.ss.setup()
@@ -181,6 +221,8 @@ class StagedSolve:
         convergence = Convergence() if converges else None
         self.watch = IterationWatch(self.rule, self.t0, planner, self.trace, each_iteration, convergence)
         seconds_left = p.request.time_limit - (time.perf_counter() - self.t0)
+        if seconds is not None:
+            seconds_left = min(seconds_left, seconds)
         return p.ss.solve(termination_condition(seconds_left, self.watch)).getStatus()
 
     def _take_paths(self) -> list:

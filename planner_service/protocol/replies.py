@@ -59,6 +59,7 @@ class PlanStats(Reply):
     raw_length: float | None = None  # the planner's path, before simplification
     simplify_time: float | None = None
     first_solution_time: float | None = None
+    first_path_by: str | None = None  # what found the first path: RRTConnect, lattice (Hybrid-A*), previous_path
     compute_time: float | None = None  # the whole request in the planning process, checks included
 
 
