@@ -144,8 +144,9 @@ class StagedSolve:
 
     def _first_path(self) -> tuple[list, object, object]:
         """The first-path stage: (the paths found, OMPL's status, the planner that found them or
-        None). For car-like motion with LATTICE or TREE_THEN_LATTICE, Hybrid-A* first (see
-        _lattice_turns); then, or otherwise, the tree planner for the rest of the time."""
+        None). For car-like motion with LATTICE or TREE_THEN_LATTICE, Hybrid-A* has its share of
+        the time first (alone, or taking turns with the tree planner: _lattice_turns); then, or
+        otherwise, the tree planner for the rest of the time."""
         p = self.problem
         mode = p.config.first_solution
         tree = getattr(og, FIRST_TREE if mode in (LATTICE, TREE_THEN_LATTICE) else mode)(p.si)
@@ -172,6 +173,8 @@ class StagedSolve:
                     return self._take_paths(), status, tree
                 p.ss.getProblemDefinition().clearSolutionPaths()  # an approximate one: the tree goes on later
             t = time.perf_counter()
+            if t - self.t0 >= req.time_limit:  # a time limit shorter than a few turns
+                return None
             lattice = lattice or self._lattice_search()  # made in the lattice's first turn: its Dijkstra counts
             turn = min(TURN, lattice_left) if taking_turns else lattice_left
             lattice.run(turn - (time.perf_counter() - t))
