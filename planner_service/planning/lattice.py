@@ -55,6 +55,7 @@ class LatticeSearch:
         self.goal_xy, self.goal_yaw, self.goal_tolerance = goal_xy, goal_yaw, goal_tolerance
         self.path: np.ndarray | None = None
         self.done = False
+        self.expansions = 0
         grid = GRIDS.get(field, radius)
         goal_cell = grid.nearest_free(*goal_xy)
         start = tuple(float(v) for v in start)
@@ -77,7 +78,6 @@ class LatticeSearch:
         self.nodes = [(start, -1)]  # pose, parent index
         self.best = {self.key(*start): 0.0}
         self.frontier = [(self.h(*start), 0.0, 0)]
-        self.expansions = 0
 
     def key(self, x, y, yaw):
         return int(math.floor(x / self.cell)), int(math.floor(y / self.cell)), \
@@ -99,10 +99,11 @@ class LatticeSearch:
                 return None
         return model.sample(s1, s2, SHOT_SPACING)
 
-    def run(self, seconds: float) -> bool:
-        """Search on for up to ``seconds``; whether the search has ended."""
+    def run(self, seconds: float, expansions: int | None = None) -> bool:
+        """Search on for up to ``seconds`` (and up to ``expansions`` expansions in all, if given:
+        a budget that does not depend on the machine); whether the search has ended."""
         t_end = time.perf_counter() + seconds
-        while not self.done and time.perf_counter() < t_end:
+        while not self.done and time.perf_counter() < t_end and (expansions is None or self.expansions < expansions):
             self._expand()
         return self.done
 

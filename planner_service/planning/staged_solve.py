@@ -146,43 +146,49 @@ class StagedSolve:
         """The first-path stage: (the paths found, OMPL's status, the planner that found them or
         None). For car-like motion with LATTICE or TREE_THEN_LATTICE, Hybrid-A* has its share of
         the time first (alone, or taking turns with the tree planner: _lattice_turns); then, or
-        otherwise, the tree planner for the rest of the time."""
-        p = self.problem
+        otherwise, the tree planner for the rest of the time. An approximate path of the tree's
+        stays in the problem for the caller."""
+        p, req = self.problem, self.problem.request
         mode = p.config.first_solution
         tree = getattr(og, FIRST_TREE if mode in (LATTICE, TREE_THEN_LATTICE) else mode)(p.si)
+        status = None
         if mode in (LATTICE, TREE_THEN_LATTICE) and p.model.has_heading:
-            found = self._lattice_turns(tree)
+            found, status = self._lattice_turns(tree)
             if found is not None:
                 return found
-        status = self._solve_with(tree)
+        if status is None or time.perf_counter() - self.t0 < req.time_limit:
+            status = self._solve_with(tree)
         return (self._take_paths() if p.ss.haveExactSolutionPath() else []), status, tree
 
-    def _lattice_turns(self, tree) -> tuple[list, object, object] | None:
+    def _lattice_turns(self, tree) -> tuple[tuple[list, object, object] | None, object]:
         """TREE_THEN_LATTICE: the tree planner and Hybrid-A* take turns of TURN seconds, the tree
         first, until one has a path or Hybrid-A* has had LATTICE_SHARE of the time limit: the
         first path comes within about twice the time of whichever finds it sooner on this map.
-        LATTICE, or a request with an iteration budget (a wall-clock turn would make its run
-        depend on the machine): Hybrid-A* alone first. None when neither found a path."""
+        LATTICE, or a request with an iteration budget: Hybrid-A* alone first (a wall-clock turn
+        would make a budgeted run depend on the machine; the search gets as many expansions as
+        the budget, beside its share of the time, as OMPL's iterations stop beside the time
+        limit). Returns what was found (None: nothing) and the tree's last status (None: no turn)."""
         p, req = self.problem, self.problem.request
         taking_turns = p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None
-        lattice, lattice_left = None, LATTICE_SHARE * req.time_limit
+        lattice, lattice_left, status = None, LATTICE_SHARE * req.time_limit, None
         while lattice_left > 0 and not (lattice is not None and lattice.done):
             if taking_turns:
                 status = self._solve_with(tree, seconds=TURN)
                 if p.ss.haveExactSolutionPath():
-                    return self._take_paths(), status, tree
-                p.ss.getProblemDefinition().clearSolutionPaths()  # an approximate one: the tree goes on later
+                    return (self._take_paths(), status, tree), status
             t = time.perf_counter()
-            if t - self.t0 >= req.time_limit:  # a time limit shorter than a few turns
-                return None
+            time_left = req.time_limit - (t - self.t0)
+            if time_left <= 0:  # a time limit shorter than a few turns
+                break
             lattice = lattice or self._lattice_search()  # made in the lattice's first turn: its Dijkstra counts
-            turn = min(TURN, lattice_left) if taking_turns else lattice_left
-            lattice.run(turn - (time.perf_counter() - t))
+            turn = min(TURN, lattice_left, time_left) if taking_turns else lattice_left
+            lattice.run(turn - (time.perf_counter() - t), expansions=req.max_iterations)
             lattice_left -= time.perf_counter() - t
             path = self._exact(lattice.path) if lattice.path is not None else None
             if path is not None:
-                return [(path, True)], ob.PlannerStatus.EXACT_SOLUTION, None
-        return None
+                p.ss.getProblemDefinition().clearSolutionPaths()  # the tree's approximate ones
+                return ([(path, True)], ob.PlannerStatus.EXACT_SOLUTION, None), status
+        return None, status
 
     def _lattice_search(self) -> LatticeSearch:
         """Hybrid-A* set up from the start to the goal (its grid's Dijkstra is done here)."""
