@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planner_service.planning.lattice import hybrid_astar
+from planner_service.planning.lattice import LatticeSearch
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.pipeline import plan
@@ -16,6 +16,13 @@ from tests.conftest import MAPS
 from tests.exact_geometry import check_path
 
 NARROW = {"map": "maze_narrow", "start": [0.35, 0.35, 1.5708], "goal": [2.75, 0.4]}
+
+
+def searched(field, model, start, goal, seconds: float):
+    """The lattice search's path from start to goal (no goal heading, 0.1 m tolerance) within ``seconds``."""
+    search = LatticeSearch(field, 0.0525, model, start, goal, None, 0.1)
+    search.run(seconds)
+    return search.path
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +34,7 @@ def maze():
 def test_the_search_drives_the_narrow_maze_with_the_turning_radius(maze, motion):
     field = maze.clearance()
     model = make_motion_model(motion, 0.2, field.free_bounds)
-    poses = hybrid_astar(field, 0.0525, model, NARROW["start"], NARROW["goal"], None, 0.1, time_budget=10.0)
+    poses = searched(field, model, NARROW["start"], NARROW["goal"], 10.0)
     assert poses is not None
     assert np.allclose(poses[0], NARROW["start"]) and math.dist(poses[-1][:2], NARROW["goal"]) <= 0.1 + 1e-9
     assert (field.at_many(poses[:, 0], poses[:, 1]) > 0.0525).all()
@@ -42,7 +49,7 @@ def test_no_path_to_a_sealed_goal():
     sealed = load_map(MAPS / "sealed.yaml")
     field = sealed.clearance()
     model = make_motion_model("dubins", 0.2, field.free_bounds)
-    assert hybrid_astar(field, 0.0525, model, [1.5, 1.5, 0.0], [13.5, 13.5], None, 0.1, time_budget=5.0) is None
+    assert searched(field, model, [1.5, 1.5, 0.0], [13.5, 13.5], 5.0) is None
 
 
 @pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
@@ -56,11 +63,9 @@ def test_the_lattice_planner_solves_the_narrow_maze_with_a_valid_path(maze, moti
 def test_the_search_taken_in_turns_finds_the_path_it_finds_in_one_go(maze):
     """LatticeSearch resumed in short turns (as the default runs it between RRT-Connect's turns)
     ends with the same path as one uninterrupted search."""
-    from planner_service.planning.lattice import LatticeSearch
-
     field = maze.clearance()
     model = make_motion_model("dubins", 0.2, field.free_bounds)
-    whole = hybrid_astar(field, 0.0525, model, NARROW["start"], NARROW["goal"], None, 0.1, time_budget=10.0)
+    whole = searched(field, model, NARROW["start"], NARROW["goal"], 10.0)
     search = LatticeSearch(field, 0.0525, model, NARROW["start"], NARROW["goal"], None, 0.1)
     turns = 0
     while not search.run(0.002):

@@ -36,15 +36,6 @@ SHOT_SPACING = 0.025  # [m] between the points of a shot that the field checks
 SHOT_COARSE = 4  # a shot is first checked at this many times the spacing: a blocked one is cheaper
 
 
-def hybrid_astar(field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float,
-                 time_budget: float) -> np.ndarray | None:
-    """Poses (N, 3) from start to goal, or None (no path found within ``time_budget`` seconds)."""
-    t_end = time.perf_counter() + time_budget
-    search = LatticeSearch(field, radius, model, start, goal_xy, goal_yaw, goal_tolerance)
-    search.run(t_end - time.perf_counter())
-    return search.path
-
-
 class LatticeSearch:
     """The search, resumable: ``run(seconds)`` searches on for that long, so that it can take turns
     with another planner (staged_solve.py). ``path`` is the poses (N, 3) once found; ``done`` says
