@@ -374,8 +374,7 @@ class Controller:
                 result.reason = (f"timed out after {st.timeout:g} s{held}, {math.dist((x, y), self.goal[:2]):.2f} m "
                                  "from the goal")
                 break
-            if tracker is not None and tracker is not self._backing_out and self.map_changed.is_set() \
-                    and self._service_answers():
+            if self._on_a_plan(tracker) and self.map_changed.is_set() and self._service_answers():
                 self.map_changed.clear()
                 tracker = self._check_the_rest(pose, result, tracker)
             command = self._command(tracker, field, x, y, theta)
@@ -395,7 +394,7 @@ class Controller:
                 result.reason = (f"reached the goal ({error:.3f} m from it) in {elapsed:.1f} s" if result.reached
                                  else f"stopped {error:.2f} m from the goal, outside its tolerance")
                 break
-            if tracker is not None and tracker is not self._backing_out and not command.get("held"):
+            if self._on_a_plan(tracker) and not command.get("held"):
                 # where it drove on a plan: the way a back-out may retrace (at the pose's own time: a
                 # pose can reach a loaded controller late, and the next one early)
                 self.trail.add(x, y, theta, pose.get("t", now))
@@ -419,6 +418,10 @@ class Controller:
         self.trail = Trail(self.settings.tracker.max_speed)  # where it drove on a plan: what it backs out along
         self._backing_out: CuspTracker | None = None  # the back-out being driven, or ended, with no plan since
         self._back_outs = 0  # in a row, with no plan since
+
+    def _on_a_plan(self, tracker: CuspTracker | None) -> bool:
+        """Whether the robot drives a plan (not the field, not a back-out)."""
+        return tracker is not None and tracker is not self._backing_out
 
     def _command(self, tracker: CuspTracker | None, field, x: float, y: float, theta: float) -> dict:
         """The tracker's command (the field's, without one); at the end of a back-out, held: the
