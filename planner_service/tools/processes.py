@@ -52,6 +52,8 @@ class Process:
         return "\n".join(self.lines)
 
     def stop(self, timeout: float = 10.0) -> int:
+        """SIGTERM, and its exit code; a process that does not stop within ``timeout`` is killed,
+        then reported with its last lines (where its shutdown stalled)."""
         if self.proc.poll() is None:
             self.proc.terminate()
         try:
@@ -59,7 +61,9 @@ class Process:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-            raise
+            last = "\n".join(self.lines[-20:])
+            raise RuntimeError(f"{self.args} did not stop within {timeout:g} s of SIGTERM (killed); "
+                               f"its last lines:\n{last}") from None
 
 
 class Processes:
