@@ -29,8 +29,12 @@ test: install lint bytecode
 # Our own sources are not in site-packages, so the install does not compile them either: under
 # PYTHONDONTWRITEBYTECODE each of the suite's ~350 processes compiled them again (0.1 CPU-s each,
 # 0.2 for a service and its forkserver). compileall writes only what changed, whatever that says.
+# The tests are compiled by pytest itself (it rewrites their asserts, into files of its own): one
+# collection here saves each of the four xdist workers doing it again (5.3 CPU-s a collection
+# without them, 2.3 with).
 bytecode: install
 	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m compileall -q planner_service clients
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest --collect-only -q -p no:xdist > /dev/null
 
 lint: install
 	$(BIN)/ruff check .

@@ -39,17 +39,26 @@ class Tally:
         self.kinds: Counter = Counter()
         self.outcomes: Counter = Counter()  # "ok", an error code, "unanswered", "answered twice"
         self.chaos_outcomes: Counter = Counter()
-        self.events: list[float] = []
+        self.events: list[list[float]] = []  # [began, ended]: an outage lasts until its part is back
         self.started = time.monotonic()
         self.unanswered: list[tuple[float, str]] = []  # when (s from the start), and of which kind
 
+    def begin_event(self) -> list[float]:
+        """A chaos event starting now; end it with ``event[1] = time.monotonic()`` (a kill ends at once)."""
+        now = time.monotonic()
+        with self.lock:
+            self.events.append([now, now])
+            return self.events[-1]
+
     def add(self, kind: str, outcome: str, started: float) -> None:
-        """One request's outcome; it counts as near chaos when an event came while it was in flight
-        or up to CHAOS_WINDOW before it was sent (a query the restart dropped times out later)."""
+        """One request's outcome; it counts as near chaos when an event was under way while it was in
+        flight or ended up to CHAOS_WINDOW before it was sent (a query the restart dropped times out
+        later). A router restart that took longer than the window once put the requests of its last
+        second down as unanswered away from chaos."""
         now = time.monotonic()
         with self.lock:
             self.kinds[kind] += 1
-            in_chaos = any(started - CHAOS_WINDOW <= t <= now for t in self.events)
+            in_chaos = any(began <= now and started <= ended + CHAOS_WINDOW for began, ended in self.events)
             (self.chaos_outcomes if in_chaos and outcome != "ok" else self.outcomes)[outcome] += 1
             if outcome in ("unanswered", "answered twice"):
                 self.unanswered.append((round(now - self.started, 2), kind))
@@ -75,7 +84,7 @@ def one_request(client: PlannerClient, kind: str, grid: dict) -> str:
     except (PlannerTimeout, ServiceUnavailable):
         return "unanswered"
     except PlannerError as e:
-        return e.code
+        return e.code.value  # the table said "ErrorCode.BUSY" where the bad_json rows said "invalid_request"
 
 
 def until_served(client: PlannerClient, since: float, limit: float = 30.0) -> float | None:
@@ -135,16 +144,16 @@ def run_soak(args) -> int:
             t.start()
         wait_for(lambda: done[0] >= total * 6 // 10)
         say("  chaos: SIGKILL one instance")
-        tally.events.append(time.monotonic())
+        kill = tally.begin_event()
         victim.proc.kill()
-        result["served_after_kill_s"] = until_served(probe, tally.events[-1])
+        result["served_after_kill_s"] = until_served(probe, kill[0])
         wait_for(lambda: done[0] >= total * 8 // 10)
         say("  chaos: restart the router")
-        tally.events.append(time.monotonic())  # before the stop: requests fail from the moment it begins
+        outage = tally.begin_event()  # before the stop: requests fail from the moment it begins
         group.stop(router)
         router = group.start("router", "--listen", connect)
-        back = time.monotonic()
-        result["router_outage_s"] = round(back - tally.events[-1], 3)
+        outage[1] = back = time.monotonic()
+        result["router_outage_s"] = round(back - outage[0], 3)
         result["served_after_router_restart_s"] = until_served(probe, back)
         for t in threads:
             t.join()
@@ -156,7 +165,7 @@ def run_soak(args) -> int:
                   outcomes_near_chaos=dict(tally.chaos_outcomes), memory=memory_summary(memory, total))
     print(report(result))
     if args.json:
-        chaos_at = [round(t - tally.started, 2) for t in tally.events]
+        chaos_at = [[round(t - tally.started, 2) for t in event] for event in tally.events]
         Path(args.json).write_text(json.dumps({**result, "memory_samples": memory, "unanswered_at": tally.unanswered,
                                                "chaos_at": chaos_at}, indent=2))
     return 0
@@ -190,7 +199,7 @@ def report(r: dict) -> str:
         f"| outcomes away from chaos | {', '.join(f'{k} {v}' for k, v in sorted(o.items()))} | |",
         f"| unanswered or answered twice, away from chaos | {unanswered} | 0 |",
         f"| internal errors away from chaos | {o.get('internal', 0)} | 0 |",
-        f"| outcomes within {CHAOS_WINDOW:g} s of a chaos event | "
+        f"| outcomes during a chaos event or within {CHAOS_WINDOW:g} s of its end | "
         f"{', '.join(f'{k} {v}' for k, v in sorted(c.items())) or 'none'} | (reported) |",
         f"| survivor PSS, quiet stretch: after warm-up / before chaos ({m.get('quiet_requests', 0)} requests) | "
         f"{m.get('after_warm_up_mib', 0):.1f} / {m.get('before_chaos_mib', 0):.1f} MiB (growth "
