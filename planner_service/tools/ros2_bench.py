@@ -3,14 +3,17 @@
 1. /map: decoding an OccupancyGrid's CDR and installing it as a map, exactly the service's work
    on a /map sample (decode, check, convert, put in the map store), in this process, for the
    384 x 384 TurtleBot3 world and the 2000 x 2000 warehouse; medians and worst cases.
-2. GetPlan: round trips of ``/planner/get_plan`` (rmw_zenoh convention, with attachments, as a
-   ROS 2 client sends them) to a real service on loopback whose GetPlan plans with RRT
-   (``serve --ros-request``), against the worker's own time for the same request (its
-   ``compute_time``: OMPL set-up, planning, simplification, waypoints) measured in this process;
-   and the JSON key's round trip in the same run, for comparison.
-3. ComputePathToPose (issue #20): goal sent and result received (send_goal, then get_result, as
-   Nav2's behaviour tree does; bytes to bytes, as GetPlan's) against the same worker's time; and
-   cancel: a running RRT* goal (``converge`` off, 3 s) canceled, timed to the CANCELED status on
+2. Round trips to a real service on loopback whose ROS face plans with RRT (``serve
+   --ros-request``), taken in turns so that all three see the machine alike: GetPlan on
+   ``/planner/get_plan`` (rmw_zenoh convention, with attachments, as a ROS 2 client sends them);
+   ComputePathToPose (issue #20: send_goal, then get_result, as Nav2's behaviour tree calls them;
+   bytes to bytes); and the same request on the JSON key, whose reply carries the worker's own
+   time (``compute_time``: OMPL set-up, planning, simplification, waypoints). Each ROS round trip
+   is set against the median of those worker times. RRT's time varies from plan to plan and its
+   median from run to run (5.8 to 8.5 ms on one machine, 2026-12-18): a median taken in another
+   stretch of the run, or in this process as before, put 0.5 to 4.5 ms of that drift into the
+   overhead.
+3. Cancel: a running RRT* goal (``converge`` off, 3 s) canceled, timed to the CANCELED status on
    ``_action/status``, then the time to the next goal's result, which needs the one worker that
    was running it.
 """
@@ -26,8 +29,6 @@ import time
 import zenoh
 
 from planner_service.planning.catalog import resolve_map
-from planner_service.planning.pipeline import plan
-from planner_service.protocol.requests import parse_plan_request
 from planner_service.ros2.action_client import ActionClient
 from planner_service.ros2.actions import CANCELED, EXECUTING, SUCCEEDED
 from planner_service.ros2.messages import (
@@ -73,21 +74,24 @@ def ms(seconds: float) -> float:
     return round(seconds * 1000.0, 3)
 
 
-def get_plan_round_trips(session, runs: int) -> list[float]:
+def get_plan_call(session):
+    """One GetPlan round trip as a ROS 2 client makes it: a function returning its seconds."""
     wire, gid = Wire("rmw_zenoh"), Gid()
     key = wire.key("/planner/get_plan", GET_PLAN)
     request = encode(T["nav_msgs/srv/GetPlan_Request"](start=pose_stamped(*START),
                                                        goal=pose_stamped(GOAL[0], GOAL[1], 0.0),
                                                        tolerance=0.0), "nav_msgs/srv/GetPlan_Request")
-    times = []
-    for _ in range(runs):
+
+    def call() -> float:
         t0 = time.perf_counter()
         replies = list(session.get(key, payload=request, attachment=gid.attachment(), timeout=10.0))
-        times.append(time.perf_counter() - t0)
+        seconds = time.perf_counter() - t0
         response = decode(replies[0].ok.payload.to_bytes(), "nav_msgs/srv/GetPlan_Response")
         if not response.plan.poses:
             raise ProgramError("bench --ros2: GetPlan returned an empty plan")
-    return times
+        return seconds
+
+    return call
 
 
 def to_pose_goal(planner_id: str = ""):
@@ -95,17 +99,17 @@ def to_pose_goal(planner_id: str = ""):
                                 planner_id=planner_id, use_start=True)
 
 
-def compute_path_round_trips(node: Node, runs: int) -> tuple[list[float], list[float], list[float]]:
-    """Round trips (send_goal, then get_result, as Nav2's behaviour tree calls them) timed from the
-    first request's bytes to the result's, as GetPlan's are: a C++ client's CDR takes microseconds,
-    rosbags' decode of the result's Path takes this process about a millisecond, so it is timed on
-    its own. Also each round trip minus the planning time its result reports (the service's time
-    from the goal to its path: queue, worker, pipe)."""
+def compute_path_call(node: Node):
+    """One ComputePathToPose goal (send_goal, then get_result, as Nav2's behaviour tree calls them),
+    timed from the first request's bytes to the result's, as GetPlan's are: a function returning
+    (seconds, seconds minus the planning time its result reports: the service's time from the goal
+    to its path, queue, worker and pipe included). A C++ client's CDR takes microseconds; rosbags'
+    decode of the result's Path takes this process about a millisecond, so it is left out."""
     prefix = "/compute_path_to_pose/_action"
     send = node.client(f"{prefix}/send_goal", f"{TO_POSE}_SendGoal")
     get_result = node.client(f"{prefix}/get_result", f"{TO_POSE}_GetResult")
-    times, beyond_planning, decoding = [], [], []
-    for _ in range(runs):
+
+    def call() -> tuple[float, float]:
         goal_id = uuid_message(os.urandom(16))
         send_request = node.types.encode(T[f"{TO_POSE}_SendGoal_Request"](goal_id=goal_id, goal=to_pose_goal()),
                                          f"{TO_POSE}_SendGoal_Request")
@@ -114,17 +118,42 @@ def compute_path_round_trips(node: Node, runs: int) -> tuple[list[float], list[f
         t0 = time.perf_counter()
         accepted = send.call_cdr(send_request)
         answer = get_result.call_cdr(result_request, timeout=60.0)
-        times.append(time.perf_counter() - t0)
+        seconds = time.perf_counter() - t0
         response = node.types.decode(answer, f"{TO_POSE}_GetResult_Response")
-        decoding.append(time.perf_counter() - t0 - times[-1])
         result = response.result
         if not node.types.decode(accepted, f"{TO_POSE}_SendGoal_Response").accepted:
             raise ProgramError("bench --ros2: ComputePathToPose refused a goal")
         if response.status != SUCCEEDED or not result.path.poses:
             raise ProgramError(f"bench --ros2: ComputePathToPose ended with status {response.status}: "
                                f"{result.error_msg}")
-        beyond_planning.append(times[-1] - (result.planning_time.sec + result.planning_time.nanosec * 1e-9))
-    return times, beyond_planning, decoding
+        return seconds, seconds - (result.planning_time.sec + result.planning_time.nanosec * 1e-9)
+
+    return call
+
+
+def json_call(client: PlannerClient):
+    """One plan on the JSON key: a function returning (round trip, the worker's compute_time)."""
+    def call() -> tuple[float, float]:
+        t0 = time.perf_counter()
+        reply = client.plan("map", START, GOAL, **ROS_REQUEST)
+        return time.perf_counter() - t0, reply.stats.compute_time
+
+    return call
+
+
+def round_trips_in_turns(calls: dict, runs: int) -> dict[str, list]:
+    """Each of ``calls`` once per round, ``runs`` rounds: what each returned, by name."""
+    out = {name: [] for name in calls}
+    for _ in range(runs):
+        for name, call in calls.items():
+            out[name].append(call())
+    return out
+
+
+def overheads(round_trips: list[float], worker: float) -> dict:
+    return {"round_trip_p50_ms": ms(percentile(round_trips, 50)), "round_trip_p99_ms": ms(percentile(round_trips, 99)),
+            "overhead_p50_ms": ms(percentile(round_trips, 50) - worker),
+            "overhead_p99_ms": ms(percentile(round_trips, 99) - worker)}
 
 
 def cancel_times(actions: ActionClient, runs: int) -> dict:
@@ -152,12 +181,8 @@ def run_ros2_bench(args) -> int:
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
     results = {"map_install": [map_install_times("turtlebot3_world", args.runs),
                                map_install_times("warehouse", max(5, args.runs // 4))]}
-    say("  /map decode + install measured; GetPlan round trips ...")
-    request = {"map": "map", "start": list(START), "goal": list(GOAL), **ROS_REQUEST}
+    say("  /map decode + install measured; GetPlan, ComputePathToPose and JSON round trips in turns ...")
     world = resolve_map("turtlebot3_world")
-    # The worker's whole time on the request (OMPL set-up, planning, simplification, waypoints).
-    planning = [plan(parse_plan_request(request), {"map": world}).reply.stats.compute_time
-                for _ in range(args.runs)]
     with Processes() as group:
         connect, _ = router_and_instances(group, 1, "--workers", "1", "--log-level", "warning", "--ros2", "rmw_zenoh",
                                           "--ros-request", json.dumps(ROS_REQUEST))
@@ -168,42 +193,27 @@ def run_ros2_bench(args) -> int:
             with PlannerClient(session=session, timeout=10) as client:
                 client.wait_for_service()
                 wait_until(lambda: any(m.name == "map" for m in client.maps()), 20, "/map installed")
-                get_plan_round_trips(session, 20)  # warm up: the worker maps the map, imports settle
-                ros = get_plan_round_trips(session, args.runs)
-                json_rtt, json_overhead, in_worker = [], [], []
-                for _ in range(args.runs):
-                    t0 = time.perf_counter()
-                    reply = client.plan("map", START, GOAL, **ROS_REQUEST)
-                    rtt = time.perf_counter() - t0
-                    json_rtt.append(rtt)
-                    json_overhead.append(rtt - reply.stats.compute_time)
-                    in_worker.append(reply.stats.compute_time)
+                calls = {"get_plan": get_plan_call(session), "to_pose": compute_path_call(node),
+                         "json": json_call(client)}
+                round_trips_in_turns(calls, 20)  # warm up: the worker maps the map, imports settle
+                timed = round_trips_in_turns(calls, args.runs)
             actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
-            say("  ComputePathToPose round trips and cancels ...")
-            compute_path_round_trips(node, 5)
-            to_pose, beyond_planning, decoding = compute_path_round_trips(node, args.runs)
+            say("  cancels ...")
             results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
             node.close()
-    planner = statistics.median(planning)
-    worker = statistics.median(in_worker)  # the same request's time as the service's worker reports it
+    json_rtt, in_worker = zip(*timed["json"])
+    to_pose, beyond_planning = zip(*timed["to_pose"])
+    worker = statistics.median(in_worker)
     results["get_plan"] = {
-        "runs": args.runs, "request": ROS_REQUEST, "planner_median_ms": ms(planner),
-        "round_trip_p50_ms": ms(percentile(ros, 50)), "round_trip_p99_ms": ms(percentile(ros, 99)),
-        "overhead_p50_ms": ms(percentile(ros, 50) - planner), "overhead_p99_ms": ms(percentile(ros, 99) - planner),
+        "runs": args.runs, "request": ROS_REQUEST, "worker_median_ms": ms(worker),
+        **overheads(timed["get_plan"], worker),
         "json_round_trip_p50_ms": ms(percentile(json_rtt, 50)),
-        "json_overhead_p50_ms": ms(percentile(json_overhead, 50)),
-        "json_overhead_p99_ms": ms(percentile(json_overhead, 99)),
-        "worker_median_ms": ms(worker), "over_worker_p50_ms": ms(percentile(ros, 50) - worker),
-        "over_worker_p99_ms": ms(percentile(ros, 99) - worker)}
+        "json_overhead_p50_ms": ms(percentile([r - w for r, w in timed["json"]], 50)),
+        "json_overhead_p99_ms": ms(percentile([r - w for r, w in timed["json"]], 99))}
     results["compute_path_to_pose"] = {
-        "runs": args.runs, "round_trip_p50_ms": ms(percentile(to_pose, 50)),
-        "round_trip_p99_ms": ms(percentile(to_pose, 99)), "overhead_p50_ms": ms(percentile(to_pose, 50) - planner),
-        "overhead_p99_ms": ms(percentile(to_pose, 99) - planner),
+        "runs": args.runs, **overheads(to_pose, worker),
         "beyond_planning_time_p50_ms": ms(percentile(beyond_planning, 50)),
-        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99)),
-        "client_decode_p50_ms": ms(percentile(decoding, 50)),
-        "over_worker_p50_ms": ms(percentile(to_pose, 50) - worker),
-        "over_worker_p99_ms": ms(percentile(to_pose, 99) - worker)}
+        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99))}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:
@@ -217,27 +227,16 @@ def report(results: dict) -> str:
         lines.append(f"| {r['map']} | {r['cdr_bytes']} | {r['median_ms']:.1f} ms | {r['worst_ms']:.1f} ms | "
                      f"<= {target} ms ({'met' if r['median_ms'] <= target else 'MISSED'}) |")
     g = results["get_plan"]
-    lines += ["", f"GetPlan ({g['runs']} round trips, RRT holonomic on the classic query; the worker's own time, "
-                  f"median {g['planner_median_ms']:.2f} ms):", "",
-              f"- round trip p50 {g['round_trip_p50_ms']:.2f} ms, p99 {g['round_trip_p99_ms']:.2f} ms",
-              f"- minus the worker's time: p50 {g['overhead_p50_ms']:.2f} ms (target <= 2: "
-              f"{'met' if g['overhead_p50_ms'] <= 2 else 'MISSED'}), p99 {g['overhead_p99_ms']:.2f} ms (target <= 10: "
-              f"{'met' if g['overhead_p99_ms'] <= 10 else 'MISSED'})",
-              f"- the JSON key, same run: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms, overhead p50 "
-              f"{g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms",
-              *over_worker(g)]
+    lines += ["", f"Round trips in turns ({g['runs']} of each; RRT holonomic on the classic query; the worker's own "
+                  f"time, median {g['worker_median_ms']:.2f} ms):", "",
+              "| | round trip p50 / p99 | minus the worker's time, p50 / p99 | target |", "|---|---|---|---|",
+              overhead_row("GetPlan", g, 2.0)]
     a, c = results["compute_path_to_pose"], results["cancel"]
-    lines += ["", f"ComputePathToPose ({a['runs']} goals, send_goal + get_result, same request):", "",
-              f"- round trip p50 {a['round_trip_p50_ms']:.2f} ms, p99 {a['round_trip_p99_ms']:.2f} ms",
-              f"- minus the worker's time: p50 {a['overhead_p50_ms']:.2f} ms (target <= 3: "
-              f"{'met' if a['overhead_p50_ms'] <= 3 else 'MISSED'}), p99 {a['overhead_p99_ms']:.2f} ms (target <= 10: "
-              f"{'met' if a['overhead_p99_ms'] <= 10 else 'MISSED'})",
-              *([f"- minus each result's own planning_time (the service's time from goal to path): p50 "
-                 f"{a['beyond_planning_time_p50_ms']:.2f} ms, p99 {a['beyond_planning_time_p99_ms']:.2f} ms"]
-                if "beyond_planning_time_p50_ms" in a else []),
-              *over_worker(a, g),
-              *([f"- not in the round trip: this Python client's decode of the result (rosbags), p50 "
-                 f"{a['client_decode_p50_ms']:.2f} ms"] if "client_decode_p50_ms" in a else []),
+    lines += [overhead_row("ComputePathToPose (send_goal + get_result)", a, 3.0), "",
+              f"- the JSON key: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms; minus each reply's own "
+              f"compute_time p50 {g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms",
+              f"- ComputePathToPose minus each result's planning_time (the service's time from the goal to its "
+              f"path): p50 {a['beyond_planning_time_p50_ms']:.2f} ms, p99 {a['beyond_planning_time_p99_ms']:.2f} ms",
               f"- cancel of a running goal ({c['runs']}): CANCELED on the status topic p50 "
               f"{c['canceled_p50_ms']:.1f} ms, worst {c['canceled_worst_ms']:.1f} ms (target <= 100: "
               f"{'met' if c['canceled_worst_ms'] <= 100 else 'MISSED'}); the next goal's result "
@@ -245,13 +244,8 @@ def report(results: dict) -> str:
     return "\n".join(lines)
 
 
-def over_worker(row: dict, timing: dict | None = None) -> list[str]:
-    """The round trip minus the same request's time as the service's worker reports it (the JSON
-    replies' ``compute_time``, same run). The line above subtracts this bench's own in-process
-    planning instead, which differed from the worker's by 0.5 to 4.5 ms across runs on one
-    machine (2026-12-17), and counts that difference as overhead. Older saved runs lack it."""
-    timing = timing or row
-    if "over_worker_p50_ms" not in row:
-        return []
-    return [f"- minus the worker's time as the worker reports it (median {timing['worker_median_ms']:.2f} ms): "
-            f"p50 {row['over_worker_p50_ms']:.2f} ms, p99 {row['over_worker_p99_ms']:.2f} ms"]
+def overhead_row(what: str, r: dict, p50_target: float) -> str:
+    met = r["overhead_p50_ms"] <= p50_target and r["overhead_p99_ms"] <= 10
+    return (f"| {what} | {r['round_trip_p50_ms']:.2f} / {r['round_trip_p99_ms']:.2f} ms | "
+            f"{r['overhead_p50_ms']:.2f} / {r['overhead_p99_ms']:.2f} ms | p50 <= {p50_target:g}, p99 <= 10 "
+            f"({'met' if met else 'MISSED'}) |")
