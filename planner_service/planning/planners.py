@@ -39,8 +39,15 @@ class PlannerConfig:
 # space's extent rather than OMPL's fifth) and focus search (ordered sampling, pruning) buy more
 # path quality per second. Measured with `planner-service bench` (see the README).
 CURVED = {"range_fraction": 1 / 3, "setFocusSearch": True}
-
-INFORMED_SETTINGS = {"dubins": CURVED, "reeds_shepp": CURVED}
+# OMPL keeps a tree under these distances in a linear list (they are no metric it can index), and
+# its k-nearest search sorts that list with a comparison that computes two distances each time:
+# about half of a Dubins run's time (perf, 2026-12-18). The neighbours within RRT*'s radius cost one
+# distance per node instead. Measured on the suite's cases (16 seeds at 1 s, 8 converging; same run):
+# with Reeds-Shepp motion the radius gives paths as short or shorter on every case and converges
+# sooner (building 0.95 -> 0.46 s, maze 0.45 -> 0.29 s at the median); with Dubins motion it gives
+# longer paths (maze 1.012 -> 1.026, forest 1.037 -> 1.061 x the best known): under a one-way
+# distance the radius holds fewer useful neighbours.
+INFORMED_SETTINGS = {"dubins": CURVED, "reeds_shepp": {**CURVED, "setKNearest": False}}
 
 LATTICE = "lattice"  # first_solution: Hybrid-A*, then RRT-Connect if it finds nothing
 TREE_THEN_LATTICE = "tree_then_lattice"  # RRT-Connect and Hybrid-A* take turns (staged_solve.py)
