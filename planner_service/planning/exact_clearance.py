@@ -6,7 +6,8 @@ sub-cell diagonal cautious; a reply says how close its path really runs, so its 
 waypoints are measured exactly. Only obstacle cells with a free neighbour can be nearest, so
 their centres go into a KD-tree; a point's nearest square has its centre within half a cell
 diagonal of the nearest centre's distance, and the squares whose centres are that close are
-measured exactly.
+measured exactly, for all the points at once (a loop over the points took 60 ms for the 1800
+waypoints of a path across the 60 m warehouse).
 """
 
 from __future__ import annotations
@@ -17,6 +18,9 @@ import cv2
 import numpy as np
 
 FOUR_NEIGHBOURS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+# Centres asked of the KD-tree at once, four times more for the points whose nearest squares they
+# do not all hold (far from a straight wall, many centres lie within half a cell diagonal of the nearest).
+NEAREST_FIRST = 16
 
 
 class ExactClearance:
@@ -40,10 +44,20 @@ class ExactClearance:
         clearance = np.maximum(edge, 0.0)
         if self.tree is None:
             return clearance
-        half = self.resolution / 2
-        nearest, _ = self.tree.query(xy)
-        for i, (point, reach) in enumerate(zip(xy, nearest + half * math.sqrt(2) + 1e-9)):
-            near = self.centres[self.tree.query_ball_point(point, reach)]
-            gap = np.maximum(np.abs(near - point) - half, 0.0)
-            clearance[i] = min(clearance[i], float(np.sqrt((gap ** 2).sum(axis=1)).min()))
+        pending, k = np.arange(len(xy)), NEAREST_FIRST
+        while pending.size:
+            k = min(k, len(self.centres))
+            distance, index = self.tree.query(xy[pending], k=k)
+            distance, index = distance.reshape(len(pending), k), index.reshape(len(pending), k)
+            reach = distance[:, 0] + self.resolution / 2 * math.sqrt(2) + 1e-9
+            # Exact when the k nearest centres hold every one within reach; else ask for more.
+            done = (distance[:, -1] > reach) | (k == len(self.centres))
+            squares = self._square_distance(xy[pending[done]], self.centres[index[done]])
+            clearance[pending[done]] = np.minimum(clearance[pending[done]], squares)
+            pending, k = pending[~done], 4 * k
         return clearance
+
+    def _square_distance(self, points: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        """Each point's (M, 2) distance to the nearest of its obstacle squares (centres (M, k, 2))."""
+        gap = np.maximum(np.abs(centres - points[:, None, :]) - self.resolution / 2, 0.0)
+        return np.sqrt((gap ** 2).sum(axis=2)).min(axis=1)
