@@ -39,14 +39,17 @@ class PlannerConfig:
 # space's extent rather than OMPL's fifth) and focus search (ordered sampling, pruning) buy more
 # path quality per second. Measured with `planner-service bench` (see the README).
 CURVED = {"range_fraction": 1 / 3, "setFocusSearch": True}
-# OMPL keeps a tree under these distances in a linear list (they are no metric it can index), and
-# its k-nearest search sorts that list with a comparison that computes two distances each time:
-# about half of a Dubins run's time (perf, 2026-12-18). The neighbours within RRT*'s radius cost one
-# distance per node instead. Measured on the suite's cases (16 seeds at 1 s, 8 converging; same run):
-# with Reeds-Shepp motion the radius gives paths as short or shorter on every case and converges
-# sooner (building 0.95 -> 0.46 s, maze 0.45 -> 0.29 s at the median); with Dubins motion it gives
-# longer paths (maze 1.012 -> 1.026, forest 1.037 -> 1.061 x the best known): under a one-way
-# distance the radius holds fewer useful neighbours.
+# RRT*'s neighbours: the k nearest, or those within its radius. Every neighbour costs a distance
+# (a Dubins / Reeds-Shepp word, in C++) and a motion check (ours, in Python); with Dubins motion
+# OMPL also keeps the tree in a linear list (the distance is one-way, no metric it can index) and
+# sorts it for the k nearest with two distances per comparison, half of a run's time (perf,
+# 2026-12-18); Reeds-Shepp distances are a metric, indexed (GNAT). Measured on the suite's cases
+# (16 seeds at 1 s, 8 converging; same run): with Reeds-Shepp motion the radius holds fewer
+# neighbours (12 500 motion checks in 3 s on the classic query against 27 000-30 000, with 30%
+# more iterations), gives paths as short or shorter on every case and converges sooner (building
+# 0.95 -> 0.46 s, maze 0.45 -> 0.29 s at the median); with Dubins motion it gives longer paths
+# (maze 1.012 -> 1.026, forest 1.037 -> 1.061 x the best known): under a one-way distance the
+# radius holds fewer useful neighbours.
 INFORMED_SETTINGS = {"dubins": CURVED, "reeds_shepp": {**CURVED, "setKNearest": False}}
 
 LATTICE = "lattice"  # first_solution: Hybrid-A*, then RRT-Connect if it finds nothing
