@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner_service.planning.maps import load_map
 from tests.conftest import TB3_YAML, write_map
@@ -66,3 +68,18 @@ def test_unknown_cells_are_obstacles_unless_asked(tb3):
     best = pts[np.argmax(exact_known.clearance(pts, up_to=1.0))]
     assert tb3.clearance(False).at(*best) == 0.0
     assert tb3.clearance(True).at(*best) > 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.floats(0.0005, 0.3))
+def test_a_replys_exact_clearance_is_the_distance_to_the_nearest_obstacle_square(tmp_path_factory, seed, density):
+    """The waypoints' clearance (planning/exact_clearance.py) against the independent checker, at
+    points anywhere in and around a random grid: near walls, far from the few obstacles of a
+    sparse grid (where many centres tie for nearest), outside the map."""
+    rng = np.random.default_rng(seed)
+    img = np.where(rng.random((rng.integers(5, 60), rng.integers(5, 60))) < density, 0, 254).astype(np.uint8)
+    yaml_path = write_map(tmp_path_factory.mktemp("grid"), "grid", img)
+    exact = load_map(yaml_path).exact_clearance()
+    xmin, ymin, xmax, ymax = exact.bounds
+    pts = np.column_stack((rng.uniform(xmin - 0.2, xmax + 0.2, 500), rng.uniform(ymin - 0.2, ymax + 0.2, 500)))
+    assert np.allclose(exact.at(pts), ExactObstacles(yaml_path).clearance(pts, up_to=10.0), atol=1e-9)

@@ -26,7 +26,7 @@ NEAREST_FIRST = 16
 class ExactClearance:
     def __init__(self, obstacles: np.ndarray, resolution: float, bounds: tuple[float, float, float, float]):
         """``obstacles``: (rows, cols) bool, row 0 at the top; ``bounds``: xmin, ymin, xmax, ymax."""
-        self.resolution, self.bounds = resolution, bounds
+        self.resolution, self.bounds, self.obstacles = resolution, bounds, obstacles
         from scipy.spatial import cKDTree  # here, not at import: every process that reads a map imports this module
 
         eroded = cv2.erode(obstacles.astype(np.uint8), FOUR_NEIGHBOURS, borderType=cv2.BORDER_CONSTANT, borderValue=1)
@@ -42,9 +42,11 @@ class ExactClearance:
         xmin, ymin, xmax, ymax = self.bounds
         edge = np.minimum.reduce([xy[:, 0] - xmin, xmax - xy[:, 0], xy[:, 1] - ymin, ymax - xy[:, 1]])
         clearance = np.maximum(edge, 0.0)
-        if self.tree is None:
+        blocked = self._in_obstacle(xy, edge)
+        clearance[blocked] = 0.0
+        if self.tree is None:  # no obstacle, or nothing but obstacle
             return clearance
-        pending, k = np.arange(len(xy)), NEAREST_FIRST
+        pending, k = np.flatnonzero(~blocked), NEAREST_FIRST
         while pending.size:
             k = min(k, len(self.centres))
             distance, index = self.tree.query(xy[pending], k=k)
@@ -56,6 +58,16 @@ class ExactClearance:
             clearance[pending[done]] = np.minimum(clearance[pending[done]], squares)
             pending, k = pending[~done], 4 * k
         return clearance
+
+    def _in_obstacle(self, xy: np.ndarray, edge: np.ndarray) -> np.ndarray:
+        """Which points lie in an obstacle cell (the tree holds only the cells at an obstacle's
+        edge: a point inside a thick obstacle was once given its distance to that edge)."""
+        rows, cols = self.obstacles.shape
+        xmin, _, _, ymax = self.bounds
+        inside = edge > 0
+        col = np.clip(np.floor((xy[:, 0] - xmin) / self.resolution), 0, cols - 1).astype(int)
+        row = np.clip(np.floor((ymax - xy[:, 1]) / self.resolution), 0, rows - 1).astype(int)
+        return inside & self.obstacles[row, col]
 
     def _square_distance(self, points: np.ndarray, centres: np.ndarray) -> np.ndarray:
         """Each point's (M, 2) distance to the nearest of its obstacle squares (centres (M, k, 2))."""
