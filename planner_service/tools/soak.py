@@ -12,6 +12,7 @@ counted apart); how soon a request succeeded after each event.
 from __future__ import annotations
 
 import json
+import math
 import random
 import sys
 import threading
@@ -44,11 +45,15 @@ class Tally:
         self.unanswered: list[tuple[float, str]] = []  # when (s from the start), and of which kind
 
     def begin_event(self) -> list[float]:
-        """A chaos event starting now; end it with ``event[1] = time.monotonic()`` (a kill ends at once)."""
-        now = time.monotonic()
+        """A chaos event starting now, under way until ``end_event``."""
         with self.lock:
-            self.events.append([now, now])
+            self.events.append([time.monotonic(), math.inf])
             return self.events[-1]
+
+    def end_event(self, event: list[float]) -> float:
+        with self.lock:
+            event[1] = time.monotonic()
+            return event[1]
 
     def add(self, kind: str, outcome: str, started: float) -> None:
         """One request's outcome; it counts as near chaos when an event was under way while it was in
@@ -146,13 +151,14 @@ def run_soak(args) -> int:
         say("  chaos: SIGKILL one instance")
         kill = tally.begin_event()
         victim.proc.kill()
+        tally.end_event(kill)
         result["served_after_kill_s"] = until_served(probe, kill[0])
         wait_for(lambda: done[0] >= total * 8 // 10)
         say("  chaos: restart the router")
         outage = tally.begin_event()  # before the stop: requests fail from the moment it begins
         group.stop(router)
         router = group.start("router", "--listen", connect)
-        outage[1] = back = time.monotonic()
+        back = tally.end_event(outage)
         result["router_outage_s"] = round(back - outage[0], 3)
         result["served_after_router_restart_s"] = until_served(probe, back)
         for t in threads:
