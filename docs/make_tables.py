@@ -1,7 +1,8 @@
 """The docs' benchmark tables, written from the results files the benchmark commands save
 (``docs/*.json``), so no figure in the docs is typed by hand: ``make docs`` runs this before
-``mkdocs build``, and the pages include ``docs/generated/NAME.md``; it also rewrites the README's
-headline figures between their markers (``--check``, as the tests run it, only compares them).
+``mkdocs build``, and the pages include ``docs/generated/NAME.md``; it also rewrites the headline
+figures of the README and of the site's home page between their markers (``--check``, as the
+tests run it, only compares them: the home page's had gone stale, typed once by hand).
 
 Each table is printed by the benchmark's own ``report`` function, the one that printed it when
 the benchmark ran, with the command that produced the file and the date the file was committed.
@@ -79,6 +80,7 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
 
 
 README = ROOT / "README.md"
+HEADLINE_PAGES = (README, DOCS / "index.md")  # the site's home page repeats the README's figures
 HEADLINE_START = "<!-- headline figures: written by docs/make_tables.py from docs/*.json, edit the benchmarks -->"
 HEADLINE_END = "<!-- end of the headline figures -->"
 
@@ -116,7 +118,8 @@ def headline() -> str:
 
 
 def readme_with_headline(text: str) -> str:
-    """The README with its headline block rewritten (ValueError if the markers are missing)."""
+    """A page (the README, the site's home) with its headline block rewritten (ValueError if the
+    markers are missing)."""
     start, end = text.index(HEADLINE_START) + len(HEADLINE_START), text.index(HEADLINE_END)
     return text[:start] + "\n" + headline() + "\n" + text[end:]
 
@@ -132,7 +135,7 @@ def committed(path: Path) -> str:
 
 
 def main(argv: list[str]) -> int:
-    """``--check``: the README is not rewritten; exit 1 if its headline figures are not the files'."""
+    """``--check``: the pages are not rewritten; exit 1 if their headline figures are not the files'."""
     out = DOCS / "generated"
     out.mkdir(exist_ok=True)
     for name, (command, tables) in TABLES.items():
@@ -143,14 +146,19 @@ def main(argv: list[str]) -> int:
                 f"{body.strip()}\n")
         (out / name.replace(".json", ".md")).write_text(text)
         print(f"docs/generated/{name.replace('.json', '.md')} from docs/{name}")
-    text = README.read_text()
-    if "--check" in argv:
-        if readme_with_headline(text) != text:
-            print("README.md's headline figures differ from docs/*.json: run make docs", file=sys.stderr)
-            return 1
-        return 0
-    README.write_text(readme_with_headline(text))
-    print("README.md's headline figures from docs/*.json")
+    stale = []
+    for page in HEADLINE_PAGES:
+        text = page.read_text()
+        if readme_with_headline(text) == text:
+            continue
+        stale.append(page.relative_to(ROOT))
+        if "--check" not in argv:
+            page.write_text(readme_with_headline(text))
+            print(f"{page.relative_to(ROOT)}'s headline figures from docs/*.json")
+    if "--check" in argv and stale:
+        print(f"the headline figures of {', '.join(map(str, stale))} differ from docs/*.json: run make docs",
+              file=sys.stderr)
+        return 1
     return 0
 
 

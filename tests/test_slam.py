@@ -193,6 +193,30 @@ def test_a_false_loop_closure_is_refused_and_the_graph_is_left_as_it_was():
     assert slam.add_loop(5, 25, between(truth[5], truth[25]), tight) == ""  # the true one still fits
 
 
+def test_loop_candidates_are_the_nearest_keyframe_of_each_visit_nearest_visits_first():
+    """Along a corridor (keyframes 0.3 m apart), back the other way 0.08 m beside it, along it
+    again 0.07 m to the other side, then a keyframe 2 mm beside x = 2.7 m once more: one candidate per
+    earlier visit within loop_radius, each that visit's nearest keyframe (x = 2.7 m), the nearer
+    visits first; at most loop_candidates of them; none beyond loop_radius."""
+    out = [(0.3 * i, 0.0, 0.0) for i in range(20)]
+    back = [(0.3 * i, 0.08, math.pi) for i in reversed(range(20))]
+    again = [(0.3 * i, -0.07, 0.0) for i in range(20)]
+    poses = np.array(out + back + again + [(2.7, 0.002, 0.0)], float)
+    settings = dict(loop_radius=1.0, loop_min_chain=5)
+    slam = GraphSlam(SlamSettings(**settings, loop_candidates=4))
+    for pose in poses:
+        slam.graph.add_pose(pose)
+    k = len(poses) - 1
+    old = poses[:k - slam.settings.loop_min_chain + 1, :2]  # the keyframes at least 5 back
+    assert slam._loop_candidates(k, old) == [9, 49, 30]
+    slam.settings = SlamSettings(**settings, loop_candidates=1)
+    assert slam._loop_candidates(k, old) == [9]
+    slam.settings = SlamSettings(loop_radius=0.003, loop_min_chain=5)
+    assert slam._loop_candidates(k, old) == [9]
+    slam.settings = SlamSettings(loop_radius=0.001, loop_min_chain=5)
+    assert slam._loop_candidates(k, old) == []
+
+
 def test_slam_beats_odometry_on_the_explore_drive(explore_log, tb3):
     run = replay(explore_log)
     s = score(run)

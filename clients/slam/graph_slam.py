@@ -18,10 +18,12 @@ are in :mod:`.tracking`. Every scan's pose is kept relative to its keyframe, so 
 keyframe when the graph is optimised.
 
 Back end. After each keyframe, older keyframes (at least ``loop_min_chain`` back in the graph)
-within ``loop_radius`` of it are loop candidates; the nearest one's neighbourhood is matched
-against the new scan with a wide window and no odometry prior, and the closure is tried only
-when the response reaches ``loop_min_response`` and the match pins the position down to
-``loop_max_sd`` in at least one direction; along a direction looser than that (a corridor or an
+within ``loop_radius`` of it are loop candidates: the nearest keyframe of each visit to the place,
+up to ``loop_candidates`` visits, nearest first (a corridor passed the other way round, or a room
+entered by another door, looks different from its other visits). Each one's neighbourhood is
+matched against the new scan with a wide window and no odometry prior; the best match is the
+closure, tried only when its response reaches ``loop_min_response`` and it pins the position down
+to ``loop_max_sd`` in at least one direction; along a direction looser than that (a corridor or an
 aisle, whose look-alike places can fool a wide search by a metre) the loop edge constrains nothing.
 The graph is optimised with the closure (:mod:`.pose_graph`, Huber kernel), and the closure is kept
 only when the optimised graph agrees with it (``add_loop``: its cost grows by no more than a
@@ -77,6 +79,7 @@ class SlamSettings:
     loop_radius: float = 3.0  # [m], between the estimates
     loop_min_chain: int = 20  # keyframes back in the graph
     loop_neighbours: int = 3  # keyframes each side of the candidate in its reference
+    loop_candidates: int = 4  # visits to the place tried, nearest first: the best match is the closure
     loop_window: SearchWindow = SearchWindow(xy=1.5, yaw=0.5, candidates=5)
     loop_min_response: float = 0.6
     loop_max_sd: float = 0.2  # [m]: a closure's position looser than this along a direction is not trusted along it
@@ -318,19 +321,15 @@ class GraphSlam:
             return False
         start = time.perf_counter()
         old = np.array([p[:2] for p in self.graph.poses[:k - s.loop_min_chain + 1]])
-        distance = np.hypot(*(old - self.graph.poses[k][:2]).T)
-        j = int(np.argmin(distance))
-        if distance[j] > s.loop_radius:
+        candidates = self._loop_candidates(k, old)
+        if not candidates:
             return False
         self._last_loop_try = k
-        last_old = k - s.loop_min_chain
-        neighbourhood = range(max(0, j - s.loop_neighbours), min(last_old, j + s.loop_neighbours) + 1)
-        field_ = LikelihoodField(self._reference(neighbourhood), margin=s.loop_window.xy)
-        match = match_scan(self.keyframes[k].points, self.graph.poses[k], field_, s.loop_window, use_penalty=False)
-        covariance = release_loose_direction(match.covariance, s.loop_max_sd)
-        if match.response < s.loop_min_response or covariance is None:
+        best = self._best_loop_match(k, candidates)
+        if best is None:
             self.times.loop.append((time.perf_counter() - start) * 1e3)
             return False
+        j, match, covariance = best
         moved = math.hypot(*(match.pose[:2] - self.graph.poses[k][:2]))
         refused = self.add_loop(j, k, between(self.graph.poses[j], match.pose),
                                             relative_covariance(self.graph.poses[j], covariance))
@@ -344,6 +343,37 @@ class GraphSlam:
             self._rebuild_map()
         self.times.loop.append((time.perf_counter() - start) * 1e3)
         return not refused
+
+    def _loop_candidates(self, k: int, old: np.ndarray) -> list[int]:
+        """Older keyframes within ``loop_radius`` of keyframe k to match it against: the nearest of
+        each visit to the place (a run of keyframes in the sequence), the nearest visits first, at
+        most ``loop_candidates`` (a place passed the other way round looks different from it)."""
+        s = self.settings
+        distance = np.hypot(*(old - self.graph.poses[k][:2]).T)
+        near = np.flatnonzero(distance <= s.loop_radius)
+        if not near.size:
+            return []
+        visits = np.split(near, np.flatnonzero(np.diff(near) > 2 * s.loop_neighbours + 1) + 1)
+        nearest = [int(v[np.argmin(distance[v])]) for v in visits]
+        return sorted(nearest, key=lambda j: distance[j])[:s.loop_candidates]
+
+    def _best_loop_match(self, k: int, candidates: list[int]):
+        """Keyframe k matched against each candidate's neighbourhood in the sequence, with a wide
+        window and no odometry prior: (candidate, match, covariance) of the best match good
+        enough to try (``loop_min_response``, pinned down in some direction), or None."""
+        s = self.settings
+        last_old = k - s.loop_min_chain
+        best = None
+        for j in candidates:
+            neighbourhood = range(max(0, j - s.loop_neighbours), min(last_old, j + s.loop_neighbours) + 1)
+            field_ = LikelihoodField(self._reference(neighbourhood), margin=s.loop_window.xy)
+            match = match_scan(self.keyframes[k].points, self.graph.poses[k], field_, s.loop_window,
+                               use_penalty=False)
+            covariance = release_loose_direction(match.covariance, s.loop_max_sd)
+            if match.response >= s.loop_min_response and covariance is not None and \
+                    (best is None or match.response > best[1].response):
+                best = j, match, covariance
+        return best
 
     def add_loop(self, j: int, k: int, z: np.ndarray, covariance: np.ndarray) -> str:
         """Add a loop edge and optimise, unless the optimised graph says it does not belong: its

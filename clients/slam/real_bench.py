@@ -38,6 +38,7 @@ ABLATION = {  # what each variant takes out
     "every part": {},
     "keyframes only (no per-scan tracking)": {"match_every_scan": False},
     "odometry trust not learnt": {"odometry_scale": 1.0},
+    "loop closures tried against the nearest visit only": {"loop_candidates": 1},
     "no loop consistency test": {"loop_gate": float("inf")},
     "no loop closures": {"loop_radius": 0.0},
 }
