@@ -117,7 +117,7 @@ def headline() -> str:
         f"(`bench --ros2`)."])
 
 
-def readme_with_headline(text: str) -> str:
+def with_headline(text: str) -> str:
     """A page (the README, the site's home) with its headline block rewritten (ValueError if the
     markers are missing)."""
     start, end = text.index(HEADLINE_START) + len(HEADLINE_START), text.index(HEADLINE_END)
@@ -149,11 +149,11 @@ def main(argv: list[str]) -> int:
     stale = []
     for page in HEADLINE_PAGES:
         text = page.read_text()
-        if readme_with_headline(text) == text:
+        if with_headline(text) == text:
             continue
         stale.append(page.relative_to(ROOT))
         if "--check" not in argv:
-            page.write_text(readme_with_headline(text))
+            page.write_text(with_headline(text))
             print(f"{page.relative_to(ROOT)}'s headline figures from docs/*.json")
     if "--check" in argv and stale:
         print(f"the headline figures of {', '.join(map(str, stale))} differ from docs/*.json: run make docs",
