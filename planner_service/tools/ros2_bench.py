@@ -202,14 +202,15 @@ def run_ros2_bench(args) -> int:
             results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
             node.close()
     json_rtt, in_worker = zip(*timed["json"])
+    json_overhead = [rtt - w for rtt, w in timed["json"]]
     to_pose, beyond_planning = zip(*timed["to_pose"])
     worker = statistics.median(in_worker)
     results["get_plan"] = {
         "runs": args.runs, "request": ROS_REQUEST, "worker_median_ms": ms(worker),
         **overheads(timed["get_plan"], worker),
         "json_round_trip_p50_ms": ms(percentile(json_rtt, 50)),
-        "json_overhead_p50_ms": ms(percentile([r - w for r, w in timed["json"]], 50)),
-        "json_overhead_p99_ms": ms(percentile([r - w for r, w in timed["json"]], 99))}
+        "json_overhead_p50_ms": ms(percentile(json_overhead, 50)),
+        "json_overhead_p99_ms": ms(percentile(json_overhead, 99))}
     results["compute_path_to_pose"] = {
         "runs": args.runs, **overheads(to_pose, worker),
         "beyond_planning_time_p50_ms": ms(percentile(beyond_planning, 50)),
