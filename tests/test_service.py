@@ -7,6 +7,8 @@ import json
 import math
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -393,6 +395,38 @@ def test_sigterm_answers_the_query_in_flight_once(processes):
     assert oks == [] and len(errs) == 1
     assert errs[0]["error"]["code"] == "internal" and "shutting down" in errs[0]["error"]["message"]
     assert p.proc.wait(10) == 0 and "stopped" in p.output()
+
+
+STOP_SIGNAL_ON_ANOTHER_THREAD = """
+import linecache, signal, sys, threading, time
+from planner_service.service.daemon import StopSignals
+
+signals = StopSignals()
+main = threading.main_thread().ident
+
+def main_at_its_blocking_call():
+    frame = sys._current_frames()[main]
+    line = linecache.getline(frame.f_code.co_filename, frame.f_lineno)
+    return ".acquire()" in line or ".recv(" in line
+
+def stop_from_this_thread():
+    seen = 0
+    while seen < 100:  # there many times over, each after a GIL release: blocked in it, not on the way in
+        seen = seen + 1 if main_at_its_blocking_call() else 0
+        time.sleep(0)
+    signal.pthread_kill(threading.get_ident(), signal.SIGTERM)
+
+threading.Thread(target=stop_from_this_thread).start()
+print(signals.wait())
+"""
+
+
+def test_a_stop_signal_the_kernel_hands_to_another_thread_still_stops_the_program():
+    """The kernel gives a process's signal to any of its threads (zenoh's among them). A main
+    thread blocked on a lock never ran the handler: about 1 stop in 100 under load never ended."""
+    out = subprocess.run([sys.executable, "-c", STOP_SIGNAL_ON_ANOTHER_THREAD], capture_output=True, text=True,
+                         timeout=20)
+    assert (out.returncode, out.stdout.strip()) == (0, "SIGTERM"), out.stderr
 
 
 def test_cli_query_uploads_and_reads_maps(svc, tmp_path):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import threading
+import socket
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -21,27 +21,37 @@ if TYPE_CHECKING:  # the ROS 2 face (rosbags' types) loads only when it is used
 
 TRANSPORT_SLACK = 1024 * 1024  # over the largest payload: zenoh's framing, and room for our own clear error
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
 log = logging.getLogger("planner_service")
 
 
 class StopSignals:
     """SIGINT and SIGTERM, caught from the moment this is made: make it before start-up work, so
-    that a signal during start-up (or just after the ready line) still ends in a clean stop."""
+    that a signal during start-up (or just after the ready line) still ends in a clean stop.
+
+    The kernel hands a process's signal to any of its threads, zenoh's own among them. Python runs
+    its handler in the main thread, but a main thread blocked on a lock is woken only by a signal
+    delivered to itself: 1 stop in about 70 never ended. So the wait is on the wake-up socket,
+    which the C-level handler writes the signal's number to from whichever thread it runs on."""
 
     def __init__(self):
-        self.received: list[str] = []
-        self._stop = threading.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handler)
-
-    def _handler(self, signum, _frame) -> None:
-        self.received.append(signal.Signals(signum).name)
-        self._stop.set()
+        self._wake_read, self._wake_write = socket.socketpair()
+        self._wake_write.setblocking(False)
+        signal.set_wakeup_fd(self._wake_write.fileno(), warn_on_full_buffer=False)
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, _no_default_action)  # a Python handler: the C one writes the wake-up byte
 
     def wait(self) -> str:
         """Block until a signal has come (at once if one already has); its name."""
-        self._stop.wait()
-        return self.received[0]
+        while True:
+            for number in self._wake_read.recv(64):
+                if number in STOP_SIGNALS:
+                    return signal.Signals(number).name
+
+
+def _no_default_action(_signum, _frame) -> None:
+    """Neither KeyboardInterrupt nor the default end: the program's own stop follows the wait."""
 
 
 @dataclass(frozen=True)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import resource
+import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
+
+STACKS_PRINTED = 3.0  # [s] for a stalled process to print its threads' stacks after SIGABRT
 
 
 def free_port() -> int:
@@ -25,12 +29,15 @@ class Process:
 
     def __init__(self, *args: str, ready: str = "ready", module: str = "planner_service", env: dict | None = None):
         self.args = args
-        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True, env=env)
+        # -X faulthandler: a process that will not stop is sent SIGABRT first, and prints every
+        # thread's stack (where it hangs) before it is killed.
+        self.proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", module, *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         self.lines: list[str] = []
         self._ready = threading.Event()
         self._marker = ready
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
     def _read(self) -> None:
         for line in self.proc.stdout:
@@ -59,11 +66,20 @@ class Process:
         try:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            last = "\n".join(self.lines[-20:])
+            self._print_stacks_and_kill()
+            last = "\n".join(self.lines[-80:])
             raise RuntimeError(f"{self.args} did not stop within {timeout:g} s of SIGTERM (killed); "
                                f"its last lines:\n{last}") from None
+
+    def _print_stacks_and_kill(self) -> None:
+        resource.prlimit(self.proc.pid, resource.RLIMIT_CORE, (0, 0))  # the stacks, not a core file
+        self.proc.send_signal(signal.SIGABRT)
+        try:
+            self.proc.wait(STACKS_PRINTED)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._reader.join(STACKS_PRINTED)  # the stacks read (its workers may hold the pipe open longer)
 
 
 class Processes:
