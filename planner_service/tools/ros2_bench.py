@@ -4,7 +4,9 @@
    on a /map sample (decode, check, convert, put in the map store), in this process, for the
    384 x 384 TurtleBot3 world and the 2000 x 2000 warehouse; medians and worst cases.
 2. Round trips to a real service on loopback whose ROS face plans with RRT (``serve
-   --ros-request``), taken in turns so that all three see the machine alike: GetPlan on
+   --ros-request``), the bench and the service peers as rmw_zenoh's nodes are (the router tells
+   them of each other; ComputePathToPose is also sent from a client-mode session, every message
+   through the router), taken in turns so that all three see the machine alike: GetPlan on
    ``/planner/get_plan`` (rmw_zenoh convention, with attachments, as a ROS 2 client sends them);
    ComputePathToPose (issue #20: send_goal, then get_result, as Nav2's behaviour tree calls them;
    bytes to bytes); and the same request on the JSON key, whose reply carries the worker's own
@@ -46,7 +48,7 @@ from planner_service.ros2.wire import Gid, Wire
 from planner_service.service.client import PlannerClient
 from planner_service.service.mapstore import MapStore
 from planner_service.service.zenoh_config import make_config
-from planner_service.tools.processes import Processes, router_and_instances, wait_until
+from planner_service.tools.processes import Processes, endpoint, free_port, wait_until
 from planner_service.tools.program import ProgramError
 from planner_service.tools.service_bench import percentile
 
@@ -184,22 +186,31 @@ def run_ros2_bench(args) -> int:
     say("  /map decode + install measured; GetPlan, ComputePathToPose and JSON round trips in turns ...")
     world = resolve_map("turtlebot3_world")
     with Processes() as group:
-        connect, _ = router_and_instances(group, 1, "--workers", "1", "--log-level", "warning", "--ros2", "rmw_zenoh",
-                                          "--ros-request", json.dumps(ROS_REQUEST))
-        with zenoh.open(make_config(mode="client", connect=[connect], timestamping=True)) as session:
-            node = Node(session, Wire("rmw_zenoh"), "bench")
+        # As rmw_zenoh's default session has it: nodes are peers, the router only tells them of each
+        # other (gossip), and they connect directly. A second session in client mode, every message
+        # through the router, measures that topology in the same run.
+        router = endpoint(free_port())
+        group.start("router", "--listen", router)
+        group.start("serve", "--mode", "peer", "--connect", router, "--listen", endpoint(free_port()),
+                    "--workers", "1", "--log-level", "warning", "--ros2", "rmw_zenoh",
+                    "--ros-request", json.dumps(ROS_REQUEST))
+        with zenoh.open(make_config(mode="peer", connect=[router], timestamping=True)) as session, \
+                zenoh.open(make_config(mode="client", connect=[router])) as routed:
+            node, routed_node = Node(session, Wire("rmw_zenoh"), "bench"), Node(routed, Wire("rmw_zenoh"), "routed")
             node.publisher("/map", "nav_msgs/msg/OccupancyGrid", transient_local=True).publish(
                 map_to_occupancy_grid(world))
             with PlannerClient(session=session, timeout=10) as client:
                 client.wait_for_service()
                 wait_until(lambda: any(m.name == "map" for m in client.maps()), 20, "/map installed")
+                wait_until(lambda: list(session.info.peers_zid()), 20, "a direct link to the service")
                 calls = {"get_plan": get_plan_call(session), "to_pose": compute_path_call(node),
-                         "json": json_call(client)}
+                         "json": json_call(client), "to_pose_routed": compute_path_call(routed_node)}
                 round_trips_in_turns(calls, 20)  # warm up: the worker maps the map, imports settle
                 timed = round_trips_in_turns(calls, args.runs)
             actions = ActionClient(node, "/compute_path_to_pose", TO_POSE)
             say("  cancels ...")
             results["cancel"] = cancel_times(actions, max(3, args.runs // 10))
+            routed_node.close()
             node.close()
     json_rtt, in_worker = zip(*timed["json"])
     json_overhead = [rtt - w for rtt, w in timed["json"]]
@@ -214,7 +225,8 @@ def run_ros2_bench(args) -> int:
     results["compute_path_to_pose"] = {
         "runs": args.runs, **overheads(to_pose, worker),
         "beyond_planning_time_p50_ms": ms(percentile(beyond_planning, 50)),
-        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99))}
+        "beyond_planning_time_p99_ms": ms(percentile(beyond_planning, 99)),
+        "through_the_router": overheads([seconds for seconds, _ in timed["to_pose_routed"]], worker)}
     print(report(results))
     if args.json:
         with open(args.json, "w") as f:
@@ -229,11 +241,16 @@ def report(results: dict) -> str:
                      f"<= {target} ms ({'met' if r['median_ms'] <= target else 'MISSED'}) |")
     g = results["get_plan"]
     lines += ["", f"Round trips in turns ({g['runs']} of each; RRT holonomic on the classic query; the worker's own "
-                  f"time, median {g['worker_median_ms']:.2f} ms):", "",
+                  f"time, median {g['worker_median_ms']:.2f} ms; the bench and the service are peers, as "
+                  f"rmw_zenoh's nodes are, the router telling them of each other):", "",
               "| | round trip p50 / p99 | minus the worker's time, p50 / p99 | target |", "|---|---|---|---|",
               overhead_row("GetPlan", g, 2.0)]
     a, c = results["compute_path_to_pose"], results["cancel"]
-    lines += [overhead_row("ComputePathToPose (send_goal + get_result)", a, 3.0), "",
+    lines += [overhead_row("ComputePathToPose (send_goal + get_result)", a, 3.0)]
+    if "through_the_router" in a:  # runs before 2026-12-18 went through the router alone
+        lines.append(overhead_row("ComputePathToPose, every message through the router (client mode)",
+                                  a["through_the_router"], 3.0))
+    lines += ["",
               f"- the JSON key: round trip p50 {g['json_round_trip_p50_ms']:.2f} ms; minus each reply's own "
               f"compute_time p50 {g['json_overhead_p50_ms']:.2f} ms, p99 {g['json_overhead_p99_ms']:.2f} ms",
               f"- ComputePathToPose minus each result's planning_time (the service's time from the goal to its "
