@@ -121,19 +121,18 @@ class ActionServer:
                 reason = f"goal id {goal_id.hex()} is already in use"
             elif reason is None:
                 self._goals[goal_id] = goal
+        # Answered before the work starts, as rclcpp answers before handle_accepted: the work may
+        # take a while to start (a /map version's first goal builds its clearance field), and
+        # Nav2's behaviour tree fails a goal that is not acknowledged within its server_timeout.
+        reply(T[f"{self.action_type}_SendGoal_Response"](accepted=reason is None, stamp=_time(now)))
         if reason is not None:
-            reply(T[f"{self.action_type}_SendGoal_Response"](accepted=False, stamp=_time(now)))
             log.info("%s: goal %s rejected: %s", self.node.wire.name(self.name), goal_id.hex()[:8], reason)
             return
-        # The work starts before the acceptance is written: a plan then runs while the client reads
-        # it and sends get_result (ComputePathToPose less the JSON key: 0.9-1.4 -> 0.5-1.1 ms). The result
-        # waits for that get_result however soon the work ends.
         try:
             self.execute(goal)
         except Exception:  # noqa: BLE001 - an executor's bug ends its goal, not the server
             log.exception("%s: executing goal %s failed", self.name, goal_id.hex()[:8])
             goal.abort(self.empty_result())
-        reply(T[f"{self.action_type}_SendGoal_Response"](accepted=True, stamp=_time(now)))
         self._publish_status()
 
     def _on_get_result(self, request, reply) -> None:

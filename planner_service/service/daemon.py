@@ -32,8 +32,9 @@ class StopSignals:
 
     The kernel hands a process's signal to any of its threads, zenoh's own among them. Python runs
     its handler in the main thread, but a main thread blocked on a lock is woken only by a signal
-    delivered to itself: 1 stop in about 70 never ended. So the wait is on the wake-up socket,
-    which the C-level handler writes the signal's number to from whichever thread it runs on."""
+    delivered to itself: 3 of 320 stops under load never ended. So the wait is on the wake-up
+    socket, which the C-level handler writes the signal's number to from whichever thread it runs
+    on. One per process: it takes the process's one wake-up fd."""
 
     def __init__(self):
         self._wake_read, self._wake_write = socket.socketpair()

@@ -29,8 +29,8 @@ class Process:
 
     def __init__(self, *args: str, ready: str = "ready", module: str = "planner_service", env: dict | None = None):
         self.args = args
-        # -X faulthandler: a process that will not stop is sent SIGABRT first, and prints every
-        # thread's stack (where it hangs) before it is killed.
+        # -X faulthandler: a process that will not stop is sent SIGABRT first, and prints each of
+        # its Python threads' stacks (where it hangs) before it is killed.
         self.proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", module, *args],
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         self.lines: list[str] = []

@@ -6,7 +6,7 @@
 2. Round trips to a real service on loopback whose ROS face plans with RRT (``serve
    --ros-request``), the bench and the service peers as rmw_zenoh's nodes are (the router tells
    them of each other; ComputePathToPose is also sent from a client-mode session, every message
-   through the router), taken in turns so that all three see the machine alike: GetPlan on
+   through the router), taken in turns so that all of them see the machine alike: GetPlan on
    ``/planner/get_plan`` (rmw_zenoh convention, with attachments, as a ROS 2 client sends them);
    ComputePathToPose (issue #20: send_goal, then get_result, as Nav2's behaviour tree calls them;
    bytes to bytes); and the same request on the JSON key, whose reply carries the worker's own
