@@ -518,7 +518,7 @@ def test_unreadable_and_unknown_logs_are_one_line_errors_exit_2(tmp_path):
         writer.add_message(channel, 0, b"{}", 0)
         writer.finish()
     for name, why in (("missing.clf", "no such file"), ("notes.clf", "not a log this reads"),
-                      ("empty.log", "the file is empty"), ("folder", "not a rosbag2 bag"),
+                      ("empty.log", r"empty.log: the file is empty \(a log is"), ("folder", "not a rosbag2 bag"),
                       ("foxglove.mcap", "not a ROS 2 one"), ("old.bag", "a ROS 1 bag")):
         with pytest.raises(ValueError, match=why):
             open_log(tmp_path / name)

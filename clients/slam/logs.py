@@ -200,9 +200,11 @@ def _sniff(path: Path, head: bytes) -> str:
         if any(line.split()[0] in CARMEN_MESSAGES for line in lines if not line.startswith("#")) or \
                 (lines and lines[0].startswith("# CARMEN")):
             return "carmen"
-    shown = head[:24].decode("ascii", "backslashreplace") if head else "nothing: the file is empty"
-    raise ValueError(f"{path}: not a log this reads (a CARMEN log, a rosbag2 folder or .mcap/.db3 file, or JSON "
-                     f"lines; it starts with {shown!r})")
+    expected = "a CARMEN log, a rosbag2 folder or .mcap/.db3 file, or JSON lines"
+    if not head:
+        raise ValueError(f"{path}: the file is empty (a log is {expected})")
+    raise ValueError(f"{path}: not a log this reads ({expected}; it starts with "
+                     f"{head[:24].decode('ascii', 'backslashreplace')!r})")
 
 
 def _lines(path: Path, problems: Problems) -> Iterator[tuple[int, str]]:
