@@ -61,12 +61,17 @@ class LatticeSearch:
         reverse = model.name == "reeds_shepp"
         primitives = [(turn, way) for way in ((1, -1) if reverse else (1,)) for turn in (-1, 0, 1)]
         self.offsets = _offsets(primitives, r, step)  # (P, 3 points, dx dy dyaw) in the robot's frame
+        # A node's heading is the start's plus a whole number of bins: each primitive's points from
+        # a node of each heading, rotated once here (an expansion only adds its node's x, y).
+        self.turns = [turn * way for turn, way in primitives]  # bins each primitive turns by
+        self.rotated = _rotated(self.offsets, start[2], self.bin_angle).reshape(HEADINGS, len(primitives), 6).tolist()
+        self.yaw_steps = self.offsets[:, -1, 2].tolist()
         self.step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
         self.cell = max(step * 0.7, grid.cell)
         if not math.isfinite(self.h(*start)):
             self.done = True
             return
-        self.nodes = [(start, -1)]  # pose, parent index
+        self.nodes = [(start, -1, 0)]  # pose, parent index, heading (bins turned from the start's)
         self.best = {self.key(*start): 0.0}
         self.frontier = [(self.h(*start), 0.0, 0)]
 
@@ -107,7 +112,7 @@ class LatticeSearch:
             self.done = True
             return
         _, g, i = heapq.heappop(self.frontier)
-        x, y, yaw = self.nodes[i][0]
+        (x, y, yaw), _, heading = self.nodes[i]
         if self.best.get(self.key(x, y, yaw), math.inf) < g - 1e-9:
             return
         self.expansions += 1
@@ -117,22 +122,22 @@ class LatticeSearch:
             tail = self.shot((x, y, yaw))
             if tail is not None:
                 return self._found(i, tail)
-        offsets = self.offsets
-        c, s = math.cos(yaw), math.sin(yaw)  # every primitive's points, checked in one lookup
-        xs = x + c * offsets[:, :, 0] - s * offsets[:, :, 1]
-        ys = y + s * offsets[:, :, 0] + c * offsets[:, :, 1]
-        clear = (self.field.at_many(xs, ys) > self.radius).all(axis=1)
-        for p in np.flatnonzero(clear):
-            pose = (float(xs[p, -1]), float(ys[p, -1]), math.remainder(yaw + offsets[p, -1, 2], 2 * math.pi))
-            k = self.key(*pose)
+        at, radius, cell = self.field.at, self.radius, self.cell
+        # In Python, not numpy: on a primitive's three points numpy's overhead is more than the work.
+        for p, (ax, ay, bx, by, end_dx, end_dy) in enumerate(self.rotated[heading]):
+            end_x, end_y = x + end_dx, y + end_dy
+            if not (at(x + ax, y + ay) > radius and at(x + bx, y + by) > radius and at(end_x, end_y) > radius):
+                continue
+            child_yaw = math.remainder(yaw + self.yaw_steps[p], 2 * math.pi)
+            k = math.floor(end_x / cell), math.floor(end_y / cell), round(child_yaw / self.bin_angle) % HEADINGS
             cost = g + self.step_costs[p]
             if cost >= self.best.get(k, math.inf) - 1e-9:
                 continue
-            hv = self.h(*pose)
+            hv = self.h(end_x, end_y)
             if not math.isfinite(hv):
                 continue
             self.best[k] = cost
-            self.nodes.append((pose, i))
+            self.nodes.append(((end_x, end_y, child_yaw), i, (heading + self.turns[p]) % HEADINGS))
             heapq.heappush(self.frontier, (cost + hv, cost, len(self.nodes) - 1))
 
 
@@ -148,6 +153,15 @@ def _offsets(primitives: list[tuple[int, int]], r: float, step: float) -> np.nda
             k = turn / r
             table[i, :, 0], table[i, :, 1], table[i, :, 2] = np.sin(k * s) / k, (1 - np.cos(k * s)) / k, k * s
     return table
+
+
+def _rotated(offsets: np.ndarray, start_yaw: float, bin_angle: float) -> np.ndarray:
+    """The primitives' points (dx, dy) from a node heading ``start_yaw`` plus each whole number of
+    bins: (HEADINGS, P, 3 points, 2)."""
+    yaws = start_yaw + bin_angle * np.arange(HEADINGS)
+    c, s = np.cos(yaws)[:, None, None], np.sin(yaws)[:, None, None]
+    dx, dy = offsets[None, :, :, 0], offsets[None, :, :, 1]
+    return np.stack((c * dx - s * dy, s * dx + c * dy), axis=-1)
 
 
 def _chain(nodes, i: int, tail: np.ndarray | None) -> np.ndarray:
