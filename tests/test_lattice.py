@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner_service.planning.lattice import LatticeSearch
 from planner_service.planning.maps import load_map
@@ -43,6 +45,26 @@ def test_the_search_drives_the_narrow_maze_with_the_turning_radius(maze, motion)
     moving = steps > 1e-6
     # no sharper than the turning radius: a chord c of an arc of radius r turns 2 asin(c / 2r)
     assert np.all(turns[moving] <= 2 * np.arcsin(np.minimum(1.0, steps[moving] / 0.4)) + 1e-6)
+
+
+@settings(max_examples=20, deadline=None)
+@given(start_yaw=st.floats(-math.pi, math.pi), reverse=st.booleans())
+def test_every_node_is_where_its_primitives_drove_it_with_the_heading_it_keeps(maze, start_yaw, reverse):
+    """A node's heading, kept as whole bins from the start's (its primitives' points come from a
+    table rotated once), is its pose's yaw; and each node lies one primitive from its parent."""
+    field = maze.clearance()
+    model = make_motion_model("reeds_shepp" if reverse else "dubins", 0.2, field.free_bounds)
+    search = LatticeSearch(field, 0.0525, model, [0.35, 0.35, start_yaw], NARROW["goal"], None, 0.1)
+    search.run(10.0, expansions=150)
+    step = 0.2 * search.bin_angle
+    for (x, y, yaw), parent, heading in search.nodes[1:]:
+        assert abs(math.remainder(yaw - (start_yaw + heading * search.bin_angle), 2 * math.pi)) < 1e-9
+        (px, py, pyaw), _, _ = search.nodes[parent]
+        turned = math.remainder(yaw - pyaw, 2 * math.pi)
+        assert min(abs(turned - t) for t in (-search.bin_angle, 0.0, search.bin_angle)) < 1e-9
+        chord = math.dist((x, y), (px, py))  # an arc of one bin, or a straight, of length `step`
+        assert chord == pytest.approx(step if abs(turned) < 1e-9 else 2 * 0.2 * math.sin(search.bin_angle / 2))
+        assert field.at(x, y) > 0.0525
 
 
 def test_no_path_to_a_sealed_goal():
