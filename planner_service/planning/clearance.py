@@ -91,7 +91,7 @@ class ClearanceField:
         c = np.floor((xs - self.x0) * inv)
         r = np.floor((self.y_top - ys) * inv)
         # Anything outside lands on the border, whose clearance is 0. (The ufuncs, not np.clip: its
-        # wrapper costs more than the work on the few points a lattice expansion checks.)
+        # wrapper costs more than the work on the few dozen points of a lattice's shot.)
         np.minimum(np.maximum(c, 0, out=c), cols - 1, out=c)
         np.minimum(np.maximum(r, 0, out=r), rows - 1, out=r)
         return self.values[r.astype(np.intp), c.astype(np.intp)]
