@@ -122,14 +122,14 @@ class LatticeSearch:
             tail = self.shot((x, y, yaw))
             if tail is not None:
                 return self._found(i, tail)
-        at, radius, cell = self.field.at, self.radius, self.cell
+        at, radius = self.field.at, self.radius
         # In Python, not numpy: on a primitive's three points numpy's overhead is more than the work.
         for p, (ax, ay, bx, by, end_dx, end_dy) in enumerate(self.rotated[heading]):
             end_x, end_y = x + end_dx, y + end_dy
             if not (at(x + ax, y + ay) > radius and at(x + bx, y + by) > radius and at(end_x, end_y) > radius):
                 continue
             child_yaw = math.remainder(yaw + self.yaw_steps[p], 2 * math.pi)
-            k = math.floor(end_x / cell), math.floor(end_y / cell), round(child_yaw / self.bin_angle) % HEADINGS
+            k = self.key(end_x, end_y, child_yaw)
             cost = g + self.step_costs[p]
             if cost >= self.best.get(k, math.inf) - 1e-9:
                 continue
