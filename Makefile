@@ -19,9 +19,11 @@ $(STAMP): pyproject.toml
 		$(BIN)/python -m pip install --quiet -e ".[test,docs]"
 	touch $(STAMP)
 
-# The suite waits on processes far more than it computes: four workers on two cores; the modules
-# whose fixtures start processes for all their tests are each kept on one worker (xdist_group).
-TEST_WORKERS ?= 4
+# The suite waits on processes (drives in real time, outages, process starts) as much as it
+# computes: six workers on two cores keep both busy (four left 10-20% idle over the second half:
+# 260-285 s of pytest against 246 s with six, same machine); the modules whose fixtures start
+# processes for all their tests are each kept on one worker (xdist_group).
+TEST_WORKERS ?= 6
 
 test: install lint bytecode
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup

@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner_service.protocol.errors import ErrorCode, PlanningError
+from planner_service.protocol.requests import DEFAULT_GOAL_TOLERANCE
 from planner_service.ros2.messages import (
     T,
     encode,
@@ -244,8 +245,11 @@ def test_a_path_through_poses_passes_each_in_order_and_no_poses_is_refused(face)
         status, result = client.get_result(goal_id)
         assert accepted and status == SUCCEEDED, error_of(face, result)
         xy = np.array([(p.pose.position.x, p.pose.position.y) for p in result.path.poses])
+        # Each leg ends anywhere within the goal tolerance of its pose, so the path may pass its last
+        # pose before it ends (once: the nearest point 0.003 m from it, the end 0.097 m past it).
         nearest = [int(np.argmin(np.hypot(*(xy - p[:2]).T))) for p in via]
-        assert np.hypot(*(xy[nearest[0]] - via[0][:2])) <= 0.1 and nearest[0] < nearest[1] == len(xy) - 1
+        assert all(np.hypot(*(xy[i] - p[:2])) <= DEFAULT_GOAL_TOLERANCE for i, p in zip(nearest, via))
+        assert nearest[0] < nearest[1] and np.hypot(*(xy[-1] - via[-1][:2])) <= DEFAULT_GOAL_TOLERANCE + 1e-9
         empty = client.types.message(f"{THROUGH}_Goal", goals=goals_field(face, []), start=pose_stamped(*START),
                                      planner_id="rrt", use_start=True)
         goal_id, _ = client.send_goal(empty)
