@@ -38,8 +38,9 @@ SHOT_COARSE = 4  # a shot is first checked at this many times the spacing: a blo
 
 class LatticeSearch:
     """The search, resumable: ``run(seconds)`` searches on for that long, so that it can take turns
-    with another planner (staged_solve.py). ``path`` is the poses (N, 3) once found; ``done`` says
-    the search has ended (found, or no path: the frontier ran out)."""
+    with another planner (staged_solve.py). ``path`` is the poses (N, 3) once found, each joined to
+    the next by the motion model's curve (a primitive, or at the end the shot to the goal); ``done``
+    says the search has ended (found, or no path: the frontier ran out)."""
 
     def __init__(self, field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float):
         self.field, self.radius, self.model = field, radius, model
@@ -85,15 +86,19 @@ class LatticeSearch:
         return float(self.cost_to_go[row, col])
 
     def shot(self, pose) -> np.ndarray | None:
-        """The motion model's own curve from ``pose`` to the goal, when the field says it is clear."""
+        """The motion model's own curve from ``pose`` to the goal, when the field says it is clear:
+        its two ends (the path joins its poses by that curve; sampling it, with a Reeds-Shepp
+        curve's cusps, took a quarter of a maze search)."""
         goal_xy, model = self.goal_xy, self.model
         yaw = self.goal_yaw if self.goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
         s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
-        for spacing in (SHOT_SPACING * SHOT_COARSE, SHOT_SPACING):  # most shots are blocked: seen coarsely
+        # Most shots are blocked: seen coarsely first. Then finely, with half the spacing to spare: a
+        # point of the curve lies within that of a checked one, so the whole curve is clear.
+        for spacing, spare in ((SHOT_SPACING * SHOT_COARSE, 0.0), (SHOT_SPACING, SHOT_SPACING / 2)):
             points = model.positions(s1, s2, spacing)
-            if not (self.field.at_many(points[:, 0], points[:, 1]) > self.radius).all():
+            if not (self.field.at_many(points[:, 0], points[:, 1]) > self.radius + spare).all():
                 return None
-        return model.sample(s1, s2, SHOT_SPACING)
+        return np.array([pose, (goal_xy[0], goal_xy[1], yaw)], float)
 
     def run(self, seconds: float, expansions: int | None = None) -> bool:
         """Search on for up to ``seconds`` (and up to ``expansions`` expansions in all, if given:
