@@ -12,7 +12,7 @@
    bytes to bytes); and the same request on the JSON key, whose reply carries the worker's own
    time (``compute_time``: OMPL set-up, planning, simplification, waypoints). Each ROS round trip
    is set against the median of those worker times. RRT's time varies from plan to plan and its
-   median from run to run (2.7 to 8.5 ms on one machine, 2026-12-18): a median taken in another
+   median from run to run (2.4 to 8.5 ms on one machine, 2026-12-18): a median taken in another
    stretch of the run, or in this process as before, put 0.5 to 4.5 ms of that drift into the
    overhead.
 3. Cancel: a running RRT* goal (``converge`` off, 3 s) canceled, timed to the CANCELED status on
