@@ -39,10 +39,14 @@ def test_the_search_drives_the_narrow_maze_with_the_turning_radius(maze, motion)
     nodes = searched(field, model, NARROW["start"], NARROW["goal"], 10.0)
     assert nodes is not None
     assert np.allclose(nodes[0], NARROW["start"]) and math.dist(nodes[-1][:2], NARROW["goal"]) <= 0.1 + 1e-9
-    # Poses joined by the model's curves: the primitives' ends, then the shot to the goal, clear all along
-    # (a primitive is checked at its points only: the staged solve's exact validator judges the path).
+    # Poses joined by the model's curves: the primitives' ends, then the shot to the goal (it ends at the
+    # goal itself), clear all along with the room its check keeps (a primitive is checked at its points
+    # only: the staged solve's exact validator judges the path).
+    assert np.allclose(nodes[-1][:2], NARROW["goal"])
+    subcell_diagonal = field.resolution * math.sqrt(2)
     shot = model.sample(model.state(*nodes[-2]), model.state(*nodes[-1]), 0.005)
-    poses = np.vstack((nodes, shot))
+    assert (field.at_many(shot[:, 0], shot[:, 1]) > 0.0525 + subcell_diagonal).all()
+    poses = np.vstack((nodes[:-1], shot))
     assert (field.at_many(poses[:, 0], poses[:, 1]) > 0.0525).all()
     turns = np.abs(np.remainder(np.diff(poses[:, 2]) + np.pi, 2 * np.pi) - np.pi)
     steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)

@@ -34,6 +34,7 @@ SHOT_EVERY = 8  # expansions between analytic expansions
 SHOT_NEAR = 2.0  # [m] of grid cost-to-go within which every expansion tries one
 SHOT_SPACING = 0.025  # [m] between the points of a shot that the field checks
 SHOT_COARSE = 4  # a shot is first checked at this many times the spacing: a blocked one is cheaper
+SHOT_SLACK = 1e-3  # [m] beyond the clearance a shot's fine check asks for (see LatticeSearch.shot_spare)
 
 
 class LatticeSearch:
@@ -69,6 +70,11 @@ class LatticeSearch:
         self.yaw_steps = self.offsets[:, -1, 2].tolist()
         self.step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
         self.cell = max(step * 0.7, grid.cell)
+        # A shot ends the path as one motion, which the exact validator then judges by the field at
+        # points of its own: each is within half the spacing of a point the shot checked, and the
+        # field may read up to a sub-cell diagonal lower there. With that to spare (and a little
+        # more, so its bisection certifies before GRAZING) every one of its readings clears.
+        self.shot_spare = SHOT_SPACING / 2 + field.resolution * math.sqrt(2) + SHOT_SLACK
         if not math.isfinite(self.h(*start)):
             self.done = True
             return
@@ -92,9 +98,8 @@ class LatticeSearch:
         goal_xy, model = self.goal_xy, self.model
         yaw = self.goal_yaw if self.goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
         s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
-        # Most shots are blocked: seen coarsely first. Then finely, with half the spacing to spare: a
-        # point of the curve lies within that of a checked one, so the whole curve is clear.
-        for spacing, spare in ((SHOT_SPACING * SHOT_COARSE, 0.0), (SHOT_SPACING, SHOT_SPACING / 2)):
+        # Most shots are blocked: seen coarsely first. Then finely, with room to spare (see __init__).
+        for spacing, spare in ((SHOT_SPACING * SHOT_COARSE, 0.0), (SHOT_SPACING, self.shot_spare)):
             points = model.positions(s1, s2, spacing)
             if not (self.field.at_many(points[:, 0], points[:, 1]) > self.radius + spare).all():
                 return None
