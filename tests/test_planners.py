@@ -47,7 +47,8 @@ from planner_service.protocol.requests import parse_plan_request
 import scipy.spatial  # as a service's forkserver preloads it: else each child imports it (0.2 s)
 requests, motions, alarm = json.loads(sys.argv[1]), json.loads(sys.argv[2]), int(sys.argv[3])
 world = resolve_map(requests[0]["map"])
-world.clearance(False), world.exact_clearance(False)  # built once here, not again in every child
+world.clearance(False)  # built once here, not again in every child
+world.exact_clearance(False)
 for request in requests:
     for motion in motions:
         said = {"planner": request["planner"], "motion": motion}

@@ -91,10 +91,10 @@ class LatticeSearch:
         row, col = self.grid.cell_of(x, y)
         return float(self.cost_to_go[row, col])
 
-    def shot(self, pose) -> np.ndarray | None:
-        """The motion model's own curve from ``pose`` to the goal, when the field says it is clear:
-        its two ends (the path joins its poses by that curve; sampling it, with a Reeds-Shepp
-        curve's cusps, took a quarter of a maze search)."""
+    def shot(self, pose) -> tuple[float, float, float] | None:
+        """The goal pose, when the field says the motion model's own curve to it from ``pose`` is
+        clear: the path ends with that curve, as its last two poses (sampling it, with a
+        Reeds-Shepp curve's cusps, took a quarter of a maze search)."""
         goal_xy, model = self.goal_xy, self.model
         yaw = self.goal_yaw if self.goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
         s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
@@ -103,7 +103,7 @@ class LatticeSearch:
             points = model.positions(s1, s2, spacing)
             if not (self.field.at_many(points[:, 0], points[:, 1]) > self.radius + spare).all():
                 return None
-        return np.array([pose, (goal_xy[0], goal_xy[1], yaw)], float)
+        return goal_xy[0], goal_xy[1], yaw
 
     def run(self, seconds: float, expansions: int | None = None) -> bool:
         """Search on for up to ``seconds`` (and up to ``expansions`` expansions in all, if given:
@@ -113,8 +113,8 @@ class LatticeSearch:
             self._expand()
         return self.done
 
-    def _found(self, i: int, tail: np.ndarray | None) -> None:
-        self.path, self.done = _chain(self.nodes, i, tail), True
+    def _found(self, i: int, goal: tuple[float, float, float] | None) -> None:
+        self.path, self.done = _chain(self.nodes, i, goal), True
 
     def _expand(self) -> None:
         """Expand the frontier's best node."""
@@ -129,9 +129,9 @@ class LatticeSearch:
         if math.hypot(x - self.goal_xy[0], y - self.goal_xy[1]) <= self.goal_tolerance and self.goal_yaw is None:
             return self._found(i, None)
         if self.expansions % SHOT_EVERY == 0 or self.h(x, y) < SHOT_NEAR:
-            tail = self.shot((x, y, yaw))
-            if tail is not None:
-                return self._found(i, tail)
+            goal = self.shot((x, y, yaw))
+            if goal is not None:
+                return self._found(i, goal)
         at, radius = self.field.at, self.radius
         # In Python, not numpy: on a primitive's three points numpy's overhead is more than the work.
         for p, (ax, ay, bx, by, end_dx, end_dy) in enumerate(self.rotated[heading]):
@@ -174,10 +174,10 @@ def _rotated(offsets: np.ndarray, start_yaw: float, bin_angle: float) -> np.ndar
     return np.stack((c * dx - s * dy, s * dx + c * dy), axis=-1)
 
 
-def _chain(nodes, i: int, tail: np.ndarray | None) -> np.ndarray:
-    poses = []
+def _chain(nodes, i: int, goal: tuple[float, float, float] | None) -> np.ndarray:
+    """The poses from the start to node i, and then to the goal a shot reached (if one did)."""
+    poses = [goal] if goal is not None else []
     while i >= 0:
         poses.append(nodes[i][0])
         i = nodes[i][1]
-    poses = np.array(poses[::-1])
-    return np.vstack((poses, tail[1:])) if tail is not None and len(tail) > 1 else poses
+    return np.array(poses[::-1], float)
