@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--runs", type=int, default=40, help="runs per planner (with --service: round trips)")
     b.add_argument("--service", action="store_true",
                    help="measure the zenoh service instead: overhead, throughput, scale-out, memory")
+    b.add_argument("--answers", action="store_true",
+                   help="how soon the default answers over zenoh on the suite's cases, car-like motion, "
+                        "as a robot replanning to a goal sees it (--runs per case)")
     b.add_argument("--mapping", action="store_true",
                    help="measure mapping instead: ray casting, grid updates, uploads")
     b.add_argument("--slam", action="store_true",
@@ -319,6 +322,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from planner_service.tools.service_bench import run_service_bench
 
         return run_service_bench(args)
+    if args.answers:
+        from planner_service.tools.answer_bench import run_answer_bench
+
+        return run_answer_bench(args)
     if args.mapping:
         import subprocess  # the mapping bench measures robot-side code, so it runs robot-side
 

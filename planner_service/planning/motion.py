@@ -107,7 +107,8 @@ class _SE2Model:
 
     def positions(self, s1, s2, spacing: float) -> np.ndarray:
         """Poses along the motion at most ``spacing`` apart, for a coarse clearance check: as
-        ``sample`` but without the cusps a Reeds-Shepp sample searches for (ten times its cost)."""
+        ``sample`` but without the cusps a Reeds-Shepp sample searches for (ten times its cost); also
+        the poses a path is handed over as."""
         return self._poses_at(s1, s2, _SE2Model.fractions(self, s1, s2, spacing))
 
     def _poses_at(self, s1, s2, ts: list[float]) -> np.ndarray:
@@ -275,3 +276,5 @@ class HolonomicModel:
         t = np.linspace(0.0, 1.0, n + 1)
         yaw = math.atan2(y2 - y1, x2 - x1)
         return np.column_stack((x1 + t * (x2 - x1), y1 + t * (y2 - y1), np.full(n + 1, yaw)))
+
+    positions = sample

@@ -62,7 +62,8 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
         candidates = [path]
     raw_length = min(p.length(path) for path in candidates)
     reached_target = req.target_length is not None and raw_length <= req.target_length
-    simplify_time = simplify(p, candidates) if req.simplify else 0.0
+    unshortened = [path for path in candidates if not any(path is done for done in solved.simplified)]
+    simplify_time = simplify(p, unshortened) if req.simplify else 0.0
     path = min(candidates, key=p.length)
     length = p.length(path)
     check_waypoint_count(req, length, "the path found")

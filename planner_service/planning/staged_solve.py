@@ -33,6 +33,10 @@ FIRST_TREE = "RRTConnect"  # ... the tree planner that takes turns with it, and 
 # warehouse: 5 ms at the median, 17 ms at worst over 40 Dubins runs) it finds it in its first
 # turn; where it wanders (mazes: 137-231 ms at the median) the lattice finds it in its second.
 TURN = 0.025
+# Of the time limit, for Hybrid-A* to search on after the tree found the first path (car-like motion):
+# its path, simplified, is near the shortest on open maps (turtlebot3_world, the building: within
+# 1-4% of the best known, against RRT-Connect's 5-30%), and the shorter of the two is handed over.
+LATTICE_AFTER_TREE = 0.05
 JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 # The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
@@ -52,6 +56,7 @@ class Solved:
     trace: list[tuple[float, float]] | None = field(default=None)  # (seconds, best raw length)
     stopped: str = "time_limit"  # why: see STOPPED
     first_path_by: str | None = None  # "RRTConnect", "lattice" (Hybrid-A*), "previous_path"; None: the planner
+    simplified: list = field(default_factory=list)  # paths of ``found`` the simplifier has shortened already
 
 
 class StagedSolve:
@@ -63,6 +68,9 @@ class StagedSolve:
         self.rule = StopRule(problem.request.max_iterations)
         self.watch: IterationWatch | None = None
         self.still_valid = None  # the previous path's valid part, for the optimiser to grow along
+        self.lattice: LatticeSearch | None = None  # Hybrid-A*, once it has had a turn
+        self.handed_over_at: tuple[float, float] | None = None  # (seconds, length) of a first path good enough
+        self.shortened: dict[int, object] = {}  # id of a first path -> its copy the hand-over simplified
 
     def run(self) -> Solved:
         p, req = self.problem, self.problem.request
@@ -80,6 +88,8 @@ class StagedSolve:
                 return Solved(status, first, self._take_paths(), None, self.trace)
             first_solution_time = time.perf_counter() - self.t0
             by = "lattice" if first is None else type(first).__name__
+            if first is not None:
+                found += self._lattice_after_tree()
         if found:
             length = p.length(found[0][0])
             if self.trace is not None:
@@ -91,16 +101,20 @@ class StagedSolve:
         planner = p.config.make(p.si, p.model.name)
         each_iteration = None
         if p.config.guided:
-            first = found[0][0] if found else self.still_valid
-            handed_over = self._hand_over(first) if first is not None else None
-            each_iteration = self._guide(planner, handed_over)
+            firsts = [path for path, _ in found] or ([self.still_valid] if self.still_valid is not None else [])
+            corridor = self._corridor()
+            handed_over = self._hand_over(firsts, corridor) if firsts else None
+            each_iteration = self._guide(planner, handed_over, corridor)
         status = self._solve_with(planner, each_iteration)
         if p.config.guided:
             p.goal.guide = None  # the simplifier samples the goal: its own states only from here
         if first_solution_time is None and p.ss.haveExactSolutionPath() and self.trace:
             first_solution_time = self.trace[0][0]
+        if req.simplify:  # the first paths as the hand-over shortened them: not simplified twice
+            found = [(self.shortened.get(id(path), path), exact) for path, exact in found]
         found += self._take_paths()
-        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by)
+        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by,
+                      list(self.shortened.values()) if req.simplify else [])
 
     def _why_stopped(self, found: list) -> str:
         p, req, watch = self.problem, self.problem.request, self.watch
@@ -180,7 +194,7 @@ class StagedSolve:
             time_left = req.time_limit - (t - self.t0)
             if time_left <= 0:  # a time limit shorter than a few turns
                 break
-            lattice = lattice or self._lattice_search()  # made in the lattice's first turn: its Dijkstra counts
+            lattice = self.lattice = lattice or self._lattice_search()  # made in its first turn: its Dijkstra counts
             turn = min(TURN, lattice_left, time_left) if taking_turns else lattice_left
             lattice.run(turn - (time.perf_counter() - t), expansions=req.max_iterations)
             lattice_left -= time.perf_counter() - t
@@ -195,6 +209,21 @@ class StagedSolve:
         p, req = self.problem, self.problem.request
         return LatticeSearch(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
                              req.goal_tolerance)
+
+    def _lattice_after_tree(self) -> list:
+        """For car-like motion, after the tree planner's first path: Hybrid-A* searches on (from
+        where its turns left it) for LATTICE_AFTER_TREE of the time limit; its path, if it passes
+        the exact validator, is a second first path to choose from."""
+        p, req = self.problem, self.problem.request
+        if not (p.model.has_heading and p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None):
+            return []
+        seconds = min(LATTICE_AFTER_TREE * req.time_limit, req.time_limit - (time.perf_counter() - self.t0))
+        if seconds <= 0:
+            return []
+        self.lattice = self.lattice or self._lattice_search()
+        self.lattice.run(seconds)
+        path = self._exact(self.lattice.path) if self.lattice.path is not None else None
+        return [(path, True)] if path is not None else []
 
     def _exact(self, poses):
         """Hybrid-A*'s poses as an OMPL path when every motion of it passes the exact validator and
@@ -228,6 +257,8 @@ class StagedSolve:
         # An iteration budget makes a seeded run reproducible; a wall-clock rule would not.
         converges = p.request.converge and p.request.max_iterations is None and type(planner).__name__ in CONVERGES
         convergence = Convergence() if converges else None
+        if convergence is not None and self.handed_over_at is not None:
+            convergence.start_from(*self.handed_over_at)
         self.watch = IterationWatch(self.rule, self.t0, planner, self.trace, each_iteration, convergence)
         seconds_left = p.request.time_limit - (time.perf_counter() - self.t0)
         if seconds is not None:
@@ -243,22 +274,34 @@ class StagedSolve:
         ss.getProblemDefinition().clearSolutionPaths()
         return taken
 
-    def _hand_over(self, first_path) -> np.ndarray:
-        """The first path, shortened by the simplifier, as poses for the optimiser's tree to grow
-        along (a copy: the first path itself stays the fallback)."""
-        p = self.problem
-        path = og.PathGeometric(first_path)
-        og.PathSimplifier(p.si, p.goal).simplify(path, HAND_OVER_SIMPLIFY * p.request.time_limit)
-        states = p.states(path)
-        spacing = max(HAND_OVER_SPACING, p.length(path) / HAND_OVER_POSES)
-        return np.concatenate([p.model.sample(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
+    def _corridor(self):
+        p, req = self.problem, self.problem.request
+        return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2], smoothing=req.turning_radius)
 
-    def _guide(self, planner, handed_over: np.ndarray | None):
+    def _hand_over(self, first_paths: list, corridor) -> np.ndarray:
+        """The shortest of the first paths, each shortened by the simplifier (a copy: with the
+        request's simplify, the fallback), as poses for the optimiser's tree to grow along. When it is
+        no longer than the grid corridor pulled taut it has found the way, and the convergence rule
+        counts from it (termination.py); a longer one may wander: the rule waits for the optimiser's
+        own path."""
+        p = self.problem
+        simplifier = og.PathSimplifier(p.si, p.goal)
+        for first in first_paths:
+            path = self.shortened[id(first)] = og.PathGeometric(first)
+            simplifier.simplify(path, HAND_OVER_SIMPLIFY * p.request.time_limit)
+        path = min(self.shortened.values(), key=p.length)
+        length = p.length(path)
+        if corridor is not None and length <= corridor.length:
+            self.handed_over_at = (time.perf_counter() - self.t0, length)
+        states = p.states(path)
+        spacing = max(HAND_OVER_SPACING, length / HAND_OVER_POSES)
+        # Poses to grow a tree along: a Reeds-Shepp sample's cusps are not needed (a tenth of its cost).
+        return np.concatenate([p.model.positions(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
+
+    def _guide(self, planner, handed_over: np.ndarray | None, corridor):
         """Guide samples through the goal (see goals.py): the path handed over, then the corridor.
         Returns what to do at each iteration while the path is being handed over (else None)."""
         p, req = self.problem, self.problem.request
-        corridor = find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2],
-                                 smoothing=req.turning_radius)
         if corridor is None and handed_over is None:
             return None
         rng = np.random.default_rng(req.seed)

@@ -13,6 +13,8 @@ is at least ``min_seconds`` (0.1 s) long. A share, not a fixed stretch, so the r
 on a fast map and a slow one. Measured on the suite's solvable cases (8 runs each, Dubins and
 holonomic): with half and 50 ms, the forest's Dubins paths came out 25% longer than at the time
 limit (a plateau before a late improvement); with two thirds and 0.1 s, within 1-4% at the median.
+A first path handed over that is already as short as the grid corridor pulled taut starts the
+count (``start_from``): the optimiser then has to beat it to go on (staged_solve.py).
 """
 
 from __future__ import annotations
@@ -40,15 +42,27 @@ class StopRule:
         return self.max_iterations is not None
 
 
+FROM_A_GOOD_PATH = 0.05  # [s] the least stretch when counting from a path handed over (start_from)
+
+
 @dataclass
 class Convergence:
     by: float = 0.005
     over: float = 0.67
     min_seconds: float = 0.1
     history: list = field(default_factory=list)  # (seconds, best cost) when it changed
+    best: float = math.inf  # the best cost so far (a path handed over counts: start_from)
+
+    def start_from(self, seconds: float, cost: float) -> None:
+        """Count from a path of ``cost`` found at ``seconds`` before the optimiser ran, as if it were
+        the optimiser's first: to go on, the optimiser must improve on it."""
+        self.best = cost
+        self.history.append((seconds, cost))
+        self.min_seconds = min(self.min_seconds, FROM_A_GOOD_PATH)
 
     def observe(self, seconds: float, cost: float) -> bool:
-        """Take the best cost at ``seconds``; whether it has converged."""
+        """Take the optimiser's best cost at ``seconds``; whether the best so far has converged."""
+        self.best = cost = min(cost, self.best)
         if not math.isfinite(cost):
             return False
         if not self.history or cost < self.history[-1][1]:

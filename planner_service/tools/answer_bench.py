@@ -1,0 +1,93 @@
+"""``planner-service bench --answers``: how soon the default answers, over zenoh, as a robot sees it.
+
+Issue 19's answer-time targets are for the reply's round trip over zenoh. One service (one worker,
+127.0.0.1) answers each solvable case of maps/suite.json with car-like motion, the default request
+as a client sends it (converging), and again with ``clearance`` preferred 0.15 m: first one request
+(the worker then builds what it keeps per map and goal: the coarse grid, its Dijkstra from the
+goal), then ``--runs`` more, as a robot replanning to the same goal sends them. The first request
+is reported on its own; the rest give the median and the worst round trip, and the length against
+the case's best known Dubins length. ``bench --suite`` measures the same default in a fresh process
+per run instead (nothing kept), the cold case.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from planner_service.service.client import PlannerClient
+from planner_service.tools.processes import Processes
+from planner_service.tools.service_bench import start_service
+from planner_service.tools.suite import load_cases, suite_file
+
+MOTIONS = ("dubins", "reeds_shepp")
+CLEARANCE = 0.15  # [m] preferred, for the rows with a clearance
+# Issue 19: the median round trip [s] per case, at a length <= 1.05 x the best known without clearance.
+TARGETS = {"classic": 0.1, "forest": 0.1, "building": 0.1, "maze": 0.3, "maze_narrow": 0.3, "warehouse": 0.5}
+LENGTH_TARGET = 1.05
+
+
+def run_answer_bench(args) -> int:
+    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    cases = [c for c in load_cases(suite_file(args.maps)) if c.solvable and c.name in TARGETS]
+    if args.cases:
+        cases = [c for c in cases if c.name in args.cases.split(",")]
+    rows = []
+    with Processes() as group:
+        _, connect = start_service(group, "--workers", "1")
+        with PlannerClient(connect=[connect], timeout=30) as client:
+            client.wait_for_service()
+            for case in cases:
+                for motion in MOTIONS:
+                    for clearance in (None, CLEARANCE):
+                        rows.append(measure(client, case, motion, clearance, args.runs))
+                        say(f"  {case.name} {motion} clearance {clearance}: {rows[-1]['answer_median_s']:.3f} s")
+    results = {"runs": args.runs, "clearance": CLEARANCE, "rows": rows}
+    print(report(results))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2))
+    return 0
+
+
+def measure(client, case, motion: str, clearance: float | None, runs: int) -> dict:
+    request = case.request(motion=motion, **({"clearance": {"preferred": clearance}} if clearance else {}))
+    reference = (case.dubins_reference or {}).get("length")
+    times, ratios, converged = [], [], 0
+    first = None
+    for i in range(runs + 1):
+        t0 = time.perf_counter()
+        reply = client.plan(**request)
+        elapsed = time.perf_counter() - t0
+        if i == 0:
+            first = elapsed
+            continue
+        times.append(elapsed)
+        ratios.append(reply.length / reference)
+        converged += reply.stopped == "converged"
+    return {"case": case.name, "motion": motion, "clearance": clearance, "runs": runs,
+            "first_request_s": round(first, 4),
+            "answer_median_s": round(statistics.median(times), 4), "answer_worst_s": round(max(times), 4),
+            "ratio_median": round(statistics.median(ratios), 4), "ratio_worst": round(max(ratios), 4),
+            "converged": converged}
+
+
+def report(results: dict) -> str:
+    lines = ["", f"The default over zenoh (one worker; after a first request, {results['runs']} more; "
+                 f"clearance: preferred {results['clearance']} m or none):", "",
+             "| case | motion | clearance | first request | answer (median / worst) | ratio (median / worst) "
+             "| converged |", "|---|---|---|---|---|---|---|"]
+    for r in results["rows"]:
+        lines.append(f"| {r['case']} | {r['motion']} | {r['clearance'] or 'none'} | {r['first_request_s']:.3f} s | "
+                     f"{r['answer_median_s']:.3f} / {r['answer_worst_s']:.3f} s | "
+                     f"{r['ratio_median']:.3f} / {r['ratio_worst']:.3f} | {r['converged']}/{r['runs']} |")
+    lines += ["", "Targets (issue 19, the median answer; without clearance also the length):"]
+    for r in results["rows"]:
+        target = TARGETS[r["case"]]
+        ok = r["answer_median_s"] <= target and (r["clearance"] or r["ratio_median"] <= LENGTH_TARGET)
+        length = "" if r["clearance"] else f" at {r['ratio_median']:.3f} x the best known (<= {LENGTH_TARGET})"
+        lines.append(f"- {'met' if ok else 'MISSED'}: {r['case']}, {r['motion']}, clearance "
+                     f"{r['clearance'] or 'none'}: {r['answer_median_s']:.3f} s{length} (target <= {target} s)")
+    return "\n".join(lines)
