@@ -25,6 +25,7 @@ from clients import mapping_bench  # noqa: E402
 from clients.slam import bench as slam_bench  # noqa: E402
 from clients.slam import real_bench  # noqa: E402
 from planner_service.tools import (  # noqa: E402
+    answer_bench,
     bench,
     chaos_bench,
     clearance_bench,
@@ -59,6 +60,8 @@ TABLES = {  # results file -> (the command that writes it, its tables from the p
     "suite-car-results.json": ("planner-service bench --suite --planners informed_rrtstar,RRTConnect "
                                "--motions dubins,reeds_shepp --runs 40 --json docs/suite-car-results.json",
                                suite.report),
+    "answer-results.json": ("planner-service bench --answers --runs 20 --json docs/answer-results.json",
+                            answer_bench.report),
     "clearance-results.json": ("planner-service bench --suite --clearance 0.15 --runs 10 "
                                "--json docs/clearance-results.json", clearance_bench.report),
     "maze-results.json": ("planner-service bench --mazes 8 --runs 5 --json docs/maze-results.json",
@@ -91,10 +94,17 @@ def headline() -> str:
     chaos = {r["scenario"]: r for r in json.loads((DOCS / "chaos-results.json").read_text())}
     fr079 = next(r for r in json.loads((DOCS / "slam-real-results.json").read_text())["logs"] if r["log"] == "fr079")
     ros2 = json.loads((DOCS / "ros2-results.json").read_text())
+    answers = {(r["case"], r["motion"]): r for r in json.loads((DOCS / "answer-results.json").read_text())["rows"]
+               if r["clearance"] is None}
+    classic_d, classic_rs = answers["classic", "dubins"], answers["classic", "reeds_shepp"]
     o, after = service["overhead"], service["replication"]["after_upload"]
     rel, odo = fr079["relations"], fr079["odometry_relations"]
     cancel = ros2["cancel"]
     return "\n".join([
+        f"- **Answers**: the default plans the classic query for a car over zenoh in "
+        f"{classic_d['answer_median_s'] * 1e3:.0f} ms (Dubins) and {classic_rs['answer_median_s'] * 1e3:.0f} ms",
+        f"  (Reeds-Shepp) at the median, at {classic_d['ratio_median']:.3f} and {classic_rs['ratio_median']:.3f} x "
+        f"the best known length (`bench --answers`).",
         f"- **Planning service**: a plan's round trip over zenoh adds {o['overhead_p50_ms']:.1f} ms (median; "
         f"{o['overhead_p99_ms']:.1f} ms p99) to",
         f"  planning in process; after an upload the map is on every one of {after['instances']} instances from "
