@@ -17,8 +17,6 @@ from planner_service.planning.termination import FROM_A_GOOD_PATH, Convergence
 from planner_service.protocol.requests import parse_plan_request
 from tests.conftest import CLASSIC, MAPS
 
-BUILDING = {"map": "building", "start": [1.5, 1.5, 0.0], "goal": [13.5, 13.5]}
-
 
 def test_a_path_found_before_the_optimiser_starts_the_count():
     """Without a path of its own the optimiser has nothing to converge on. Counted from a path
@@ -53,29 +51,60 @@ def classic_solve():
 
 
 def test_after_the_trees_first_path_the_lattice_searches_on_and_the_shorter_is_handed_over(classic_solve):
-    """On turtlebot3_world RRT-Connect finds its path first; Hybrid-A* then searches on, and the
-    shorter of the two, simplified, is handed over (RRT-Connect's wanders: 6-11 m, the lattice's
-    about 4.5 m). Both stay candidates for the answer, as the hand-over simplified them."""
+    """On turtlebot3_world RRT-Connect finds its path first (in its first turn: the lattice has not
+    run); Hybrid-A* then searches on, and the shorter of the two, simplified, is handed over
+    (RRT-Connect's wanders: 6-11 m, the lattice's about 4.5 m): the reply's first_path_by names
+    it. Both stay candidates for the answer, as the hand-over shortened them."""
     staged, solved = classic_solve
     length = staged.problem.length
-    assert solved.first_path_by == "RRTConnect"
     assert staged.lattice is not None and staged.lattice.path is not None
-    shortened = list(staged.shortened.values())
-    assert len(shortened) == 2
-    assert all(any(path is short for path, _ in solved.found) for short in shortened)
-    assert solved.simplified == shortened
-    assert min(map(length, shortened)) < 1.06 * 4.328  # the best known Dubins length of the query
+    (tree_path, tree_exact), (lattice_path, lattice_exact) = solved.found[:2]
+    assert tree_exact and lattice_exact and len(solved.found) >= 2
+    shorter = "lattice" if length(lattice_path) < length(tree_path) else "RRTConnect"
+    assert solved.first_path_by == shorter
+    assert min(length(tree_path), length(lattice_path)) < 1.06 * 4.328  # the query's best known Dubins length
 
 
-def test_only_a_first_path_as_short_as_the_corridor_pulled_taut_starts_the_count(classic_solve):
-    """The building's first path, simplified, is shorter than its grid corridor pulled taut: the
-    rule counts from it. Against a corridor as short as the straight line no first path is, and
-    the rule waits for the optimiser's own."""
-    staged, _ = solve({**BUILDING, "motion": "dubins", "time_limit": 5.0}, "building.yaml")
-    corridor = staged._corridor()
-    assert staged.handed_over_at is not None and staged.handed_over_at[1] <= corridor.length
-    classic, _ = classic_solve
-    straight = np.array([CLASSIC["start"][:2], CLASSIC["goal"][:2]], float)
-    again = StagedSolve(classic.problem, time.perf_counter())
-    again._hand_over(list(classic.shortened.values()), Corridor(np.column_stack([straight, [0.0, 0.0]]), straight))
-    assert again.handed_over_at is None
+def straight_corridor(length: float) -> Corridor:
+    """A corridor whose taut path is a straight line of ``length`` (its middle line the same)."""
+    taut = np.array([[0.0, 0.0], [length, 0.0]])
+    return Corridor(np.column_stack([taut, [0.0, 0.0]]), taut)
+
+
+def test_only_a_path_to_the_goal_as_short_as_the_corridor_pulled_taut_starts_the_count(classic_solve):
+    """The count starts from a path handed over when it reaches the goal and is no longer than the
+    corridor, as the reply would answer with it: shortened, or without the request's simplify as
+    the planner found it."""
+    staged, solved = classic_solve
+    problem = staged.problem
+    firsts = [path for path, _ in solved.found[:2]]  # the hand-over's shortened copies, to the goal
+    shortest = min(map(problem.length, firsts))
+    for corridor, reaches_goal, counts in ((straight_corridor(shortest + 0.01), True, True),
+                                           (straight_corridor(shortest - 0.01), True, False),
+                                           (straight_corridor(100.0), False, False)):
+        again = StagedSolve(problem, time.perf_counter())
+        again._hand_over(firsts, corridor, reaches_goal)
+        assert (again.handed_over_at is not None) == counts
+    raw = StagedSolve(problem.__class__(parse_plan_request({**CLASSIC, "motion": "dubins", "simplify": False}),
+                                        problem.map).set_up(), time.perf_counter())
+    long_path = max(firsts, key=problem.length)
+    raw._hand_over([long_path], straight_corridor(problem.length(long_path) - 0.01), True)
+    assert raw.handed_over_at is None  # its copy may be shorter, but the reply would answer with it as found
+
+
+def test_a_previous_path_valid_only_part_of_the_way_does_not_stop_the_optimiser():
+    """A previous path cut short by the map is handed over (the optimiser grows along it) but does
+    not reach the goal: it must not start the count, or the plan stops with no path."""
+    request = {"map": "maze", "start": [0.4, 0.4, 0.0], "goal": [3.6, 3.6], "motion": "holonomic",
+               "planner": "informed_rrtstar_corridor", "time_limit": 3.0,
+               "previous_path": [[0.4, 0.4, 0.0], [0.6, 0.4, 0.0], [0.8, 0.4, 0.0]]}
+    staged, solved = solve(request, "maze.yaml")
+    assert staged.handed_over_at is None
+    assert any(exact for _, exact in solved.found)
+
+
+def test_a_first_path_that_meets_the_target_length_is_the_answer_at_once():
+    """RRT-Connect's first path meets a generous target: no lattice search after it, no optimiser."""
+    staged, solved = solve({**CLASSIC, "motion": "dubins", "target_length": 100.0}, "turtlebot3_world.yaml")
+    assert solved.stopped == "target_length" and solved.first_path_by == "RRTConnect"
+    assert staged.lattice is None and solved.planner is not None and type(solved.planner).__name__ == "RRTConnect"

@@ -212,7 +212,7 @@ class GuidedSampler:
     """Valid poses: first the poses of a path handed over (in order), then poses near the
     corridor or, with ``uniform_share``, anywhere in the free space.
 
-    ``handed_over`` are poses along a path already found (RRT-Connect's, simplified), spaced so
+    ``handed_over`` are poses along a path already found (the shortest first path, simplified), spaced so
     that a tree grows along it one step per pose: the optimiser starts from that path rather
     than from nothing. ``along`` is the corridor's middle line with headings (car-like robots) or
     its taut path (headings along each segment), or None. ``valid(x, y)`` decides a pose; a draw

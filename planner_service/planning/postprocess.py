@@ -62,8 +62,7 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
         candidates = [path]
     raw_length = min(p.length(path) for path in candidates)
     reached_target = req.target_length is not None and raw_length <= req.target_length
-    unshortened = [path for path in candidates if not any(path is done for done in solved.simplified)]
-    simplify_time = simplify(p, unshortened) if req.simplify else 0.0
+    simplify_time = simplify(p, candidates) if req.simplify else 0.0
     path = min(candidates, key=p.length)
     length = p.length(path)
     check_waypoint_count(req, length, "the path found")
@@ -83,7 +82,8 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
 
 
 def simplify(problem: Problem, candidates: list) -> float:
-    """Shortcut and smooth each candidate in place (the optimiser's and the first path); the time taken."""
+    """Shortcut and smooth each candidate in place (the optimiser's and the first paths, these
+    shortened once already when one was handed over); the time taken."""
     t0 = time.perf_counter()
     limit = min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * problem.request.time_limit))
     for path in candidates:

@@ -26,7 +26,7 @@ GUIDE_SHARE = 0.9
 # at most this many: on a long path, handing it over would otherwise take most of the budget.
 HAND_OVER_SPACING = 0.25
 HAND_OVER_POSES = 60
-HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten the first path before it is handed over
+HAND_OVER_SIMPLIFY = 0.05  # of the time limit, to shorten each first path before one is handed over
 LATTICE_SHARE = 0.3  # of the time limit, for Hybrid-A*'s first path at most ...
 FIRST_TREE = "RRTConnect"  # ... the tree planner that takes turns with it, and goes on after it
 # [s] of each turn (TREE_THEN_LATTICE). Where a tree finds the way at once (open maps, the 60 m
@@ -56,7 +56,6 @@ class Solved:
     trace: list[tuple[float, float]] | None = field(default=None)  # (seconds, best raw length)
     stopped: str = "time_limit"  # why: see STOPPED
     first_path_by: str | None = None  # "RRTConnect", "lattice" (Hybrid-A*), "previous_path"; None: the planner
-    simplified: list = field(default_factory=list)  # paths of ``found`` the simplifier has shortened already
 
 
 class StagedSolve:
@@ -70,51 +69,64 @@ class StagedSolve:
         self.still_valid = None  # the previous path's valid part, for the optimiser to grow along
         self.lattice: LatticeSearch | None = None  # Hybrid-A*, once it has had a turn
         self.handed_over_at: tuple[float, float] | None = None  # (seconds, length) of a first path good enough
-        self.shortened: dict[int, object] = {}  # id of a first path -> its copy the hand-over simplified
 
     def run(self) -> Solved:
         p, req = self.problem, self.problem.request
-        found = []
-        first_solution_time = None
+        found, sources = [], []  # the first paths, and what found each
+        first_solution_time, status, first, by = None, None, None, None
         previous = self._previous_path() if req.previous_path else None
         if previous is not None and previous[1]:  # still valid to the goal: the answer, at once
             return Solved(ob.PlannerStatus.EXACT_SOLUTION, None, [(previous[0], True)],
                           time.perf_counter() - self.t0, self.trace, "previous_path", "previous_path")
         self.still_valid = previous[0] if previous is not None else None
-        by = None
         if p.config.first_solution:
             found, status, first = self._first_path()
             if not found:
                 return Solved(status, first, self._take_paths(), None, self.trace)
             first_solution_time = time.perf_counter() - self.t0
             by = "lattice" if first is None else type(first).__name__
-            if first is not None:
-                found += self._lattice_after_tree()
-        if found:
-            length = p.length(found[0][0])
+            sources = [by] * len(found)
             if self.trace is not None:
-                self.trace.append((first_solution_time, length))
-            if req.target_length is not None and length <= req.target_length:
-                return Solved(status, first, found, first_solution_time, self.trace, "target_length", by)
-            if time.perf_counter() - self.t0 >= req.time_limit:
-                return Solved(status, first, found, first_solution_time, self.trace, "time_limit", by)
+                self.trace.append((first_solution_time, p.length(found[0][0])))
+            if first is not None and not self._stops_early(found):
+                lattice_path = self._lattice_after_tree()
+                if lattice_path is not None:
+                    found.append((lattice_path, True))
+                    sources.append("lattice")
+            stop = self._stops_early(found)
+            if stop is not None:
+                return Solved(status, first, found, first_solution_time, self.trace, stop, by)
         planner = p.config.make(p.si, p.model.name)
         each_iteration = None
         if p.config.guided:
             firsts = [path for path, _ in found] or ([self.still_valid] if self.still_valid is not None else [])
             corridor = self._corridor()
-            handed_over = self._hand_over(firsts, corridor) if firsts else None
+            handed_over = None
+            if firsts:
+                handed_over, shortened, chosen = self._hand_over(firsts, corridor, reaches_goal=bool(found))
+                if found:
+                    by = sources[chosen]
+                    if req.simplify:  # the first paths as the hand-over shortened them
+                        found = [(short, exact) for short, (_, exact) in zip(shortened, found)]
+                    if self._stops_early(found) == "target_length":
+                        return Solved(status, first, found, first_solution_time, self.trace, "target_length", by)
             each_iteration = self._guide(planner, handed_over, corridor)
         status = self._solve_with(planner, each_iteration)
         if p.config.guided:
             p.goal.guide = None  # the simplifier samples the goal: its own states only from here
         if first_solution_time is None and p.ss.haveExactSolutionPath() and self.trace:
             first_solution_time = self.trace[0][0]
-        if req.simplify:  # the first paths as the hand-over shortened them: not simplified twice
-            found = [(self.shortened.get(id(path), path), exact) for path, exact in found]
         found += self._take_paths()
-        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by,
-                      list(self.shortened.values()) if req.simplify else [])
+        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by)
+
+    def _stops_early(self, found: list) -> str | None:
+        """Before the optimiser: "target_length" when a path found meets the request's target,
+        "time_limit" when no time is left, else None."""
+        req = self.problem.request
+        if req.target_length is not None and any(exact and self.problem.length(path) <= req.target_length
+                                                 for path, exact in found):
+            return "target_length"
+        return "time_limit" if time.perf_counter() - self.t0 >= req.time_limit else None
 
     def _why_stopped(self, found: list) -> str:
         p, req, watch = self.problem, self.problem.request, self.watch
@@ -210,20 +222,19 @@ class StagedSolve:
         return LatticeSearch(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
                              req.goal_tolerance)
 
-    def _lattice_after_tree(self) -> list:
+    def _lattice_after_tree(self):
         """For car-like motion, after the tree planner's first path: Hybrid-A* searches on (from
-        where its turns left it) for LATTICE_AFTER_TREE of the time limit; its path, if it passes
-        the exact validator, is a second first path to choose from."""
+        where its turns left it) for LATTICE_AFTER_TREE of the time limit, its set-up included;
+        its path if it passes the exact validator (a second first path to choose from), else None."""
         p, req = self.problem, self.problem.request
         if not (p.model.has_heading and p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None):
-            return []
-        seconds = min(LATTICE_AFTER_TREE * req.time_limit, req.time_limit - (time.perf_counter() - self.t0))
-        if seconds <= 0:
-            return []
+            return None
+        until = time.perf_counter() + LATTICE_AFTER_TREE * req.time_limit
         self.lattice = self.lattice or self._lattice_search()
-        self.lattice.run(seconds)
-        path = self._exact(self.lattice.path) if self.lattice.path is not None else None
-        return [(path, True)] if path is not None else []
+        seconds = min(until, self.t0 + req.time_limit) - time.perf_counter()
+        if seconds > 0:
+            self.lattice.run(seconds)
+        return self._exact(self.lattice.path) if self.lattice.path is not None else None
 
     def _exact(self, poses):
         """Hybrid-A*'s poses as an OMPL path when every motion of it passes the exact validator and
@@ -278,25 +289,29 @@ class StagedSolve:
         p, req = self.problem, self.problem.request
         return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2], smoothing=req.turning_radius)
 
-    def _hand_over(self, first_paths: list, corridor) -> np.ndarray:
-        """The shortest of the first paths, each shortened by the simplifier (a copy: with the
-        request's simplify, the fallback), as poses for the optimiser's tree to grow along. When it is
-        no longer than the grid corridor pulled taut it has found the way, and the convergence rule
-        counts from it (termination.py); a longer one may wander: the rule waits for the optimiser's
-        own path."""
-        p = self.problem
+    def _hand_over(self, first_paths: list, corridor, reaches_goal: bool) -> tuple[np.ndarray, list, int]:
+        """The first paths, each shortened by the simplifier (copies), and the shortest copy as
+        poses for the optimiser's tree to grow along: (those poses, the copies, the shortest's
+        index). A path to the goal that is no longer than the grid corridor pulled taut (as the
+        reply would answer with it: shortened, or without the request's simplify as found) starts
+        the convergence count (termination.py): the optimiser, which first regrows its tree along
+        it, has FROM_A_GOOD_PATH to improve on it, and seldom does; a longer one may wander, and
+        the count waits for the optimiser's own path."""
+        p, req = self.problem, self.problem.request
         simplifier = og.PathSimplifier(p.si, p.goal)
-        for first in first_paths:
-            path = self.shortened[id(first)] = og.PathGeometric(first)
-            simplifier.simplify(path, HAND_OVER_SIMPLIFY * p.request.time_limit)
-        path = min(self.shortened.values(), key=p.length)
-        length = p.length(path)
-        if corridor is not None and length <= corridor.length:
-            self.handed_over_at = (time.perf_counter() - self.t0, length)
-        states = p.states(path)
-        spacing = max(HAND_OVER_SPACING, length / HAND_OVER_POSES)
+        shortened = [og.PathGeometric(path) for path in first_paths]
+        for path in shortened:
+            simplifier.simplify(path, HAND_OVER_SIMPLIFY * req.time_limit)
+        lengths = [p.length(path) for path in shortened]
+        chosen = int(np.argmin(lengths))
+        answered = lengths[chosen] if req.simplify else min(p.length(path) for path in first_paths)
+        if reaches_goal and corridor is not None and answered <= corridor.length:
+            self.handed_over_at = (time.perf_counter() - self.t0, answered)
+        states = p.states(shortened[chosen])
+        spacing = max(HAND_OVER_SPACING, lengths[chosen] / HAND_OVER_POSES)
         # Poses to grow a tree along: a Reeds-Shepp sample's cusps are not needed (a tenth of its cost).
-        return np.concatenate([p.model.positions(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
+        poses = np.concatenate([p.model.positions(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
+        return poses, shortened, chosen
 
     def _guide(self, planner, handed_over: np.ndarray | None, corridor):
         """Guide samples through the goal (see goals.py): the path handed over, then the corridor.

@@ -14,7 +14,10 @@ on a fast map and a slow one. Measured on the suite's solvable cases (8 runs eac
 holonomic): with half and 50 ms, the forest's Dubins paths came out 25% longer than at the time
 limit (a plateau before a late improvement); with two thirds and 0.1 s, within 1-4% at the median.
 A first path handed over that is already as short as the grid corridor pulled taut starts the
-count (``start_from``): the optimiser then has to beat it to go on (staged_solve.py).
+count (``start_from``), with a least stretch of FROM_A_GOOD_PATH: the optimiser must improve on it
+within that to go on. It first regrows its tree along the path handed over and seldom does, so
+such a path is mostly the answer, 50 ms after it was found (staged_solve.py; measured in
+docs/benchmarks.md, "Where a car's answer time goes").
 """
 
 from __future__ import annotations
@@ -55,7 +58,8 @@ class Convergence:
 
     def start_from(self, seconds: float, cost: float) -> None:
         """Count from a path of ``cost`` found at ``seconds`` before the optimiser ran, as if it were
-        the optimiser's first: to go on, the optimiser must improve on it."""
+        the optimiser's first, with the shorter least stretch: to go on, the optimiser must improve
+        on it."""
         self.best = cost
         self.history.append((seconds, cost))
         self.min_seconds = min(self.min_seconds, FROM_A_GOOD_PATH)

@@ -56,7 +56,8 @@ class PlanStats(Reply):
     motion_checks: int | None = None
     tree_size: int | None = None  # None where OMPL cannot report it without leaking (BITstar)
     iterations: int | None = None
-    raw_length: float | None = None  # the planner's path, before simplification
+    raw_length: float | None = None  # the shortest candidate before the reply's simplification (a first path
+    # handed to the optimiser was shortened already then)
     simplify_time: float | None = None
     first_solution_time: float | None = None
     first_path_by: str | None = None  # what found the first path: RRTConnect, lattice (Hybrid-A*), previous_path

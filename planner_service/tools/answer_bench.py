@@ -34,9 +34,16 @@ WITH_LENGTH = {"classic", "forest", "building"}
 
 def run_answer_bench(args) -> int:
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    if args.runs < 1:
+        raise ValueError("bench --answers: --runs must be at least 1")
     cases = [c for c in load_cases(suite_file(args.maps)) if c.solvable and c.name in TARGETS]
     if args.cases:
-        cases = [c for c in cases if c.name in args.cases.split(",")]
+        asked = [name.strip() for name in args.cases.split(",")]
+        unknown = sorted(set(asked) - {c.name for c in cases})
+        if unknown:
+            raise ValueError(f"bench --answers: no such solvable case {', '.join(unknown)} (known: "
+                             f"{', '.join(c.name for c in cases)})")
+        cases = [c for c in cases if c.name in asked]
     rows = []
     with Processes() as group:
         _, connect = start_service(group, "--workers", "1")
