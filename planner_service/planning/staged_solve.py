@@ -224,14 +224,15 @@ class StagedSolve:
 
     def _lattice_after_tree(self):
         """For car-like motion, after the tree planner's first path: Hybrid-A* searches on (from
-        where its turns left it) for LATTICE_AFTER_TREE of the time limit, its set-up included;
-        its path if it passes the exact validator (a second first path to choose from), else None."""
+        where its turns left it) for LATTICE_AFTER_TREE of the time limit; its path if it passes
+        the exact validator (a second first path to choose from), else None. Its set-up, the coarse
+        grid's Dijkstra from the goal, does not count: the guide's corridor needs the same search
+        next, and gets this one (guidance.CoarseGrid.search_from)."""
         p, req = self.problem, self.problem.request
         if not (p.model.has_heading and p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None):
             return None
-        until = time.perf_counter() + LATTICE_AFTER_TREE * req.time_limit
         self.lattice = self.lattice or self._lattice_search()
-        seconds = min(until, self.t0 + req.time_limit) - time.perf_counter()
+        seconds = min(LATTICE_AFTER_TREE * req.time_limit, req.time_limit - (time.perf_counter() - self.t0))
         if seconds > 0:
             self.lattice.run(seconds)
         return self._exact(self.lattice.path) if self.lattice.path is not None else None
