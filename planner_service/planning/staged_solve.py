@@ -35,7 +35,8 @@ FIRST_TREE = "RRTConnect"  # ... the tree planner that takes turns with it, and 
 TURN = 0.025
 # Of the time limit, for Hybrid-A* to search on after the tree found the first path (car-like motion):
 # its path, simplified, is near the shortest on open maps (turtlebot3_world, the building: within
-# 1-4% of the best known, against RRT-Connect's 5-30%), and the shorter of the two is handed over.
+# 1-4% of the best known after 4-30 ms; RRT-Connect's, simplified, 1.26-1.59 x at the median in
+# bench --suite), and the shorter of the two is handed over.
 LATTICE_AFTER_TREE = 0.05
 JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
