@@ -40,7 +40,7 @@ def test_a_path_found_before_the_optimiser_starts_the_count():
 
 def solve(request: dict, yaml_name: str) -> tuple[StagedSolve, object]:
     """The staged solve of a request without a seed, run in this process."""
-    planning = Planning(parse_plan_request(request), {"m": load_map(MAPS / yaml_name)}["m"])
+    planning = Planning(parse_plan_request(request), load_map(MAPS / yaml_name))
     staged = StagedSolve(planning.problem.set_up(), time.perf_counter())
     return staged, staged.run()
 
