@@ -61,7 +61,8 @@ demo-nav2: install
 
 bench: install
 	$(BIN)/planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 \
-	    --planners rrt,rrtstar,informed_rrtstar --motion holonomic --runs 40 --time-limit 1.0 --no-simplify
+	    --planners rrt,rrtstar,informed_rrtstar --motion holonomic --runs 40 --time-limit 1.0 --no-simplify \
+	    --clearance 0
 
 bench-suite: install
 	$(BIN)/planner-service bench --suite --runs 40 --json suite-results.json --plot suite-plots

@@ -138,7 +138,8 @@ class ControllerSettings:
     # the robot and how it is driven
     radius: float = BURGER_RADIUS
     safety_margin: float = 0.03  # added to the radius when planning
-    clearance: float | None = None  # each plan's clearance.preferred [m] (None: the shortest path)
+    clearance: float | None = None  # each plan's clearance.preferred [m] (None: the service's default)
+    clearance_weight: float | None = None  # and its clearance.weight [1/m] (0: the shortest path)
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
     replan_distance: float = 0.15  # replan when this far off the path
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
@@ -179,7 +180,7 @@ class ControllerSettings:
                 "robot_radius": self.radius + self.safety_margin, "time_limit": self.time_limit,
                 "goal_tolerance": self.goal_tolerance * 0.5, "waypoint_spacing": 0.02,
                 "unknown_is_free": self.unknown_is_free,
-                **clearance_fields(self.clearance)}
+                **clearance_fields(self.clearance, self.clearance_weight)}
 
 
 class Controller:
@@ -660,7 +661,8 @@ def settings_from_args(args: argparse.Namespace) -> ControllerSettings:
         control=args.control, local_map=args.local_map, maps_dir=args.maps, planner=args.planner, motion=args.motion,
         turning_radius=args.turning_radius, time_limit=args.time_limit, seed=args.seed,
         unknown_is_free=args.unknown_is_free, map_timeout=args.map_timeout, radius=args.radius,
-        safety_margin=args.safety_margin, clearance=args.clearance, goal_tolerance=args.goal_tolerance,
+        safety_margin=args.safety_margin, clearance=args.clearance,
+        clearance_weight=args.clearance_weight, goal_tolerance=args.goal_tolerance,
         replan_distance=args.replan_distance,
         tracker=tracker, timeout=args.timeout, pose_timeout=args.pose_timeout, outage_grace=args.outage_grace,
         pose_topic=args.pose_topic,

@@ -51,7 +51,7 @@ def slam_tables(results) -> str:
 TABLES = {  # results file -> (the command that writes it, its tables from the parsed file)
     "classic-results.json": ("planner-service bench --map turtlebot3_world --start -1.5 -1.5 0 --goal 1.5 1.5 "
                              "--planners rrt,rrtstar,informed_rrtstar --motion holonomic,dubins --runs 40 "
-                             "--time-limit 1.0 --no-simplify --baseline --json docs/classic-results.json",
+                             "--time-limit 1.0 --no-simplify --clearance 0 --baseline --json docs/classic-results.json",
                              bench.report),
     "chaos-results.json": ("planner-service bench --chaos --json docs/chaos-results.json", chaos_bench.report),
     "service-results.json": ("planner-service bench --service --json docs/service-results.json",
@@ -94,17 +94,21 @@ def headline() -> str:
     chaos = {r["scenario"]: r for r in json.loads((DOCS / "chaos-results.json").read_text())}
     fr079 = next(r for r in json.loads((DOCS / "slam-real-results.json").read_text())["logs"] if r["log"] == "fr079")
     ros2 = json.loads((DOCS / "ros2-results.json").read_text())
-    answers = {(r["case"], r["motion"]): r for r in json.loads((DOCS / "answer-results.json").read_text())["rows"]
-               if r["clearance"] is None}
-    classic_d, classic_rs = answers["classic", "dubins"], answers["classic", "reeds_shepp"]
+    answers = {(r["case"], r["motion"], r["clearance"]): r
+               for r in json.loads((DOCS / "answer-results.json").read_text())["rows"]}
+    kept_d, kept_rs = answers["classic", "dubins", "default"], answers["classic", "reeds_shepp", "default"]
+    classic_d, classic_rs = answers["classic", "dubins", "weight 0"], answers["classic", "reeds_shepp", "weight 0"]
+    kept = min(kept_d["smallest_clearance_worst"], kept_rs["smallest_clearance_worst"])
     o, after = service["overhead"], service["replication"]["after_upload"]
     rel, odo = fr079["relations"], fr079["odometry_relations"]
     cancel = ros2["cancel"]
     return "\n".join([
         f"- **Answers**: the default plans the classic query for a car over zenoh in "
-        f"{classic_d['answer_median_s'] * 1e3:.0f} ms (Dubins) and {classic_rs['answer_median_s'] * 1e3:.0f} ms",
-        f"  (Reeds-Shepp) at the median, at {classic_d['ratio_median']:.3f} and {classic_rs['ratio_median']:.3f} x "
-        f"the best known length (`bench --answers`).",
+        f"{kept_d['answer_median_s'] * 1e3:.0f} ms (Dubins) and {kept_rs['answer_median_s'] * 1e3:.0f} ms",
+        f"  (Reeds-Shepp) at the median, keeping at least {kept:.2f} m from the pillars; the shortest path",
+        f"  in {classic_d['answer_median_s'] * 1e3:.0f} and {classic_rs['answer_median_s'] * 1e3:.0f} ms, at "
+        f"{classic_d['ratio_median']:.3f} and {classic_rs['ratio_median']:.3f} x the best known length "
+        f"(`bench --answers`).",
         f"- **Planning service**: a plan's round trip over zenoh adds {o['overhead_p50_ms']:.1f} ms (median; "
         f"{o['overhead_p99_ms']:.1f} ms p99) to",
         f"  planning in process; after an upload the map is on every one of {after['instances']} instances from "

@@ -74,7 +74,8 @@ def test_plot_writes_a_png(tmp_path):
 def test_bench_prints_the_table_and_writes_json(tmp_path):
     result = tmp_path / "bench.json"
     out = cli("bench", *CLASSIC, "--planners", "rrt,informed_rrtstar", "--motion", "holonomic", "--runs", "3",
-              "--time-limit", "0.2", "--target-length", "4.6", "--baseline", "--json", str(result), timeout=120)
+              "--time-limit", "0.2", "--target-length", "4.6", "--clearance", "0", "--baseline", "--json", str(result),
+              timeout=120)
     assert out.returncode == 0, out.stderr
     assert "| planner | motion | success |" in out.stdout
     assert "point checks/s" in out.stdout
@@ -97,7 +98,7 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
     (["--service", "--runs", "10", "--requests", "20", "--repeats", "1", "--clients", "2", "--big-map-side", "400"],
      {"overhead", "throughput_ratio", "two_instances", "memory_bundled_maps"}),
     (["--mapping", "--runs", "2"], {"scans", "uploads"}),
-    (["--answers", "--cases", "classic", "--runs", "1"], {"runs", "clearance", "rows"}),
+    (["--answers", "--cases", "classic", "--runs", "1"], {"runs", "rows"}),
     (["--suite", "--clearance", "0.15", "--cases", "classic", "--motions", "holonomic", "--runs", "1"],
      {"preferred", "rows"}),
     (["--mazes", "1", "--maze-cells", "3", "--runs", "1", "--planners", "informed_rrtstar_lattice", "--time-limit",

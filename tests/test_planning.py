@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 from planner_service.planning.maps import load_map
 from planner_service.planning.pipeline import plan
 from planner_service.protocol.errors import ErrorCode, PlanningError
-from planner_service.protocol.requests import parse_plan_request
+from planner_service.protocol.requests import DEFAULT_PREFERRED_CLEARANCE, parse_plan_request
 from tests.conftest import CLASSIC, MAPS, TB3_YAML, box_map, sealed_room_pixels, write_map
 from tests.exact_geometry import check_path
 
@@ -27,8 +28,10 @@ def run(maps, **fields):
 @pytest.mark.parametrize("motion", MOTIONS)
 @pytest.mark.parametrize("planner", PLANNERS)
 def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion):
+    """The planners themselves (the shortest path: a margin's first try would take part of the
+    short time limit; the clearance's own tests are below)."""
     request, result = run({tb3.name: tb3}, planner=planner, motion=motion, time_limit=0.3,
-                          waypoint_spacing=0.02)
+                          waypoint_spacing=0.02, clearance={"weight": 0})
     reply = result.reply.wire()
     assert reply["status"] == "exact"
     assert reply["map"] == "turtlebot3_world" and reply["motion"] == motion
@@ -247,8 +250,8 @@ def test_a_preferred_clearance_is_kept_along_the_whole_path_where_the_route_has_
     check_path(reply.wire(), request, TB3_YAML)
     check_path(with_margin(reply), {**request, "robot_radius": request["robot_radius"] + 0.15 - 1e-3}, TB3_YAML)
     assert reply.waypoints.clearance.min() >= 0.15 - 1e-3
-    _, shortest = run({tb3.name: tb3}, motion=motion)
-    assert shortest.reply.waypoints.clearance.min() < 0.05 and shortest.reply.clearance_margin is None
+    _, shortest = run({tb3.name: tb3}, motion=motion, clearance={"weight": 0})
+    assert shortest.reply.waypoints.clearance.min() < 0.05 and shortest.reply.clearance_margin == 0.0
 
 
 def test_where_the_widest_route_is_narrower_the_margin_is_nine_tenths_of_its_room():
@@ -271,25 +274,42 @@ def with_margin(reply) -> dict:
     return {**reply.wire(), "waypoints": None}
 
 
-def test_no_preferred_clearance_is_the_shortest_path_as_before(tb3):
+def test_a_request_without_clearance_keeps_the_default_and_weight_0_is_the_shortest_path(tb3):
+    """By default a path keeps DEFAULT_PREFERRED_CLEARANCE where the route has room; weight 0 and
+    preferred 0 both ask for the shortest path (the same path, seeded), whose cost is its length.
+    A path that falls short of the preferred clearance costs more than its length: the integral
+    of the shortfall times the weight, which the test computes from the reply's own waypoints."""
+    _, default = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11)
+    assert default.reply.clearance_margin == DEFAULT_PREFERRED_CLEARANCE
+    assert default.reply.waypoints.clearance.min() >= DEFAULT_PREFERRED_CLEARANCE - 1e-3
+    assert default.reply.cost == pytest.approx(default.reply.length, abs=1e-6)
     _, zero = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance={"preferred": 0.0})
-    _, none = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11)
-    assert zero.reply.clearance_margin == 0.0 and none.reply.clearance_margin is None
-    assert np.array_equal(zero.reply.path, none.reply.path)
+    _, weightless = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance={"weight": 0})
+    assert zero.reply.clearance_margin == weightless.reply.clearance_margin == 0.0
+    assert np.array_equal(zero.reply.path, weightless.reply.path)
+    assert weightless.reply.cost == weightless.reply.length
+    request, priced = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11,
+                          clearance={"preferred": 0.5, "weight": 2.0})
+    reply = priced.reply
+    short = np.maximum(0.0, 0.5 - reply.waypoints.clearance)
+    steps = np.hypot(*np.diff(reply.path[:, :2], axis=0).T)
+    assert short.max() > 0.1  # the classic query has no route with 0.5 m of room
+    assert reply.cost == pytest.approx(reply.length + 2.0 * np.sum(0.5 * (short[1:] + short[:-1]) * steps), abs=1e-3)
 
 
-def test_a_margin_that_leaves_no_room_to_turn_is_dropped_and_the_reply_says_so(tmp_path):
+def test_a_margin_that_leaves_no_room_to_turn_is_made_smaller_and_the_reply_says_so(tmp_path):
     """A corridor 0.7 m wide and a goal behind the robot: a Dubins robot (turning radius 0.2 m)
     must turn round in it, which fits its own disc (0.4 m of the 0.595 m its centre may use) but
     not a disc 0.15 m larger (0.295 m). The plan keeps the clearance for a robot that turns in
-    place, and drops it for the car, saying clearance_margin 0."""
+    place; for the car it tries half the margin (0.445 m: room to turn), and the reply says so."""
     corridor = load_map(write_map(tmp_path, "corridor", box_map(80, 16)))
     request = {**CLASSIC, "map": "corridor", "start": [2.0, 0.4, 0.0], "goal": [1.0, 0.4],
                "clearance": {"preferred": 0.15}}
-    for motion, margin in (("holonomic", 0.15), ("dubins", 0.0)):
+    for motion, margin in (("holonomic", 0.15), ("dubins", 0.075)):
         reply = plan(parse_plan_request({**request, "motion": motion}), {"corridor": corridor}).reply
         assert reply.clearance_margin == margin, motion
         check_path(reply.wire(), {**request, "motion": motion}, tmp_path / "corridor.yaml")
+        assert reply.waypoints.clearance.min() >= margin - 1e-3
 
 
 def test_when_neither_the_margin_nor_the_robots_own_disc_gives_a_path_the_refusal_says_both_were_tried(tmp_path):
@@ -302,4 +322,6 @@ def test_when_neither_the_margin_nor_the_robots_own_disc_gives_a_path_the_refusa
         plan(parse_plan_request(request), {"narrow": corridor})
     assert info.value.code is ErrorCode.NO_SOLUTION
     assert "in 0.3 s" in info.value.message, info.value.message  # the request's time limit, not the rest
-    assert "first keeping a clearance margin of 0.050 m for 0.12 s, then without it" in info.value.message
+    # The margins tried, from the first (how many of the smaller ones fit in the time depends on the machine).
+    assert re.search(r"first keeping a clearance margin of 0\.050(, 0\.025)?(, 0\.013)? m for up to 0\.12 s, "
+                     "then without it", info.value.message), info.value.message

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from ompl import geometric as og
 
 from planner_service.planning.guidance import Corridor
 from planner_service.planning.maps import load_map
@@ -108,3 +109,28 @@ def test_a_first_path_that_meets_the_target_length_is_the_answer_at_once():
     staged, solved = solve({**CLASSIC, "motion": "dubins", "target_length": 100.0}, "turtlebot3_world.yaml")
     assert solved.stopped == "target_length" and solved.first_path_by == "RRTConnect"
     assert staged.lattice is None and solved.planner is not None and type(solved.planner).__name__ == "RRTConnect"
+
+
+class ThroughThePillar:
+    """Stands in for a simplifier whose result has a motion through an obstacle (OMPL's, on 1 in
+    about 170 of the maze's Reeds-Shepp plans): it moves the middle state onto the pillar."""
+
+    def simplify(self, path, seconds):
+        path.getState(1).setX(0.0)
+        path.getState(1).setY(0.0)
+
+
+def test_a_simplified_path_that_a_motion_of_crosses_a_wall_is_not_taken():
+    """The simplifier takes some of its shortcuts as valid without asking the validator (pieces of
+    a path's curves, which a Reeds-Shepp solver may give otherwise). So a simplified copy is taken
+    only if every motion of it passes the validator; else the path stays as it was."""
+    problem = Planning(parse_plan_request({**CLASSIC, "motion": "reeds_shepp"}),
+                       load_map(MAPS / "turtlebot3_world.yaml")).problem.set_up()
+    path = og.PathGeometric(problem.si)
+    for pose in ((-0.55, 0.0, 0.0), (0.0, -0.55, 0.0), (0.55, 0.0, 0.0)):  # round the pillar at (0, 0)
+        path.append(problem.model.state(*pose))
+    assert problem.path_valid(path)
+    assert problem.simplified(path, 0.1, ThroughThePillar()) is path
+    assert problem.model.xy(path.getState(1)) == (0.0, -0.55)  # the copy was changed, not the path
+    shortened = problem.simplified(path, 0.1)
+    assert problem.path_valid(shortened) and problem.length(shortened) <= problem.length(path)

@@ -1,14 +1,16 @@
-"""How far from obstacles a path keeps when its request asks for clearance (``clearance.preferred``).
+"""How far from obstacles a path keeps (the request's ``clearance``; by default 0.15 m).
 
 The path is planned for a disc ``margin`` larger than the robot: the margin is the preferred
 clearance where the widest route from start to goal leaves room for it, and nine tenths (PLAY) of
 what that route leaves where it is narrower (a door). So every point of the path keeps at least
 0.9 x min(preferred, the widest route's bottleneck) from obstacles, and the path is the shortest
-(by the same planners, at the same speed) that does. A margin instead of a cost: OMPL's
-optimisers call an objective written in Python tens of thousands of times a second, and such a
-cost (length plus the shortfall of clearance along the path) converged neither in time nor
-away from the walls (measured on the classic query: docs/benchmarks.md, "Keeping away from
-walls", where ``bench --suite --clearance`` measures this margin).
+(by the same planners, at the same speed) that does. Where a car-like robot cannot turn round with
+that margin, smaller ones are tried (STEPS), then none (pipeline.py). A margin instead of a cost:
+OMPL's optimisers call an objective written in Python tens of thousands of times a second, and such
+a cost (length plus the shortfall of clearance along the path) converged neither in time nor away
+from the walls (measured on the classic query: docs/benchmarks.md, "Keeping away from walls",
+where ``bench --suite --clearance`` measures this margin). The request's ``weight`` prices the
+shortfall in the reply's cost (requests.ClearanceRequest.shortfall_cost); 0 asks for no margin.
 
 The widest route's bottleneck comes from the pieces of the clearance field's free space
 (reachability.py): the largest m for which start and goal lie in one piece at radius r + m,
@@ -25,6 +27,10 @@ from planner_service.planning.reachability import label_free_regions, same_free_
 from planner_service.protocol.requests import PlanRequest
 
 PLAY = 0.9  # of the bottleneck's room taken as margin: the rest leaves the planner room to pass
+# The margins tried in turn, as shares of the first: where a car-like robot cannot turn round with
+# one (Hybrid-A*'s search ends without a path, within milliseconds: staged_solve.py, "trial"), a
+# smaller margin still keeps it off the walls, before the robot's own disc is planned for.
+STEPS = (1.0, 0.5, 0.25)
 TOLERANCE = 0.002  # [m]
 # The margin's labellings (about 20 ms each on turtlebot3_world) in caches of their own, so that
 # they do not push out the robot-radius labels every request's cut_off check reads: the last
@@ -34,10 +40,10 @@ BISECTION = FieldCache(label_free_regions, size=1)
 
 
 def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
-    """The margin [m] to plan with beyond the robot's radius (0 without a preferred clearance)."""
-    preferred = request.clearance.preferred if request.clearance is not None else 0.0
-    if preferred <= 0.0:
+    """The margin [m] to plan with beyond the robot's radius (0 when the request asks for none)."""
+    if not request.clearance.kept:
         return 0.0
+    preferred = request.clearance.preferred
     start, goal, radius = request.start[:2], request.goal[:2], request.robot_radius
 
     def connected(margin: float, cache: FieldCache = BISECTION) -> bool:
@@ -52,3 +58,8 @@ def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if connected(mid) else (lo, mid)
     return PLAY * lo
+
+
+def margin_steps(margin: float) -> tuple[float, ...]:
+    """The margins [m] to try in turn (none without one)."""
+    return tuple(round(step * margin, 6) for step in STEPS) if margin > 0.0 else ()

@@ -17,7 +17,7 @@ import numpy as np
 
 from planner_service.planning import seeding
 from planner_service.planning.checks import check_request, cut_off
-from planner_service.planning.clearance_margin import clearance_margin
+from planner_service.planning.clearance_margin import clearance_margin, margin_steps
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import normalize_angle
 from planner_service.planning.postprocess import PlanResult, finish
@@ -75,7 +75,7 @@ class Planning:
     def __init__(self, request: PlanRequest, occupancy_map: OccupancyMap):
         self.request, self.map = request, occupancy_map
         self.problem = self.problem_class(request, occupancy_map)
-        self.margin_tried = 0.0  # [m] the clearance margin planned with first, if any
+        self.margins_tried: list[float] = []  # [m] the clearance margins planned with first, if any
 
     def run(self, want_tree: bool = False, trace: bool = False) -> PlanResult:
         """``trace`` records the best raw length over time (one Python call per iteration)."""
@@ -88,20 +88,27 @@ class Planning:
             raise PlanningError(ErrorCode.NO_SOLUTION, f"no path: {why}")
         seeding.mark_used()
         t0 = time.perf_counter()  # the time limit counts the margin's search too
-        self.margin_tried = clearance_margin(req, p.field)
-        solved = self._solve_with_margin(t0, trace) if self.margin_tried > 0.0 else None
+        solved = None
+        for margin in margin_steps(clearance_margin(req, p.field)):
+            if time.perf_counter() - t0 >= MARGIN_SHARE[p.model.has_heading] * req.time_limit:
+                break
+            self.margins_tried.append(margin)
+            solved = self._solve_with_margin(margin, t0, trace)
+            if solved is not None:
+                break
         if solved is None:  # no margin asked for, or it left no path: the robot's own disc
             solved = StagedSolve(p.set_up(), t0, trace).run()  # to the request's own time limit
         return finish(self.problem, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
 
-    def _solve_with_margin(self, t0: float, trace: bool) -> Solved | None:
-        """The disc the margin larger, in part of the time; None when that finds no exact path
-        (a car-like robot that cannot turn round with the margin, in a tight maze): the rest of
-        the time then plans for the robot's own disc, the problem made already."""
+    def _solve_with_margin(self, margin: float, t0: float, trace: bool) -> Solved | None:
+        """The disc ``margin`` larger, within the margins' part of the time; None when that finds
+        no exact path (a car-like robot that cannot turn round with the margin, in a tight maze):
+        a smaller margin may, and else the rest of the time plans for the robot's own disc, the
+        problem made already."""
         req = self.request
         within = req.model_copy(update={"time_limit": MARGIN_SHARE[self.problem.model.has_heading] * req.time_limit})
-        with_margin = self.problem_class(within, self.map, self.margin_tried).set_up()
-        solved = StagedSolve(with_margin, t0, trace).run()
+        with_margin = self.problem_class(within, self.map, margin).set_up()
+        solved = StagedSolve(with_margin, t0, trace, trial=True).run()
         if not any(exact for _, exact in solved.found):
             return None
         self.problem = with_margin
@@ -112,9 +119,10 @@ class Planning:
         why = cut_off(self.request, self.problem.field)
         if why:
             return f"{found}: {why}"
-        if self.margin_tried > 0.0:
+        if self.margins_tried:
             share = MARGIN_SHARE[self.problem.model.has_heading]
-            found += (f" (first keeping a clearance margin of {self.margin_tried:.3f} m for "
+            margins = ", ".join(f"{m:.3f}" for m in self.margins_tried)
+            found += (f" (first keeping a clearance margin of {margins} m for up to "
                       f"{share * self.request.time_limit:g} s, then without it)")
         turns = "" if self.problem.model.name == "holonomic" else " for a robot that turns in place"
         return f"{found}; the goal is reachable through free space{turns}: give the planner more time, or try " \
@@ -135,7 +143,7 @@ class Planning:
                                req.robot_radius)
         reply = PlanReply(status="exact", path=pose, length=0.0, planning_time=0.0, planner=p.config.ompl_class,
                           motion=p.model.name, map=p.map.name, seed=req.seed, cost=0.0, stopped="at_goal", cusps=[],
-                          clearance_margin=0.0 if req.clearance is not None else None,
+                          clearance_margin=0.0,
                           waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature,
                                               direction=notes.direction),
                           stats=PlanStats(validity_checks=1, motion_checks=0, tree_size=1, raw_length=0.0,

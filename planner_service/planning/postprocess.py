@@ -9,7 +9,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from ompl import base as ob
-from ompl import geometric as og
 
 from planner_service.planning.checks import check_waypoint_count
 from planner_service.planning.problem import Problem
@@ -72,8 +71,8 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
                       planning_time=round(planning_time, 6), planner=p.config.ompl_class, motion=p.model.name,
                       map=p.map.name, stats=stats(p, solved, raw_length, simplify_time, started),
                       goal_distance=None if goal_distance is None else round(goal_distance, 6), seed=req.seed,
-                      cost=round(length, 6), stopped=solved.stopped, cusps=notes.cusps,
-                      clearance_margin=round(p.margin, 4) if req.clearance is not None else None,
+                      cost=round(length + req.clearance.shortfall_cost(poses, notes.clearance), 6),
+                      stopped=solved.stopped, cusps=notes.cusps, clearance_margin=round(p.margin, 4),
                       waypoints=Waypoints(clearance=notes.clearance.round(4), curvature=notes.curvature.round(4),
                                           direction=notes.direction))
     return PlanResult(reply, tree(p) if want_tree and solved.planner is not None else None,
@@ -82,12 +81,12 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
 
 
 def simplify(problem: Problem, candidates: list) -> float:
-    """Shortcut and smooth each candidate in place (the optimiser's and the first paths, these
-    shortened once already when one was handed over); the time taken."""
+    """Shortcut and smooth each candidate (the optimiser's and the first paths, these shortened
+    once already when one was handed over), replacing it in the list; the time taken."""
     t0 = time.perf_counter()
     limit = min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * problem.request.time_limit))
-    for path in candidates:
-        og.PathSimplifier(problem.si, problem.goal).simplify(path, limit)
+    for i, path in enumerate(candidates):
+        candidates[i] = problem.simplified(path, limit)
     return time.perf_counter() - t0
 
 

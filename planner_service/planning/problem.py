@@ -74,6 +74,24 @@ class Problem:
         states = self.states(path)
         return float(sum(self.model.length(a, b) for a, b in zip(states, states[1:])))
 
+    def simplified(self, path, seconds: float, simplifier=None):
+        """A copy of ``path`` shortened by OMPL's simplifier for up to ``seconds``; ``path`` itself
+        when the copy has a motion the validator refuses. For car-like motion the simplifier's
+        shortcuts start and end on points of the path's curves and take the curve to such a point
+        as valid, being a piece of a valid one; but where two curves are equally short (Reeds-Shepp
+        curves with cusps) the curve solver may give the other, and the simplifier's last repair
+        only warns (a replanned maze path once reversed through a wall, 1 in about 170 plans)."""
+        copy = og.PathGeometric(path)
+        (simplifier or og.PathSimplifier(self.si, self.goal)).simplify(copy, seconds)
+        if self.model.has_heading and not self.path_valid(copy):  # a line's piece is the line
+            return path
+        return copy
+
+    def path_valid(self, path) -> bool:
+        """Every motion of ``path`` passes the validator."""
+        states = self.states(path)
+        return all(self.validator.motion_valid(a, b) for a, b in zip(states, states[1:]))
+
     def goal_distance(self, path) -> float:
         return self.goal.distanceGoal(path.getState(path.getStateCount() - 1))
 

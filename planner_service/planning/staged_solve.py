@@ -60,10 +60,13 @@ class Solved:
 
 
 class StagedSolve:
-    def __init__(self, problem: Problem, t0: float, trace: bool = False):
+    def __init__(self, problem: Problem, t0: float, trace: bool = False, trial: bool = False):
         """``t0``: when the time limit started; ``trace`` records the best raw length over time
-        (a Python call per iteration)."""
-        self.problem, self.t0 = problem, t0
+        (a Python call per iteration); ``trial``: a solve that another will follow if it finds
+        nothing (a clearance margin's, pipeline.py), which gives up as soon as Hybrid-A*'s search
+        ends without a path (car-like motion; in a tight maze it ends within milliseconds where the
+        margin leaves a car no room to turn, or its grid no way through)."""
+        self.problem, self.t0, self.trial = problem, t0, trial
         self.trace = [] if trace else None
         self.rule = StopRule(problem.request.max_iterations)
         self.watch: IterationWatch | None = None
@@ -180,9 +183,15 @@ class StagedSolve:
         tree = getattr(og, FIRST_TREE if mode in (LATTICE, TREE_THEN_LATTICE) else mode)(p.si)
         status = None
         if mode in (LATTICE, TREE_THEN_LATTICE) and p.model.has_heading:
+            if self.trial:  # no turn for the tree where Hybrid-A* cannot even start
+                self.lattice = self._lattice_search()
+                if self.lattice.done:
+                    return [], None, tree
             found, status = self._lattice_turns(tree)
             if found is not None:
                 return found
+            if self.trial and self.lattice.done:
+                return [], status, tree
         if status is None or time.perf_counter() - self.t0 < req.time_limit:
             status = self._solve_with(tree)
         return (self._take_paths() if p.ss.haveExactSolutionPath() else []), status, tree
@@ -197,7 +206,7 @@ class StagedSolve:
         limit). Returns what was found (None: nothing) and the tree's last status (None: no turn)."""
         p, req = self.problem, self.problem.request
         taking_turns = p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None
-        lattice, lattice_left, status = None, LATTICE_SHARE * req.time_limit, None
+        lattice, lattice_left, status = self.lattice, LATTICE_SHARE * req.time_limit, None
         while lattice_left > 0 and not (lattice is not None and lattice.done):
             if taking_turns:
                 status = self._solve_with(tree, seconds=TURN)
@@ -301,9 +310,7 @@ class StagedSolve:
         the count waits for the optimiser's own path."""
         p, req = self.problem, self.problem.request
         simplifier = og.PathSimplifier(p.si, p.goal)
-        shortened = [og.PathGeometric(path) for path in first_paths]
-        for path in shortened:
-            simplifier.simplify(path, HAND_OVER_SIMPLIFY * req.time_limit)
+        shortened = [p.simplified(path, HAND_OVER_SIMPLIFY * req.time_limit, simplifier) for path in first_paths]
         lengths = [p.length(path) for path in shortened]
         chosen = int(np.argmin(lengths))
         answered = lengths[chosen] if req.simplify else min(p.length(path) for path in first_paths)

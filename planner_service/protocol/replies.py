@@ -90,11 +90,11 @@ class PlanReply(Reply):
     stats: PlanStats
     goal_distance: float | None = None  # with status "approximate": how far from the goal it ends
     seed: int | None = None
-    cost: float | None = None  # what the planner minimised (today the length)
+    cost: float | None = None  # the length plus the clearance's price (requests.ClearanceRequest.shortfall_cost)
     stopped: str | None = None  # why the planner stopped: converged, time_limit, target_length, ...
     waypoints: Waypoints | None = None
     cusps: list[int] | None = None  # waypoint indices where the direction flips
-    clearance_margin: float | None = None  # [m] kept beyond the robot's radius, when the request asked for clearance
+    clearance_margin: float | None = None  # [m] planned with beyond the robot's radius (0: none)
     instance: str | None = Field(default=None, exclude=True)  # who answered (the client library sets it)
 
 

@@ -10,6 +10,7 @@ import json
 import math
 from typing import Annotated, Any
 
+import numpy as np
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -22,6 +23,10 @@ MOTIONS = ("dubins", "reeds_shepp", "holonomic")
 DEFAULT_MOTION = "dubins"
 DEFAULT_TURNING_RADIUS = 0.2  # m
 DEFAULT_ROBOT_RADIUS = 0.0525  # m: a TurtleBot3 Burger's disc
+# Kept from obstacles by default where the route has room (measured: docs/benchmarks.md, "Keeping
+# away from walls"): a TurtleBot3 localises to a few centimetres.
+DEFAULT_PREFERRED_CLEARANCE = 0.15  # m from the robot's disc
+DEFAULT_CLEARANCE_WEIGHT = 1.0  # 1/m: a metre driven 0.1 m short of it costs as much as 0.1 m more path
 DEFAULT_TIME_LIMIT = 1.0  # s
 DEFAULT_GOAL_TOLERANCE = 0.1  # m
 DEFAULT_WAYPOINT_SPACING = 0.05  # m
@@ -31,11 +36,31 @@ Angle = Annotated[float, Field(ge=-1e6, le=1e6)]
 
 
 class ClearanceRequest(BaseModel):
-    """Keep this far from obstacles where the route leaves room (planning/clearance_margin.py)."""
+    """Keep this far from obstacles where the route leaves room (planning/clearance_margin.py).
+
+    A request without one keeps the defaults; ``weight`` 0 (or ``preferred`` 0) asks for the
+    shortest path. The reply's ``cost`` is the length plus ``weight`` x the path's integral of how
+    far it falls short of ``preferred``.
+    """
 
     model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False, frozen=True)
 
-    preferred: Annotated[float, Field(ge=0, le=100)] = 0.0  # [m] from the robot's disc; 0: the shortest path
+    preferred: Annotated[float, Field(ge=0, le=100)] = DEFAULT_PREFERRED_CLEARANCE  # [m] from the robot's disc
+    weight: Annotated[float, Field(ge=0, le=1e6)] = DEFAULT_CLEARANCE_WEIGHT  # [1/m] price of the shortfall
+
+    @property
+    def kept(self) -> bool:
+        """Whether a clearance is asked for at all (else the shortest path)."""
+        return self.preferred > 0.0 and self.weight > 0.0
+
+    def shortfall_cost(self, points: np.ndarray, clearance: np.ndarray) -> float:
+        """``weight`` x the integral along the path through ``points`` (x, y; close together) of
+        max(0, preferred - clearance), by the trapezoid rule."""
+        if not self.kept or len(points) < 2:
+            return 0.0
+        short = np.maximum(0.0, self.preferred - clearance)
+        steps = np.hypot(*np.diff(points[:, :2], axis=0).T)
+        return self.weight * float(np.sum(0.5 * (short[1:] + short[:-1]) * steps))
 
 
 class PlanRequest(BaseModel):
@@ -59,7 +84,7 @@ class PlanRequest(BaseModel):
     # the rest of the path the robot is driving, [x, y, yaw] each: where still valid, the first path
     previous_path: Annotated[list[Annotated[list[Coordinate], Field(min_length=3, max_length=3)]],
                              Field(min_length=1, max_length=MAX_PREVIOUS_PATH)] | None = None
-    clearance: ClearanceRequest | None = None
+    clearance: ClearanceRequest = Field(default_factory=ClearanceRequest)  # null: the defaults too
     waypoint_spacing: Annotated[float, Field(ge=1e-3, le=1e3)] = DEFAULT_WAYPOINT_SPACING
     unknown_is_free: bool = False
     allow_approximate: bool = False
@@ -72,6 +97,11 @@ class PlanRequest(BaseModel):
                 not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v):
             raise ValueError(f"must be {shape}, numbers in metres and radians (got {short_value(v)})")
         return tuple(v)  # JSON arrays arrive as lists; strict mode takes tuples for tuple fields
+
+    @field_validator("clearance", mode="before")
+    @classmethod
+    def _default_clearance(cls, v: Any) -> Any:
+        return ClearanceRequest() if v is None else v
 
     @property
     def goal_yaw(self) -> float | None:

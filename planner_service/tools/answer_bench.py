@@ -2,12 +2,13 @@
 
 Issue 19's answer-time targets are for the reply's round trip over zenoh. One service (one worker,
 127.0.0.1) answers each solvable case of maps/suite.json with car-like motion, the default request
-as a client sends it (converging), and again with ``clearance`` preferred 0.15 m: first one request
-(the worker then builds what it keeps per map and goal: the coarse grid, its Dijkstra from the
-goal), then ``--runs`` more, as a robot replanning to the same goal sends them. The first request
-is reported on its own; the rest give the median and the worst round trip, and the length against
-the case's best known Dubins length. ``bench --suite`` measures the same default in a fresh process
-per run instead (nothing kept), the cold case.
+as a client sends it (converging, with the default clearance), and again with ``clearance``
+``{"weight": 0}`` (the shortest path): first one request (the worker then builds what it keeps per
+map and goal: the coarse grid, its Dijkstra from the goal), then ``--runs`` more, as a robot
+replanning to the same goal sends them. The first request is reported on its own; the rest give
+the median and the worst round trip, the length against the case's best known Dubins length (the
+shortest path's target) and the path's smallest clearance. ``bench --suite`` measures the
+shortest path in a fresh process per run instead (nothing kept), the cold case.
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ from planner_service.tools.service_bench import start_service
 from planner_service.tools.suite import load_cases, suite_file
 
 MOTIONS = ("dubins", "reeds_shepp")
-CLEARANCE = 0.15  # [m] preferred, for the rows with a clearance
-# Issue 19: the median round trip [s] per case; on the open maps without clearance also at a length
+# The request's clearance settings per row: the defaults, and the shortest path.
+SETTINGS = {"default": {}, "weight 0": {"clearance": {"weight": 0}}}
+SHORTEST = "weight 0"
+# Issue 19: the median round trip [s] per case; on the open maps the shortest path also at a length
 # <= LENGTH_TARGET x the best known.
 TARGETS = {"classic": 0.1, "forest": 0.1, "building": 0.1, "maze": 0.3, "maze_narrow": 0.3, "warehouse": 0.5}
 LENGTH_TARGET = 1.05
@@ -51,21 +54,21 @@ def run_answer_bench(args) -> int:
             client.wait_for_service()
             for case in cases:
                 for motion in MOTIONS:
-                    for clearance in (None, CLEARANCE):
-                        rows.append(measure(client, case, motion, clearance, args.runs))
-                        say(f"  {case.name} {motion} clearance {clearance or 'none'}: "
+                    for setting in SETTINGS:
+                        rows.append(measure(client, case, motion, setting, args.runs))
+                        say(f"  {case.name} {motion} clearance {setting}: "
                             f"{ms(rows[-1]['answer_median_s'])} at the median")
-    results = {"runs": args.runs, "clearance": CLEARANCE, "rows": rows}
+    results = {"runs": args.runs, "rows": rows}
     print(report(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
 
 
-def measure(client, case, motion: str, clearance: float | None, runs: int) -> dict:
-    request = case.request(motion=motion, **({"clearance": {"preferred": clearance}} if clearance else {}))
+def measure(client, case, motion: str, setting: str, runs: int) -> dict:
+    request = case.request(motion=motion, **SETTINGS[setting])
     reference = (case.dubins_reference or {}).get("length")
-    times, ratios, converged = [], [], 0
+    times, ratios, smallest, converged = [], [], [], 0
     first = None
     for i in range(runs + 1):
         t0 = time.perf_counter()
@@ -76,12 +79,14 @@ def measure(client, case, motion: str, clearance: float | None, runs: int) -> di
             continue
         times.append(elapsed)
         ratios.append(reply.length / reference)
+        smallest.append(float(reply.waypoints.clearance.min()))
         converged += reply.stopped == "converged"
-    return {"case": case.name, "motion": motion, "clearance": clearance, "runs": runs,
+    return {"case": case.name, "motion": motion, "clearance": setting, "runs": runs,
             "first_request_s": round(first, 4),
             "answer_median_s": round(statistics.median(times), 4), "answer_worst_s": round(max(times), 4),
             "ratio_median": round(statistics.median(ratios), 4), "ratio_worst": round(max(ratios), 4),
-            "converged": converged}
+            "smallest_clearance_median": round(statistics.median(smallest), 4),
+            "smallest_clearance_worst": round(min(smallest), 4), "converged": converged}
 
 
 def ms(seconds: float) -> str:
@@ -90,20 +95,22 @@ def ms(seconds: float) -> str:
 
 def report(results: dict) -> str:
     lines = ["", f"The default over zenoh (one worker; after a first request, {results['runs']} more; "
-                 f"clearance: preferred {results['clearance']} m or none):", "",
+                 "clearance: the defaults, or weight 0, the shortest path):", "",
              "| case | motion | clearance | first request | answer (median / worst) | ratio (median / worst) "
-             "| converged |", "|---|---|---|---|---|---|---|"]
+             "| smallest clearance (median / worst) | converged |", "|---|---|---|---|---|---|---|---|"]
     for r in results["rows"]:
-        lines.append(f"| {r['case']} | {r['motion']} | {r['clearance'] or 'none'} | {ms(r['first_request_s'])} | "
+        lines.append(f"| {r['case']} | {r['motion']} | {r['clearance']} | {ms(r['first_request_s'])} | "
                      f"{ms(r['answer_median_s'])} / {ms(r['answer_worst_s'])} | "
-                     f"{r['ratio_median']:.3f} / {r['ratio_worst']:.3f} | {r['converged']}/{r['runs']} |")
-    lines += ["", "Targets (issue 19, the median answer; on classic, forest and building without clearance also "
-                  "the length):"]
+                     f"{r['ratio_median']:.3f} / {r['ratio_worst']:.3f} | "
+                     f"{r['smallest_clearance_median']:.3f} / {r['smallest_clearance_worst']:.3f} m | "
+                     f"{r['converged']}/{r['runs']} |")
+    lines += ["", "Targets (issue 19, the median answer; on classic, forest and building the shortest path's also "
+                  "at its length):"]
     for r in results["rows"]:
         target = TARGETS[r["case"]]
-        judged = r["clearance"] is None and r["case"] in WITH_LENGTH
+        judged = r["clearance"] == SHORTEST and r["case"] in WITH_LENGTH
         ok = r["answer_median_s"] <= target and (not judged or r["ratio_median"] <= LENGTH_TARGET)
         length = f" at {r['ratio_median']:.3f} x the best known (<= {LENGTH_TARGET})" if judged else ""
         lines.append(f"- {'met' if ok else 'MISSED'}: {r['case']}, {r['motion']}, clearance "
-                     f"{r['clearance'] or 'none'}: {ms(r['answer_median_s'])}{length} (target <= {ms(target)})")
+                     f"{r['clearance']}: {ms(r['answer_median_s'])}{length} (target <= {ms(target)})")
     return "\n".join(lines)

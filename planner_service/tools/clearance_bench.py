@@ -1,13 +1,13 @@
 """``planner-service bench --suite --clearance M``: what a preferred clearance keeps and costs.
 
-For each solvable case of maps/suite.json and each motion, ``--runs`` plans of the default
-request with ``clearance: {"preferred": M}`` and as many without, alternated, in this process
-(``--time-limit`` each, converging as a client's do). Per row: how many were solved, the margin
-kept (how many fell back to none), the smallest clearance of the path (the reply's exact
-waypoint clearances; worst run), the length against the case's reference (tools/suite.py:
-any-angle for holonomic motion, the best known Dubins length) with and without clearance, and the
-answer times. Issue 19's clearance target: smallest clearance >= 0.9 x min(preferred, the widest
-route's room), length <= 1.10 x the reference.
+For each solvable case of maps/suite.json and each motion, ``--runs`` plans of the default request
+with ``clearance: {"preferred": M}`` and as many of the shortest path (``weight`` 0), alternated,
+in this process (``--time-limit`` each, converging as a client's do). Per row: how many were
+solved, the margin kept (how many fell back to none), the smallest clearance of the path (the
+reply's exact waypoint clearances; worst run), the length against the case's reference
+(tools/suite.py: any-angle for holonomic motion, the best known Dubins length) with and without
+clearance, and the answer times. Issue 19's clearance target: smallest clearance >= 0.9 x
+min(preferred, the widest route's room), length <= 1.10 x the reference.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from planner_service.planning.pipeline import plan
 from planner_service.protocol.errors import PlanningError
 from planner_service.protocol.requests import parse_plan_request
 from planner_service.tools.progress import Progress
-from planner_service.tools.suite import load_cases, references, suite_file, suite_motions
+from planner_service.tools.suite import SHORTEST, load_cases, references, suite_file, suite_motions
 
 
 def one_plan(case, occupancy_map, request: dict) -> dict:
@@ -70,7 +70,7 @@ def run_clearance_bench(args) -> int:
             for _ in range(args.runs):  # alternated: the machine's drift falls on both alike
                 with_clearance.append(one_plan(case, occupancy_map, {**common, "motion": motion,
                                                                      "clearance": {"preferred": args.clearance}}))
-                without.append(one_plan(case, occupancy_map, {**common, "motion": motion}))
+                without.append(one_plan(case, occupancy_map, {**common, "motion": motion, **SHORTEST}))
                 done += 1
                 progress.update(done)
             reference = refs["dubins"] if motion == "dubins" else refs["holonomic"]
@@ -84,8 +84,9 @@ def run_clearance_bench(args) -> int:
 
 
 def report(results: dict) -> str:
-    lines = [f"clearance.preferred {results['preferred']} m, {results['runs']} runs per row and as many without, "
-             f"time limit {results['time_limit']} s; lengths against the case's reference",
+    lines = [f"clearance.preferred {results['preferred']} m, {results['runs']} runs per row and as many of the "
+             f"shortest path (without: weight 0), time limit {results['time_limit']} s; lengths against the case's "
+             "reference",
              "", "| case | motion | solved | margin (fell back) | smallest clearance, worst (without, median) | "
                  "length ratio median / worst (without) | answered median s (without) |",
              "|---|---|---|---|---|---|---|"]

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 
 from planner_service.protocol.requests import (
+    DEFAULT_CLEARANCE_WEIGHT,
     DEFAULT_GOAL_TOLERANCE,
     DEFAULT_MOTION,
     DEFAULT_PLANNER,
+    DEFAULT_PREFERRED_CLEARANCE,
     DEFAULT_ROBOT_RADIUS,
     DEFAULT_TIME_LIMIT,
     DEFAULT_TURNING_RADIUS,
@@ -40,12 +42,18 @@ def add_request_flags(p: argparse.ArgumentParser, *, single_planner: bool = True
 
 def add_clearance_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clearance", type=float, metavar="METRES",
-                   help="keep this far from obstacles where the route has room (request field clearance.preferred)")
+                   help="keep this far from obstacles where the route has room (request field clearance.preferred; "
+                        f"default {DEFAULT_PREFERRED_CLEARANCE} m, 0: the shortest path)")
+    p.add_argument("--clearance-weight", type=float, metavar="W",
+                   help="the price of falling short of it in the reply's cost (clearance.weight, 1/m; "
+                        f"default {DEFAULT_CLEARANCE_WEIGHT}, 0: the shortest path)")
 
 
-def clearance_fields(preferred: float | None) -> dict:
-    """A plan request's clearance field for ``--clearance`` (none without it)."""
-    return {} if preferred is None else {"clearance": {"preferred": preferred}}
+def clearance_fields(preferred: float | None, weight: float | None = None) -> dict:
+    """A plan request's clearance field for ``--clearance`` and ``--clearance-weight`` (none, the
+    defaults, without either)."""
+    given = {key: value for key, value in (("preferred", preferred), ("weight", weight)) if value is not None}
+    return {"clearance": given} if given else {}
 
 
 def add_planner_flag(p: argparse.ArgumentParser) -> None:
@@ -67,6 +75,6 @@ def request_from_args(args: argparse.Namespace, map_name: str, **override) -> di
     for key in ("planner", "target_length", "max_iterations", "seed"):
         if getattr(args, key, None) is not None:
             request[key] = getattr(args, key)
-    request.update(clearance_fields(getattr(args, "clearance", None)))
+    request.update(clearance_fields(getattr(args, "clearance", None), getattr(args, "clearance_weight", None)))
     request.update(override)
     return request

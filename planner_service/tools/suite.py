@@ -37,6 +37,8 @@ ABLATION = ("informed_rrtstar_corridor", "informed_rrtstar_connect")
 MOTIONS = ("dubins", "holonomic")
 CUT_OFF_SLACK = 0.2  # an unsolvable query must be answered within the time limit plus this
 CURVE_POINTS = 60  # times at which the length-against-time curve is sampled
+# The suite measures lengths against the shortest known: its requests ask for no clearance.
+SHORTEST = {"clearance": {"weight": 0}}
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,7 @@ def run_suite(args) -> int:
     motions = suite_motions(args)
     # The planners' rows run to the time limit (what each reaches in it); the default runs once
     # more as a client sends it, stopping when its cost has converged (PROTOCOL.md, "converge").
-    common = {"time_limit": args.time_limit, "converge": False}
+    common = {"time_limit": args.time_limit, "converge": False, **SHORTEST}
     results = {"time_limit": args.time_limit, "runs": args.runs, "first_seed": args.first_seed, "cases": []}
     for case in cases:
         occupancy_map = resolve_map(case.map, args.maps)
@@ -196,7 +198,7 @@ def update_references(cases: list[Case], args) -> int:
         occupancy_map.clearance(False)
         best = None
         for planner in REFERENCE_PLANNERS:
-            request = case.request(motion="dubins", planner=planner, time_limit=args.time_limit)
+            request = case.request(motion="dubins", planner=planner, time_limit=args.time_limit, **SHORTEST)
             for run in run_many(f"{case.name} dubins {planner} {args.time_limit:g} s", request, occupancy_map, args):
                 if run["ok"] and (best is None or run["length"] < best[0]):
                     best = (run["length"], planner)
