@@ -13,7 +13,7 @@ from ompl import geometric as og
 from planner_service.planning.guidance import Corridor
 from planner_service.planning.maps import load_map
 from planner_service.planning.pipeline import Planning
-from planner_service.planning.staged_solve import StagedSolve
+from planner_service.planning.staged_solve import GOOD_PATH_SLACK, StagedSolve
 from planner_service.planning.termination import FROM_A_GOOD_PATH, Convergence
 from planner_service.protocol.requests import parse_plan_request
 from tests.conftest import CLASSIC, MAPS
@@ -72,16 +72,16 @@ def straight_corridor(length: float) -> Corridor:
     return Corridor(np.column_stack([taut, [0.0, 0.0]]), taut)
 
 
-def test_only_a_path_to_the_goal_as_short_as_the_corridor_pulled_taut_starts_the_count(classic_solve):
-    """The count starts from a path handed over when it reaches the goal and is no longer than the
-    corridor, as the reply would answer with it: shortened, or without the request's simplify as
-    the planner found it."""
+def test_only_a_path_to_the_goal_about_as_short_as_the_corridor_pulled_taut_starts_the_count(classic_solve):
+    """The count starts from a path handed over when it reaches the goal and is no longer than
+    GOOD_PATH_SLACK x the corridor, as the reply would answer with it: shortened, or without the
+    request's simplify as the planner found it."""
     staged, solved = classic_solve
     problem = staged.problem
     firsts = [path for path, _ in solved.found[:2]]  # the hand-over's shortened copies, to the goal
-    shortest = min(map(problem.length, firsts))
-    for corridor, reaches_goal, counts in ((straight_corridor(shortest + 0.01), True, True),
-                                           (straight_corridor(shortest - 0.01), True, False),
+    taut = min(map(problem.length, firsts)) / GOOD_PATH_SLACK  # the corridor's length it just meets
+    for corridor, reaches_goal, counts in ((straight_corridor(taut + 0.01), True, True),
+                                           (straight_corridor(taut - 0.01), True, False),
                                            (straight_corridor(100.0), False, False)):
         again = StagedSolve(problem, time.perf_counter())
         again._hand_over(firsts, corridor, reaches_goal)
@@ -89,7 +89,7 @@ def test_only_a_path_to_the_goal_as_short_as_the_corridor_pulled_taut_starts_the
     raw = StagedSolve(problem.__class__(parse_plan_request({**CLASSIC, "motion": "dubins", "simplify": False}),
                                         problem.map).set_up(), time.perf_counter())
     long_path = max(firsts, key=problem.length)
-    raw._hand_over([long_path], straight_corridor(problem.length(long_path) - 0.01), True)
+    raw._hand_over([long_path], straight_corridor(problem.length(long_path) / GOOD_PATH_SLACK - 0.01), True)
     assert raw.handed_over_at is None  # its copy may be shorter, but the reply would answer with it as found
 
 

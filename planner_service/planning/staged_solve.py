@@ -38,6 +38,13 @@ TURN = 0.025
 # 1-4% of the best known after 4-30 ms; RRT-Connect's, simplified, 1.26-1.59 x at the median in
 # bench --suite), and the shorter of the two is handed over.
 LATTICE_AFTER_TREE = 0.05
+# A first path at most this much longer than the grid corridor pulled taut starts the convergence
+# count (_hand_over). A car's path is seldom shorter than that taut line (a line, not a curve): the
+# lattice's came 0.1-2.4% longer in the mazes and on the classic query. Measured (in process, 8
+# runs, two rounds, 1.0 against 1.02): the Dubins answers in the maze 390 -> 102 ms, in the narrow
+# maze (with the default clearance) 377 -> 78 ms, on the classic query 134 -> 74 ms, for paths
+# 0.5-2.7% longer (the maze 1.030 -> 1.057 x the best known, the classic query 1.021 -> 1.019).
+GOOD_PATH_SLACK = 1.02
 JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 # The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
@@ -203,15 +210,20 @@ class StagedSolve:
         LATTICE, or a request with an iteration budget: Hybrid-A* alone first (a wall-clock turn
         would make a budgeted run depend on the machine; the search gets as many expansions as
         the budget, beside its share of the time, as OMPL's iterations stop beside the time
-        limit). Returns what was found (None: nothing) and the tree's last status (None: no turn)."""
+        limit). A trial's Hybrid-A* is made already (to give up at once if it cannot start): it has
+        the first turn (in a tight maze, where it finds the path in its first turn, the tree's would
+        come first for nothing). Returns what was found (None: nothing) and the tree's last status
+        (None: no turn)."""
         p, req = self.problem, self.problem.request
         taking_turns = p.config.first_solution == TREE_THEN_LATTICE and req.max_iterations is None
         lattice, lattice_left, status = self.lattice, LATTICE_SHARE * req.time_limit, None
+        tree_turn = lattice is None
         while lattice_left > 0 and not (lattice is not None and lattice.done):
-            if taking_turns:
+            if taking_turns and tree_turn:
                 status = self._solve_with(tree, seconds=TURN)
                 if p.ss.haveExactSolutionPath():
                     return (self._take_paths(), status, tree), status
+            tree_turn = True
             t = time.perf_counter()
             time_left = req.time_limit - (t - self.t0)
             if time_left <= 0:  # a time limit shorter than a few turns
@@ -303,18 +315,18 @@ class StagedSolve:
     def _hand_over(self, first_paths: list, corridor, reaches_goal: bool) -> tuple[np.ndarray, list, int]:
         """The first paths, each shortened by the simplifier (copies), and the shortest copy as
         poses for the optimiser's tree to grow along: (those poses, the copies, the shortest's
-        index). A path to the goal that is no longer than the grid corridor pulled taut (as the
-        reply would answer with it: shortened, or without the request's simplify as found) starts
-        the convergence count (termination.py): the optimiser, which first regrows its tree along
-        it, has FROM_A_GOOD_PATH to improve on it, and seldom does; a longer one may wander, and
-        the count waits for the optimiser's own path."""
+        index). A path to the goal that is no longer than GOOD_PATH_SLACK x the grid corridor pulled
+        taut (as the reply would answer with it: shortened, or without the request's simplify as
+        found) starts the convergence count (termination.py): the optimiser, which first regrows its
+        tree along it, has FROM_A_GOOD_PATH to improve on it, and seldom does; a longer one may
+        wander, and the count waits for the optimiser's own path."""
         p, req = self.problem, self.problem.request
         simplifier = og.PathSimplifier(p.si, p.goal)
         shortened = [p.simplified(path, HAND_OVER_SIMPLIFY * req.time_limit, simplifier) for path in first_paths]
         lengths = [p.length(path) for path in shortened]
         chosen = int(np.argmin(lengths))
         answered = lengths[chosen] if req.simplify else min(p.length(path) for path in first_paths)
-        if reaches_goal and corridor is not None and answered <= corridor.length:
+        if reaches_goal and corridor is not None and answered <= GOOD_PATH_SLACK * corridor.length:
             self.handed_over_at = (time.perf_counter() - self.t0, answered)
         states = p.states(shortened[chosen])
         spacing = max(HAND_OVER_SPACING, lengths[chosen] / HAND_OVER_POSES)

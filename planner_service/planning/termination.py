@@ -13,11 +13,12 @@ is at least ``min_seconds`` (0.1 s) long. A share, not a fixed stretch, so the r
 on a fast map and a slow one. Measured on the suite's solvable cases (8 runs each, Dubins and
 holonomic): with half and 50 ms, the forest's Dubins paths came out 25% longer than at the time
 limit (a plateau before a late improvement); with two thirds and 0.1 s, within 1-4% at the median.
-A first path handed over that is already as short as the grid corridor pulled taut starts the
-count (``start_from``), with a least stretch of FROM_A_GOOD_PATH: the optimiser must improve on it
-within that to go on. It first regrows its tree along the path handed over and seldom does, so
-such a path is mostly the answer, 50 ms after it was found (staged_solve.py; measured in
-docs/benchmarks.md, "Where a car's answer time goes").
+A first path handed over that is already about as short as the grid corridor pulled taut (at most
+GOOD_PATH_SLACK, 2%, longer: staged_solve.py) starts the count (``start_from``), with a least
+stretch of FROM_A_GOOD_PATH: the optimiser must improve on it within that to go on. It first
+regrows its tree along the path handed over and seldom does, so such a path is mostly the answer,
+50 ms after it was found (staged_solve.py; measured in docs/benchmarks.md, "Where a car's answer
+time goes").
 """
 
 from __future__ import annotations
