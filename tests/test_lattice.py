@@ -117,8 +117,9 @@ def test_the_default_starts_car_like_motion_in_a_tight_maze_from_the_lattice(maz
 @pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
 def test_a_time_limit_shorter_than_the_turns_still_answers_the_closest_path_when_allowed(maze, motion):
     """The turns end at the time limit; RRT-Connect's approximate path from them is the answer
-    (it was once cleared between turns, and the request failed no_solution)."""
-    request = {**NARROW, "motion": motion, "time_limit": 0.03, "allow_approximate": True}
+    (it was once cleared between turns, and the request failed no_solution). The shortest path:
+    a clearance margin's search would take much of so short a time."""
+    request = {**NARROW, "motion": motion, "time_limit": 0.03, "allow_approximate": True, "clearance": {"weight": 0}}
     reply = plan(parse_plan_request(request), {maze.name: maze}).reply.wire()
     assert reply["status"] in ("approximate", "exact")
     check_path(reply, request, MAPS / "maze_narrow.yaml")

@@ -297,6 +297,17 @@ def test_a_request_without_clearance_keeps_the_default_and_weight_0_is_the_short
     assert reply.cost == pytest.approx(reply.length + 2.0 * np.sum(0.5 * (short[1:] + short[:-1]) * steps), abs=1e-3)
 
 
+def test_a_weight_too_small_to_pay_for_the_way_round_gets_the_shortest_path(tb3):
+    """On the classic query the way round the pillars with 0.15 m to spare is about 0.56 m longer
+    than the shortest, which runs about 0.09 m x m short of 0.15 m (the grid corridors' estimate):
+    worth it from a weight of about 6. At weight 1 the plan is the shortest path and says it kept
+    no margin; at the default weight it keeps the margin."""
+    _, cheap = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance={"weight": 1.0})
+    assert cheap.reply.clearance_margin == 0.0 and cheap.reply.waypoints.clearance.min() < 0.05
+    _, dear = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance={"weight": 20.0})
+    assert dear.reply.clearance_margin == 0.15
+
+
 def test_a_margin_that_leaves_no_room_to_turn_is_made_smaller_and_the_reply_says_so(tmp_path):
     """A corridor 0.7 m wide and a goal behind the robot: a Dubins robot (turning radius 0.2 m)
     must turn round in it, which fits its own disc (0.4 m of the 0.595 m its centre may use) but

@@ -9,8 +9,14 @@ that margin, smaller ones are tried (STEPS), then none (pipeline.py). A margin i
 OMPL's optimisers call an objective written in Python tens of thousands of times a second, and such
 a cost (length plus the shortfall of clearance along the path) converged neither in time nor away
 from the walls (measured on the classic query: docs/benchmarks.md, "Keeping away from walls",
-where ``bench --suite --clearance`` measures this margin). The request's ``weight`` prices the
-shortfall in the reply's cost (requests.ClearanceRequest.shortfall_cost); 0 asks for no margin.
+where ``bench --suite --clearance`` measures this margin).
+
+The request's ``weight`` prices the shortfall: the cost of a path is its length plus ``weight`` x
+the integral of how far it falls short of the preferred clearance
+(requests.ClearanceRequest.shortfall_cost). The margin is kept when the way round with it costs no
+more than the shortest way, both estimated on the grid corridor pulled taut; else the path is the
+shortest. So ``weight`` says how much longer a path may get to keep away from walls: a metre of
+shortfall of 0.1 m is worth ``weight`` x 0.1 m of length. 0 asks for no margin at all.
 
 The widest route's bottleneck comes from the pieces of the clearance field's free space
 (reachability.py): the largest m for which start and goal lie in one piece at radius r + m,
@@ -21,8 +27,13 @@ whole path to its own room (a robot that must keep the margin everywhere cannot 
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 from planner_service.planning.clearance import ClearanceField
 from planner_service.planning.field_cache import FieldCache
+from planner_service.planning.guidance import Corridor, find_corridor
 from planner_service.planning.reachability import label_free_regions, same_free_region
 from planner_service.protocol.requests import PlanRequest
 
@@ -40,7 +51,15 @@ BISECTION = FieldCache(label_free_regions, size=1)
 
 
 def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
-    """The margin [m] to plan with beyond the robot's radius (0 when the request asks for none)."""
+    """The margin [m] to plan with beyond the robot's radius: the widest route's (route_margin),
+    when it is worth its length at the request's weight (worth_its_length), else 0."""
+    margin = route_margin(request, field)
+    return margin if margin > 0.0 and worth_its_length(request, field, margin) else 0.0
+
+
+def route_margin(request: PlanRequest, field: ClearanceField) -> float:
+    """The largest margin [m] the widest route from start to goal allows, up to the preferred
+    clearance (0 when the request asks for none)."""
     if not request.clearance.kept:
         return 0.0
     preferred = request.clearance.preferred
@@ -58,6 +77,39 @@ def clearance_margin(request: PlanRequest, field: ClearanceField) -> float:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if connected(mid) else (lo, mid)
     return PLAY * lo
+
+
+def worth_its_length(request: PlanRequest, field: ClearanceField, margin: float) -> bool:
+    """Whether the way round with ``margin`` costs no more than the shortest way, by the request's
+    cost (length plus weight x the clearance shortfall), both estimated on the grid corridor
+    pulled taut (guidance.py) for the disc with each margin (the largest of margin_steps with a
+    corridor; a car's trials may give less). The taut lines run through the coarse grid's cells,
+    cautious by up to a cell: they estimate, they do not bound."""
+    start, goal, radius = request.start[:2], request.goal[:2], request.robot_radius
+    shortest = find_corridor(field, radius, start, goal, smoothing=request.turning_radius)
+    if shortest is None:
+        return True  # no estimate: the trials decide
+    for step in margin_steps(margin):
+        kept = find_corridor(field, radius + step, start, goal, smoothing=request.turning_radius)
+        if kept is not None:
+            return estimated_cost(request, field, kept) <= estimated_cost(request, field, shortest)
+    return True
+
+
+def estimated_cost(request: PlanRequest, field: ClearanceField, corridor: Corridor) -> float:
+    """The request's cost of the corridor's taut line (its clearance read every field cell)."""
+    points = densified(corridor.taut, field.resolution)
+    clearance = field.at_many(points[:, 0], points[:, 1]) - request.robot_radius
+    return corridor.length + request.clearance.shortfall_cost(points, clearance)
+
+
+def densified(polyline: np.ndarray, spacing: float) -> np.ndarray:
+    """The polyline's points and, on each segment, points at most ``spacing`` apart."""
+    pieces = [polyline[:1]]
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        pieces.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.concatenate(pieces)
 
 
 def margin_steps(margin: float) -> tuple[float, ...]:

@@ -23,10 +23,13 @@ MOTIONS = ("dubins", "reeds_shepp", "holonomic")
 DEFAULT_MOTION = "dubins"
 DEFAULT_TURNING_RADIUS = 0.2  # m
 DEFAULT_ROBOT_RADIUS = 0.0525  # m: a TurtleBot3 Burger's disc
-# Kept from obstacles by default where the route has room (measured: docs/benchmarks.md, "Keeping
-# away from walls"): a TurtleBot3 localises to a few centimetres.
+# Kept from obstacles by default where the route has room (a TurtleBot3 localises to a few
+# centimetres), and the price of falling short of it, which decides whether keeping it is worth
+# its length (planning/clearance_margin.py). Measured (docs/benchmarks.md, "Keeping away from
+# walls"): 0.15 m keeps the demo's path 0.15 m from the pillars; with it, every suite case keeps its
+# margin from a weight of at most 13.4 (the warehouse, for the controller's disc), so 20.
 DEFAULT_PREFERRED_CLEARANCE = 0.15  # m from the robot's disc
-DEFAULT_CLEARANCE_WEIGHT = 1.0  # 1/m: a metre driven 0.1 m short of it costs as much as 0.1 m more path
+DEFAULT_CLEARANCE_WEIGHT = 20.0  # 1/m: a metre driven 0.1 m short of it is worth 2 m more path
 DEFAULT_TIME_LIMIT = 1.0  # s
 DEFAULT_GOAL_TOLERANCE = 0.1  # m
 DEFAULT_WAYPOINT_SPACING = 0.05  # m
