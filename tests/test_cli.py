@@ -65,7 +65,7 @@ def test_no_solution_exits_1(tmp_path):
 def test_plot_writes_a_png(tmp_path):
     png = tmp_path / "plan.png"
     out = cli("plan", *CLASSIC, "--planner", "rrtstar", "--motion", "holonomic", "--time-limit", "0.2",
-              "--plot", str(png))
+              "--clearance", "0", "--plot", str(png))
     assert out.returncode == 0, out.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "m," in out.stdout and str(png) in out.stdout

@@ -80,9 +80,10 @@ def planner_request(planner: str) -> dict:
     optimizing = planner in REGISTRY and REGISTRY[planner].optimizing or planner in OPTIMIZING
     # Seeded, so a run is reproducible; a planner that stops at its first path gets more time,
     # which costs nothing when it finds one (BFMT with Reeds-Shepp misses a quarter of 0.3 s runs,
-    # and under the suite's load it once took more than 1 s).
+    # and under the suite's load it once took more than 1 s). The shortest path: these are the
+    # planners' own tests (a clearance margin's plan would take part of the short time first).
     return {**CLASSIC, "planner": planner, "time_limit": TIME_LIMIT if optimizing else FIRST_PATH_LIMIT,
-            "target_length": TARGET_LENGTH, "seed": 7}
+            "target_length": TARGET_LENGTH, "seed": 7, "clearance": {"weight": 0}}
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,9 @@ SEEDS = (3, 11)
 # The suite's time limits are the benchmark's, on an idle machine (bench --suite checks them). Here
 # the suite shares two cores with the rest of the tests: where RRT-Connect's first path already
 # takes a good part of the second when idle, a 1 s budget would be a timed assertion.
-LOADED_MACHINE_TIME_LIMIT = {"maze_narrow": 3.0}
+# The warehouse is cold in each seeded plan's fresh process: the default clearance's grids and
+# corridors for it take 0.25 s of the second when idle.
+LOADED_MACHINE_TIME_LIMIT = {"maze_narrow": 3.0, "warehouse": 3.0}
 
 
 @pytest.fixture(scope="module")

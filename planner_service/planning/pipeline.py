@@ -88,25 +88,30 @@ class Planning:
             raise PlanningError(ErrorCode.NO_SOLUTION, f"no path: {why}")
         seeding.mark_used()
         t0 = time.perf_counter()  # the time limit counts the margin's search too
+        margins = margin_steps(clearance_margin(req, p.field))
+        # The margins' plans have their share of the time from here, not from t0: however long the
+        # margin's search took (a loaded machine, a cold map), the first gets its share, so a seeded
+        # plan that its time limit does not cut is the same plan (up to the request's time limit).
+        window = min(time.perf_counter() - t0 + MARGIN_SHARE[p.model.has_heading] * req.time_limit, req.time_limit)
         solved = None
-        for margin in margin_steps(clearance_margin(req, p.field)):
-            if time.perf_counter() - t0 >= MARGIN_SHARE[p.model.has_heading] * req.time_limit:
+        for margin in margins:
+            if time.perf_counter() - t0 >= window:
                 break
             self.margins_tried.append(margin)
-            solved = self._solve_with_margin(margin, t0, trace)
+            solved = self._solve_with_margin(margin, t0, window, trace)
             if solved is not None:
                 break
         if solved is None:  # no margin asked for, or it left no path: the robot's own disc
             solved = StagedSolve(p.set_up(), t0, trace).run()  # to the request's own time limit
         return finish(self.problem, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
 
-    def _solve_with_margin(self, margin: float, t0: float, trace: bool) -> Solved | None:
-        """The disc ``margin`` larger, within the margins' part of the time; None when that finds
-        no exact path (a car-like robot that cannot turn round with the margin, in a tight maze):
-        a smaller margin may, and else the rest of the time plans for the robot's own disc, the
+    def _solve_with_margin(self, margin: float, t0: float, window: float, trace: bool) -> Solved | None:
+        """The disc ``margin`` larger, until ``window`` seconds after t0; None when that finds no
+        exact path (a car-like robot that cannot turn round with the margin, in a tight maze): a
+        smaller margin may, and else the rest of the time plans for the robot's own disc, the
         problem made already."""
         req = self.request
-        within = req.model_copy(update={"time_limit": MARGIN_SHARE[self.problem.model.has_heading] * req.time_limit})
+        within = req.model_copy(update={"time_limit": window})
         with_margin = self.problem_class(within, self.map, margin).set_up()
         solved = StagedSolve(with_margin, t0, trace, trial=True).run()
         if not any(exact for _, exact in solved.found):
