@@ -364,7 +364,8 @@ def test_demo_ros2_reaches_the_goal_and_writes_a_rosbag2_folder(short_tmp):
 
     bag = short_tmp / "bag"
     run = subprocess.run([sys.executable, "-m", "planner_service", "demo", "--ros2", "--bag", str(bag)],
-                         capture_output=True, text=True, timeout=120, cwd=short_tmp)
+                         capture_output=True, text=True, timeout=120, cwd=short_tmp,
+                         env={**os.environ, "PLANNER_SIM_SPEED": "2"})  # twice real time: the same drive
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     summary = json.loads(run.stdout.strip().splitlines()[-1])
     assert summary["reached"] and summary["max_cross_track"] <= 0.05

@@ -28,7 +28,10 @@ from planner_service.tools.processes import Process, Processes, endpoint, free_p
 from planner_service.tools.replication_bench import report as replication_report
 from planner_service.tools.replication_bench import run_replication_bench
 
-RRT = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt"}
+# The transport's workload: a quick plan, the shortest path (the default clearance's margin and its
+# estimate would add planning time that the round trip does not measure)
+RRT = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5], "planner": "rrt",
+       "clearance": {"weight": 0}}
 
 
 def percentile(values, q):
