@@ -18,8 +18,10 @@ ou.setLogLevel(ou.LogLevel.LOG_ERROR)
 REPO = Path(__file__).resolve().parent.parent
 MAPS = REPO / "maps"
 TB3_YAML = MAPS / "turtlebot3_world.yaml"
+# The classic exercise's query, for the shortest path as the exercise asks for it (a test of the
+# default clearance sets "clearance": None, the defaults).
 CLASSIC = {"map": "turtlebot3_world", "start": [-1.5, -1.5, 0.0], "goal": [1.5, 1.5],
-           "goal_tolerance": 0.1, "robot_radius": 0.0525}
+           "goal_tolerance": 0.1, "robot_radius": 0.0525, "clearance": {"weight": 0}}
 
 
 OURS = ("planner-service-", "pymp-", "tmp", "ps-", "worlds-")  # what this suite's processes name things

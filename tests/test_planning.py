@@ -279,7 +279,7 @@ def test_a_request_without_clearance_keeps_the_default_and_weight_0_is_the_short
     preferred 0 both ask for the shortest path (the same path, seeded), whose cost is its length.
     A path that falls short of the preferred clearance costs more than its length: the integral
     of the shortfall times the weight, which the test computes from the reply's own waypoints."""
-    _, default = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11)
+    _, default = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance=None)
     assert default.reply.clearance_margin == DEFAULT_PREFERRED_CLEARANCE
     assert default.reply.waypoints.clearance.min() >= DEFAULT_PREFERRED_CLEARANCE - 1e-3
     assert default.reply.cost == pytest.approx(default.reply.length, abs=1e-6)
@@ -315,7 +315,7 @@ def test_a_margin_that_leaves_no_room_to_turn_is_made_smaller_and_the_reply_says
     place; for the car it tries half the margin (0.445 m: room to turn), and the reply says so."""
     corridor = load_map(write_map(tmp_path, "corridor", box_map(80, 16)))
     request = {**CLASSIC, "map": "corridor", "start": [2.0, 0.4, 0.0], "goal": [1.0, 0.4],
-               "clearance": {"preferred": 0.15}}
+               "clearance": {"preferred": 0.15}, "time_limit": 3.0}  # the half margin's plan in time, when loaded
     for motion, margin in (("holonomic", 0.15), ("dubins", 0.075)):
         reply = plan(parse_plan_request({**request, "motion": motion}), {"corridor": corridor}).reply
         assert reply.clearance_margin == margin, motion

@@ -36,9 +36,7 @@ from tests.exact_geometry import check_path
 # Its module-scoped fixtures start processes: the whole module runs on one pytest-xdist worker.
 pytestmark = pytest.mark.xdist_group("test_service")
 
-# A plan that takes its whole time limit (the shortest path: no margin's plan first, whose share of
-# a short time limit may end without a path on a loaded machine)
-SLOW = {"planner": "rrtstar", "converge": False, "clearance": {"weight": 0}}
+SLOW = {"planner": "rrtstar", "converge": False}  # a plan that takes its whole time limit
 RRT = {**CLASSIC, "planner": "rrt"}
 
 
