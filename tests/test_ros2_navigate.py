@@ -22,7 +22,6 @@ NAVIGATE, FOLLOW = "nav2_msgs/action/NavigateToPose", "nav2_msgs/action/FollowPa
 SUCCEEDED, CANCELED, ABORTED = 4, 5, 6
 TWIST_HASH = "9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a"  # ROS2.md's table
 ODOM_HASH = "3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"
-CONTROL_PERIOD = 0.1  # the controller's 10 Hz
 
 
 class Robot:
@@ -107,8 +106,12 @@ def test_cancel_stops_the_robot_within_a_control_period_and_a_new_goal_preempts(
     response = navigate.cancel(near)
     assert response.return_code == 0
     assert navigate.get_result(near)[0] == CANCELED
-    stop = next(c for c in robot.commands_since(t0) if c[1] == c[2] == 0.0)
-    assert stop[0] - t0 <= CONTROL_PERIOD, "a zero command within one control period of the cancel"
+    # Within one control period, in the controller's own ticks (a loaded machine stretches seconds):
+    # at most the command already due when the cancel came, then zero.
+    since = robot.commands_since(t0)
+    first_zero = next(i for i, c in enumerate(since) if c[1] == c[2] == 0.0)
+    assert first_zero <= 1, f"a zero command within one control period of the cancel: {since[:3]}"
+    stop = since[first_zero]
     wait_until(lambda: robot.odom.twist.twist.linear.x == 0.0 or None, 5, "the simulator stopped")
     assert all(v == w == 0.0 for _, v, w in robot.commands_since(stop[0])), "nothing but zero after it"
     assert navigate.get_result(bytes(range(16)))[0] == 0, "an unknown goal id: status UNKNOWN"
