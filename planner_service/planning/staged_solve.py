@@ -190,10 +190,8 @@ class StagedSolve:
         tree = getattr(og, FIRST_TREE if mode in (LATTICE, TREE_THEN_LATTICE) else mode)(p.si)
         status = None
         if mode in (LATTICE, TREE_THEN_LATTICE) and p.model.has_heading:
-            if self.trial:  # no turn for the tree where Hybrid-A* cannot even start
+            if self.trial:  # made first: it has the first turn, and none if it cannot even start
                 self.lattice = self._lattice_search()
-                if self.lattice.done:
-                    return [], None, tree
             found, status = self._lattice_turns(tree)
             if found is not None:
                 return found

@@ -22,12 +22,12 @@ from pathlib import Path
 from planner_service.service.client import PlannerClient
 from planner_service.tools.processes import Processes
 from planner_service.tools.service_bench import start_service
-from planner_service.tools.suite import load_cases, suite_file
+from planner_service.tools.suite import SHORTEST, load_cases, suite_file
 
 MOTIONS = ("dubins", "reeds_shepp")
 # The request's clearance settings per row: the defaults, and the shortest path.
-SETTINGS = {"default": {}, "weight 0": {"clearance": {"weight": 0}}}
-SHORTEST = "weight 0"
+SHORTEST_ROW = "weight 0"
+SETTINGS = {"default": {}, SHORTEST_ROW: SHORTEST}
 # Issue 19: the median round trip [s] per case; on the open maps the shortest path also at a length
 # <= LENGTH_TARGET x the best known.
 TARGETS = {"classic": 0.1, "forest": 0.1, "building": 0.1, "maze": 0.3, "maze_narrow": 0.3, "warehouse": 0.5}
@@ -108,7 +108,7 @@ def report(results: dict) -> str:
                   "at its length):"]
     for r in results["rows"]:
         target = TARGETS[r["case"]]
-        judged = r["clearance"] == SHORTEST and r["case"] in WITH_LENGTH
+        judged = r["clearance"] == SHORTEST_ROW and r["case"] in WITH_LENGTH
         ok = r["answer_median_s"] <= target and (not judged or r["ratio_median"] <= LENGTH_TARGET)
         length = f" at {r['ratio_median']:.3f} x the best known (<= {LENGTH_TARGET})" if judged else ""
         lines.append(f"- {'met' if ok else 'MISSED'}: {r['case']}, {r['motion']}, clearance "
