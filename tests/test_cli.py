@@ -98,7 +98,7 @@ def test_bench_prints_the_table_and_writes_json(tmp_path):
     (["--service", "--runs", "10", "--requests", "20", "--repeats", "1", "--clients", "2", "--big-map-side", "400"],
      {"overhead", "throughput_ratio", "two_instances", "memory_bundled_maps"}),
     (["--mapping", "--runs", "2"], {"scans", "uploads"}),
-    (["--answers", "--cases", "classic", "--runs", "1"], {"runs", "rows"}),
+    (["--answers", "--cases", "classic", "--runs", "1"], {"runs", "rows", "replans"}),
     (["--suite", "--clearance", "0.15", "--cases", "classic", "--motions", "holonomic", "--runs", "1"],
      {"preferred", "rows"}),
     (["--mazes", "1", "--maze-cells", "3", "--runs", "1", "--planners", "informed_rrtstar_lattice", "--time-limit",

@@ -37,7 +37,9 @@ def test_every_planner_and_motion_solves_the_classic_query(tb3, planner, motion)
     assert reply["map"] == "turtlebot3_world" and reply["motion"] == motion
     check_path(reply, request, TB3_YAML)
     assert reply["length"] >= math.dist(CLASSIC["start"][:2], CLASSIC["goal"]) - CLASSIC["goal_tolerance"]
-    assert reply["stats"]["validity_checks"] > 0 and reply["stats"]["tree_size"] > 1
+    # The last planner's tree: the optimiser's, or its start alone where the first path took all the
+    # time (the default's first path, its lattice search and hand-over, on a loaded machine)
+    assert reply["stats"]["validity_checks"] > 0 and reply["stats"]["tree_size"] >= 1
 
 
 @pytest.mark.parametrize("motion", MOTIONS)

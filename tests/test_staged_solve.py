@@ -39,10 +39,20 @@ def test_a_path_found_before_the_optimiser_starts_the_count():
     assert not improving.observe(0.05 + 1.1 * FROM_A_GOOD_PATH, 9.0)  # 10% better within the stretch
 
 
-def solve(request: dict, yaml_name: str) -> tuple[StagedSolve, object]:
+class Recording(StagedSolve):
+    """The staged solve, keeping the first paths as found, before the hand-over shortens them."""
+
+    firsts: list = []
+
+    def _hand_over(self, first_paths, corridor, reaches_goal):
+        self.firsts = list(first_paths)
+        return super()._hand_over(first_paths, corridor, reaches_goal)
+
+
+def solve(request: dict, yaml_name: str) -> tuple[Recording, object]:
     """The staged solve of a request without a seed, run in this process."""
     planning = Planning(parse_plan_request(request), load_map(MAPS / yaml_name))
-    staged = StagedSolve(planning.problem.set_up(), time.perf_counter())
+    staged = Recording(planning.problem.set_up(), time.perf_counter())
     return staged, staged.run()
 
 
@@ -55,15 +65,32 @@ def test_after_the_trees_first_path_the_lattice_searches_on_and_the_shorter_is_h
     """On turtlebot3_world RRT-Connect finds its path first (in its first turn: the lattice has not
     run); Hybrid-A* then searches on, and the shorter of the two, simplified, is handed over
     (RRT-Connect's wanders: 6-11 m, the lattice's about 4.5 m): the reply's first_path_by names
-    it. Both stay candidates for the answer, as the hand-over shortened them."""
+    it, and the hand-over's copy leads the candidates for the answer, shortened already."""
     staged, solved = classic_solve
     length = staged.problem.length
     assert staged.lattice is not None and staged.lattice.path is not None
-    (tree_path, tree_exact), (lattice_path, lattice_exact) = solved.found[:2]
-    assert tree_exact and lattice_exact and len(solved.found) >= 2
-    shorter = "lattice" if length(lattice_path) < length(tree_path) else "RRTConnect"
-    assert solved.first_path_by == shorter
-    assert min(length(tree_path), length(lattice_path)) < 1.06 * 4.328  # the query's best known Dubins length
+    tree_path, lattice_path = staged.firsts
+    assert length(lattice_path) < length(tree_path)
+    assert solved.first_path_by == "lattice" and solved.shortened >= 1 and solved.found[0][1]
+    assert length(solved.found[0][0]) <= length(lattice_path)
+    assert length(solved.found[0][0]) < 1.06 * 4.328  # the query's best known Dubins length
+
+
+def test_the_hand_over_shortens_the_shortest_first_path_first_and_the_others_only_while_none_is_good(classic_solve):
+    """Shortening RRT-Connect's path as well costs 10-20 ms with Reeds-Shepp motion; once the
+    lattice's, shortened, is within GOOD_PATH_SLACK of the corridor pulled taut, RRT-Connect's is
+    left alone (and is no candidate for the answer). Each copy says whether the simplifier
+    finished on it in its time (then the reply does not shorten it again)."""
+    staged, _ = classic_solve
+    problem = staged.problem
+    tree_path, lattice_path = staged.firsts
+    good = straight_corridor(problem.length(lattice_path))  # shortening never lengthens: its copy is good
+    for corridor, shortened in ((good, [1]), (straight_corridor(1.0), [1, 0])):
+        again = StagedSolve(problem, time.perf_counter())
+        _, copies, chosen = again._hand_over([tree_path, lattice_path], corridor, True)
+        assert [i for i, _, _ in copies] == shortened and chosen == 1
+        assert all(finished for _, _, finished in copies)  # a few ms, of HAND_OVER_SIMPLIFY x 5 s
+        assert (again.handed_over_at is not None) == (corridor is good)
 
 
 def straight_corridor(length: float) -> Corridor:
@@ -78,17 +105,17 @@ def test_only_a_path_to_the_goal_about_as_short_as_the_corridor_pulled_taut_star
     request's simplify as the planner found it."""
     staged, solved = classic_solve
     problem = staged.problem
-    firsts = [path for path, _ in solved.found[:2]]  # the hand-over's shortened copies, to the goal
-    taut = min(map(problem.length, firsts)) / GOOD_PATH_SLACK  # the corridor's length it just meets
+    shortened = solved.found[0][0]  # the hand-over's copy, to the goal
+    taut = problem.length(shortened) / GOOD_PATH_SLACK  # the corridor's length it just meets
     for corridor, reaches_goal, counts in ((straight_corridor(taut + 0.01), True, True),
                                            (straight_corridor(taut - 0.01), True, False),
                                            (straight_corridor(100.0), False, False)):
         again = StagedSolve(problem, time.perf_counter())
-        again._hand_over(firsts, corridor, reaches_goal)
+        again._hand_over([shortened], corridor, reaches_goal)
         assert (again.handed_over_at is not None) == counts
     raw = StagedSolve(problem.__class__(parse_plan_request({**CLASSIC, "motion": "dubins", "simplify": False}),
                                         problem.map).set_up(), time.perf_counter())
-    long_path = max(firsts, key=problem.length)
+    long_path = staged.firsts[0]
     raw._hand_over([long_path], straight_corridor(problem.length(long_path) / GOOD_PATH_SLACK - 0.01), True)
     assert raw.handed_over_at is None  # its copy may be shorter, but the reply would answer with it as found
 

@@ -103,15 +103,16 @@ class _SE2Model:
 
     def sample(self, s1, s2, spacing: float) -> np.ndarray:
         """Poses (N x 3) along the motion, at most ``spacing`` apart, both ends included."""
-        return self._poses_at(s1, s2, self.fractions(s1, s2, spacing))
+        return self.poses_at(s1, s2, self.fractions(s1, s2, spacing))
 
     def positions(self, s1, s2, spacing: float) -> np.ndarray:
         """Poses along the motion at most ``spacing`` apart, for a coarse clearance check: as
         ``sample`` but without the cusps a Reeds-Shepp sample searches for (ten times its cost); also
         the poses a path is handed over as."""
-        return self._poses_at(s1, s2, _SE2Model.fractions(self, s1, s2, spacing))
+        return self.poses_at(s1, s2, _SE2Model.fractions(self, s1, s2, spacing))
 
-    def _poses_at(self, s1, s2, ts: list[float]) -> np.ndarray:
+    def poses_at(self, s1, s2, ts) -> np.ndarray:
+        """Poses (N x 3) at the fractions ``ts`` of the motion's length (OMPL's interpolation)."""
         out = self._scratch
         poses = np.empty((len(ts), 3))
         for i, t in enumerate(ts):

@@ -88,6 +88,10 @@ class Planning:
             raise PlanningError(ErrorCode.NO_SOLUTION, f"no path: {why}")
         seeding.mark_used()
         t0 = time.perf_counter()  # the time limit counts the margin's search too
+        if req.previous_path:  # still valid (for the robot's own disc) to the goal: the answer, no margin sought
+            solved = StagedSolve(p.set_up(), t0, trace).answer_by_previous_path()
+            if solved is not None:
+                return finish(p, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
         margins = margin_steps(clearance_margin(req, p.field))
         # The margins' plans have their share of the time from here, not from t0: however long the
         # margin's search took (a loaded machine, a cold map), the first gets its share, so a seeded

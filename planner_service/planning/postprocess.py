@@ -61,7 +61,8 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
         candidates = [path]
     raw_length = min(p.length(path) for path in candidates)
     reached_target = req.target_length is not None and raw_length <= req.target_length
-    simplify_time = simplify(p, candidates) if req.simplify else 0.0
+    # The first paths to the goal that the hand-over shortened lead the candidates (solved.shortened)
+    simplify_time = simplify(p, candidates, solved.shortened if exact else 0) if req.simplify else 0.0
     path = min(candidates, key=p.length)
     length = p.length(path)
     check_waypoint_count(req, length, "the path found")
@@ -80,13 +81,14 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
                       solved.trace)
 
 
-def simplify(problem: Problem, candidates: list) -> float:
-    """Shortcut and smooth each candidate (the optimiser's and the first paths, these shortened
-    once already when one was handed over), replacing it in the list; the time taken."""
+def simplify(problem: Problem, candidates: list, shortened: int = 0) -> float:
+    """Shortcut and smooth each candidate but the first ``shortened`` (first paths the hand-over's
+    simplifier finished on: once more gains them 0-1%, for 10-30 ms with Reeds-Shepp motion),
+    replacing it in the list; the time taken."""
     t0 = time.perf_counter()
     limit = min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * problem.request.time_limit))
-    for i, path in enumerate(candidates):
-        candidates[i] = problem.simplified(path, limit)
+    for i in range(shortened, len(candidates)):
+        candidates[i] = problem.simplified(candidates[i], limit)
     return time.perf_counter() - t0
 
 

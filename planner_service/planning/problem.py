@@ -35,7 +35,9 @@ class Problem:
         self.validator: ArcMotionValidator | None = None
 
     def set_up(self) -> Problem:
-        """Make the OMPL objects (once OMPL's random numbers may be used in this process)."""
+        """Make the OMPL objects (once OMPL's random numbers may be used in this process), once."""
+        if self.ss is not None:
+            return self
         req = self.request
         self.ss = og.SimpleSetup(self.model.space)
         self.si = self.ss.getSpaceInformation()
@@ -86,6 +88,17 @@ class Problem:
         if self.model.has_heading and not self.path_valid(copy):  # a line's piece is the line
             return path
         return copy
+
+    def valid_prefix(self, states: list):
+        """The states as an OMPL path, up to the first that is invalid or whose motion from the
+        one before the exact validator refuses."""
+        path = og.PathGeometric(self.si)
+        path.append(states[0])
+        for a, b in zip(states, states[1:]):
+            if not (self.si.isValid(b) and self.validator.checkMotion(a, b)):
+                break
+            path.append(b)
+        return path
 
     def path_valid(self, path) -> bool:
         """Every motion of ``path`` passes the validator."""

@@ -15,6 +15,7 @@ from ompl import geometric as og
 from planner_service.planning.guidance import GuidedSampler, find_corridor
 from planner_service.planning.lattice import LatticeSearch
 from planner_service.planning.planners import CONVERGES, LATTICE, TREE_THEN_LATTICE
+from planner_service.planning.previous_path import previous_path
 from planner_service.planning.problem import Problem
 from planner_service.planning.termination import Convergence, IterationWatch, StopRule, termination_condition
 
@@ -45,8 +46,6 @@ LATTICE_AFTER_TREE = 0.05
 # maze (with the default clearance) 377 -> 78 ms, on the classic query 134 -> 74 ms, for paths
 # 0.5-2.7% longer (the maze 1.030 -> 1.057 x the best known, the classic query 1.021 -> 1.019).
 GOOD_PATH_SLACK = 1.02
-JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
-JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 # The reply's "stopped" (and "at_goal": the start meets the goal, nothing planned; "previous_path": the
 # request's previous path is still valid to the goal, and is the answer).
 STOPPED = ("converged", "time_limit", "target_length", "max_iterations", "first_solution")
@@ -64,6 +63,7 @@ class Solved:
     trace: list[tuple[float, float]] | None = field(default=None)  # (seconds, best raw length)
     stopped: str = "time_limit"  # why: see STOPPED
     first_path_by: str | None = None  # "RRTConnect", "lattice" (Hybrid-A*), "previous_path"; None: the planner
+    shortened: int = 0  # how many of ``found``, from the first, the simplifier has shortened already
 
 
 class StagedSolve:
@@ -84,11 +84,10 @@ class StagedSolve:
     def run(self) -> Solved:
         p, req = self.problem, self.problem.request
         found, sources = [], []  # the first paths, and what found each
-        first_solution_time, status, first, by = None, None, None, None
-        previous = self._previous_path() if req.previous_path else None
-        if previous is not None and previous[1]:  # still valid to the goal: the answer, at once
-            return Solved(ob.PlannerStatus.EXACT_SOLUTION, None, [(previous[0], True)],
-                          time.perf_counter() - self.t0, self.trace, "previous_path", "previous_path")
+        first_solution_time, status, first, by, shortened = None, None, None, None, 0
+        previous = previous_path(p) if req.previous_path else None
+        if previous is not None and previous[1]:  # still valid to the goal: the answer, at once, as it was
+            return self._answered_by(previous[0])
         self.still_valid = previous[0] if previous is not None else None
         if p.config.first_solution:
             found, status, first = self._first_path()
@@ -114,13 +113,16 @@ class StagedSolve:
             corridor = self._corridor()
             handed_over = None
             if firsts:
-                handed_over, shortened, chosen = self._hand_over(firsts, corridor, reaches_goal=bool(found))
+                handed_over, copies, chosen = self._hand_over(firsts, corridor, reaches_goal=bool(found))
                 if found:
                     by = sources[chosen]
-                    if req.simplify:  # the first paths as the hand-over shortened them
-                        found = [(short, exact) for short, (_, exact) in zip(shortened, found)]
+                    if req.simplify:  # the first paths as the hand-over shortened them (those it did)
+                        copies.sort(key=lambda copy: not copy[2])  # those the simplifier finished on first
+                        found = [(path, found[i][1]) for i, path, _ in copies]
+                        shortened = sum(finished for _, _, finished in copies)
                     if self._stops_early(found) == "target_length":
-                        return Solved(status, first, found, first_solution_time, self.trace, "target_length", by)
+                        return Solved(status, first, found, first_solution_time, self.trace, "target_length", by,
+                                      shortened)
             each_iteration = self._guide(planner, handed_over, corridor)
         status = self._solve_with(planner, each_iteration)
         if p.config.guided:
@@ -128,7 +130,16 @@ class StagedSolve:
         if first_solution_time is None and p.ss.haveExactSolutionPath() and self.trace:
             first_solution_time = self.trace[0][0]
         found += self._take_paths()
-        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by)
+        return Solved(status, planner, found, first_solution_time, self.trace, self._why_stopped(found), by, shortened)
+
+    def answer_by_previous_path(self) -> Solved | None:
+        """The request's previous path, when it is still valid to the goal; else None."""
+        previous = previous_path(self.problem)
+        return self._answered_by(previous[0]) if previous is not None and previous[1] else None
+
+    def _answered_by(self, previous) -> Solved:
+        return Solved(ob.PlannerStatus.EXACT_SOLUTION, None, [(previous, True)], time.perf_counter() - self.t0,
+                      self.trace, "previous_path", "previous_path", shortened=1)
 
     def _stops_early(self, found: list) -> str | None:
         """Before the optimiser: "target_length" when a path found meets the request's target,
@@ -151,33 +162,6 @@ class StagedSolve:
         if time.perf_counter() - self.t0 >= req.time_limit or not found:
             return "time_limit"
         return "first_solution"  # a planner that stops at its first path
-
-    def _previous_path(self) -> tuple[object, bool] | None:
-        """The request's previous path from the start, as far as it is still valid (a path of at
-        least two states), and whether it reaches the goal; None when not even its first motion is."""
-        p, req = self.problem, self.problem.request
-        start = p.model.state(*req.start)
-        poses = [p.model.state(*pose) for pose in req.previous_path]
-        join = self._join(start, poses)
-        if join is None:
-            return None
-        states = [start] + poses[join:]
-        path = self._valid_prefix(states)
-        if path.getStateCount() < 2:
-            return None
-        return path, path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1])
-
-    def _valid_prefix(self, states: list):
-        """The states as an OMPL path, up to the first that is invalid or whose motion from the
-        one before the exact validator refuses."""
-        p = self.problem
-        path = og.PathGeometric(p.si)
-        path.append(states[0])
-        for a, b in zip(states, states[1:]):
-            if not (p.si.isValid(b) and p.validator.checkMotion(a, b)):
-                break
-            path.append(b)
-        return path
 
     def _first_path(self) -> tuple[list, object, object]:
         """The first-path stage: (the paths found, OMPL's status, the planner that found them or
@@ -262,24 +246,8 @@ class StagedSolve:
         it ends at the goal; else None (its check is the field's, at its primitives' points)."""
         p = self.problem
         states = [p.model.state(*pose) for pose in poses]
-        path = self._valid_prefix(states)
+        path = p.valid_prefix(states)
         return path if path.getStateCount() == len(states) and p.goal.isSatisfied(states[-1]) else None
-
-    def _join(self, start, poses: list) -> int | None:
-        """Where the robot rejoins the previous path: the first of its poses (from the nearest
-        one on, within JOIN_REACH of the start) that a motion of at most JOIN_DETOUR times the
-        straight distance reaches: a robot a little off its path goes back onto it smoothly, not
-        by a loop (a Dubins curve to a pose just beside it is one)."""
-        model = self.problem.model
-        xy = np.array([model.xy(s) for s in poses])
-        distance = np.hypot(*(xy - np.array(model.xy(start))).T)
-        nearest = int(np.argmin(distance))
-        for j in range(nearest, len(poses)):
-            if distance[j] > JOIN_REACH:
-                break
-            if model.length(start, poses[j]) <= JOIN_DETOUR * distance[j] + 0.01:
-                return j
-        return None
 
     def _solve_with(self, planner, each_iteration=None, seconds: float | None = None):
         """Run ``planner`` until the time limit (or ``seconds`` from now, if sooner) or the watch stops it."""
@@ -311,26 +279,38 @@ class StagedSolve:
         return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2], smoothing=req.turning_radius)
 
     def _hand_over(self, first_paths: list, corridor, reaches_goal: bool) -> tuple[np.ndarray, list, int]:
-        """The first paths, each shortened by the simplifier (copies), and the shortest copy as
-        poses for the optimiser's tree to grow along: (those poses, the copies, the shortest's
-        index). A path to the goal that is no longer than GOOD_PATH_SLACK x the grid corridor pulled
-        taut (as the reply would answer with it: shortened, or without the request's simplify as
-        found) starts the convergence count (termination.py): the optimiser, which first regrows its
+        """The first paths shortened by the simplifier (copies), and the shortest copy as poses for
+        the optimiser's tree to grow along: (those poses, the copies as (index in ``first_paths``,
+        copy, whether the simplifier finished on it in its time), the shortest's index). A path to
+        the goal that is no longer than GOOD_PATH_SLACK x the grid corridor pulled taut (as the
+        reply would answer with it: shortened, or without the request's simplify as found) is good:
+        it starts the convergence count (termination.py): the optimiser, which first regrows its
         tree along it, has FROM_A_GOOD_PATH to improve on it, and seldom does; a longer one may
-        wander, and the count waits for the optimiser's own path."""
+        wander, and the count waits for the optimiser's own path. The paths are shortened shortest
+        first, and the rest are left once one is good: within 2% of the taut line, they have
+        little to gain on it, and shortening one costs 10-20 ms with Reeds-Shepp motion (the
+        classic query: RRT-Connect's path, when Hybrid-A*'s is good)."""
         p, req = self.problem, self.problem.request
         simplifier = og.PathSimplifier(p.si, p.goal)
-        shortened = [p.simplified(path, HAND_OVER_SIMPLIFY * req.time_limit, simplifier) for path in first_paths]
-        lengths = [p.length(path) for path in shortened]
-        chosen = int(np.argmin(lengths))
-        answered = lengths[chosen] if req.simplify else min(p.length(path) for path in first_paths)
-        if reaches_goal and corridor is not None and answered <= GOOD_PATH_SLACK * corridor.length:
-            self.handed_over_at = (time.perf_counter() - self.t0, answered)
-        states = p.states(shortened[chosen])
-        spacing = max(HAND_OVER_SPACING, lengths[chosen] / HAND_OVER_POSES)
+        seconds = HAND_OVER_SIMPLIFY * req.time_limit
+        good_below = GOOD_PATH_SLACK * corridor.length if reaches_goal and corridor is not None else -1.0
+        raw = [p.length(path) for path in first_paths]
+        copies, lengths = [], []
+        for i in sorted(range(len(first_paths)), key=raw.__getitem__):
+            began = time.perf_counter()
+            copy = p.simplified(first_paths[i], seconds, simplifier)
+            copies.append((i, copy, time.perf_counter() - began < seconds))
+            lengths.append(p.length(copy))
+            answered = lengths[-1] if req.simplify else raw[i]  # the shortest raw one comes first
+            if answered <= good_below:
+                self.handed_over_at = (time.perf_counter() - self.t0, answered)
+                break
+        chosen, shortest, _ = copies[int(np.argmin(lengths))]
+        states = p.states(shortest)
+        spacing = max(HAND_OVER_SPACING, min(lengths) / HAND_OVER_POSES)
         # Poses to grow a tree along: a Reeds-Shepp sample's cusps are not needed (a tenth of its cost).
         poses = np.concatenate([p.model.positions(a, b, spacing)[1:] for a, b in zip(states, states[1:])])
-        return poses, shortened, chosen
+        return poses, copies, chosen
 
     def _guide(self, planner, handed_over: np.ndarray | None, corridor):
         """Guide samples through the goal (see goals.py): the path handed over, then the corridor.

@@ -9,11 +9,19 @@ replanning to the same goal sends them. The first request is reported on its own
 the median and the worst round trip, the length against the case's best known Dubins length (the
 shortest path's target) and the path's smallest clearance. ``bench --suite`` measures the
 shortest path in a fresh process per run instead (nothing kept), the cold case.
+
+Replans (issue 19: a replan with a still-valid ``previous_path``, median <= 20 ms): from the
+default's path, ``--runs`` requests as the controller sends them as it drives: from a pose
+further along at each (a tenth of the way, two tenths, ...; every other one 1 cm beside the path
+and 0.02 rad off), with the rest of the path as ``previous_path``, rounded as the controller
+rounds it. The map is unchanged, so each should come back as the previous path
+(``stopped: previous_path``); the table says how many did.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import sys
 import time
@@ -33,6 +41,8 @@ SETTINGS = {"default": {}, SHORTEST_ROW: SHORTEST}
 TARGETS = {"classic": 0.1, "forest": 0.1, "building": 0.1, "maze": 0.3, "maze_narrow": 0.3, "warehouse": 0.5}
 LENGTH_TARGET = 1.05
 WITH_LENGTH = {"classic", "forest", "building"}
+REPLAN_TARGET = 0.02  # [s] the median replan with a still-valid previous_path
+ROUNDING = 4  # decimals of the previous path, as the controller sends it (clients/controller.py)
 
 
 def run_answer_bench(args) -> int:
@@ -47,7 +57,7 @@ def run_answer_bench(args) -> int:
             raise ValueError(f"bench --answers: no such solvable case {', '.join(unknown)} (known: "
                              f"{', '.join(c.name for c in cases)})")
         cases = [c for c in cases if c.name in asked]
-    rows = []
+    rows, replans = [], []
     with Processes() as group:
         _, connect = start_service(group, "--workers", "1")
         with PlannerClient(connect=[connect], timeout=30) as client:
@@ -58,7 +68,9 @@ def run_answer_bench(args) -> int:
                         rows.append(measure(client, case, motion, setting, args.runs))
                         say(f"  {case.name} {motion} clearance {setting}: "
                             f"{ms(rows[-1]['answer_median_s'])} at the median")
-    results = {"runs": args.runs, "rows": rows}
+                    replans.append(measure_replans(client, case, motion, args.runs))
+                    say(f"  {case.name} {motion} replans: {ms(replans[-1]['replan_median_s'])} at the median")
+    results = {"runs": args.runs, "rows": rows, "replans": replans}
     print(report(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
@@ -89,6 +101,25 @@ def measure(client, case, motion: str, setting: str, runs: int) -> dict:
             "smallest_clearance_worst": round(min(smallest), 4), "converged": converged}
 
 
+def measure_replans(client, case, motion: str, runs: int) -> dict:
+    """The replans of the module's docstring, along the default's path."""
+    request = case.request(motion=motion)
+    path = client.plan(**request).path.round(ROUNDING)
+    times, kept = [], 0
+    for i in range(1, runs + 1):
+        k = min(len(path) - 1, len(path) * i // (runs + 1))
+        x, y, yaw = path[k]
+        aside = 0.01 * (i % 2)  # [m] to the left, and twice that in radians
+        start = [x - aside * math.sin(yaw), y + aside * math.cos(yaw), yaw + 2 * aside]
+        t0 = time.perf_counter()
+        reply = client.plan(**{**request, "start": start, "previous_path": path[k:].tolist()})
+        times.append(time.perf_counter() - t0)
+        kept += reply.stopped == "previous_path"
+    return {"case": case.name, "motion": motion, "runs": runs, "path_poses": len(path),
+            "replan_median_s": round(statistics.median(times), 4), "replan_worst_s": round(max(times), 4),
+            "previous_path_kept": kept}
+
+
 def ms(seconds: float) -> str:
     return f"{seconds * 1e3:.0f} ms"
 
@@ -113,4 +144,18 @@ def report(results: dict) -> str:
         length = f" at {r['ratio_median']:.3f} x the best known (<= {LENGTH_TARGET})" if judged else ""
         lines.append(f"- {'met' if ok else 'MISSED'}: {r['case']}, {r['motion']}, clearance "
                      f"{r['clearance']}: {ms(r['answer_median_s'])}{length} (target <= {ms(target)})")
+    if results.get("replans"):
+        lines += replan_report(results["replans"])
     return "\n".join(lines)
+
+
+def replan_report(replans: list[dict]) -> list[str]:
+    lines = ["", "Replans with the rest of the default's path as previous_path, from poses along it, rounded as the "
+                 "controller sends it (target: the median <= 20 ms):", "",
+             "| case | motion | path's poses | replan (median / worst) | answered with the previous path |",
+             "|---|---|---|---|---|"]
+    for r in replans:
+        verdict = "met" if r["replan_median_s"] <= REPLAN_TARGET else "MISSED"
+        lines.append(f"| {r['case']} | {r['motion']} | {r['path_poses']} | {ms(r['replan_median_s'])} / "
+                     f"{ms(r['replan_worst_s'])} ({verdict}) | {r['previous_path_kept']}/{r['runs']} |")
+    return lines

@@ -1,0 +1,112 @@
+"""A previous path sent back as a controller sends it (rounded waypoints) is followed as the curve
+it was, not looped round waypoint by waypoint, and a replan on an unchanged map answers with it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner_service.planning.maps import load_map
+from planner_service.planning.motion import make_motion_model
+from planner_service.planning.pipeline import plan
+from planner_service.planning.previous_path import RUN_DEVIATION, runs, waypoint_arcs
+from planner_service.protocol.requests import parse_plan_request
+from tests.conftest import CLASSIC, MAPS
+from tests.exact_geometry import check_path
+
+CARS = ["dubins", "reeds_shepp"]
+BOX = (-3.0, -3.0, 3.0, 3.0)
+SPACING = 0.05  # [m] the reply's default waypoint spacing
+ROUNDING = 4  # decimals, as clients/controller.py sends its previous path
+
+
+def waypoints_of(model, poses: list[tuple[float, float, float]]) -> tuple[np.ndarray, float]:
+    """The model's curves through ``poses`` sampled as a reply's waypoints are, and their length."""
+    states = [model.state(*pose) for pose in poses]
+    pieces = [model.sample(a, b, SPACING) for a, b in zip(states, states[1:])]
+    waypoints = np.concatenate([pieces[0]] + [piece[1:] for piece in pieces[1:]])
+    return waypoints, sum(model.length(a, b) for a, b in zip(states, states[1:]))
+
+
+def rebuilt(model, waypoints: np.ndarray) -> tuple[list, list[int]]:
+    poses = [model.state(*pose) for pose in waypoints]
+    ends = runs(model, poses, waypoints)
+    return [poses[i] for i in ends], ends
+
+
+@pytest.mark.parametrize("motion", CARS)
+def test_the_waypoints_arcs_add_up_to_the_curve_they_were_sampled_from(motion):
+    """Exact on each arc and line; a piece across a switch from one to the other is off by
+    micrometres (the curves here have eight such switches)."""
+    model = make_motion_model(motion, 0.2, BOX)
+    waypoints, length = waypoints_of(model, [(0.0, 0.0, 0.0), (0.5, 0.6, 2.5), (-0.4, 1.0, -1.0)])
+    assert waypoint_arcs(waypoints).sum() == pytest.approx(length, abs=1e-4)
+
+
+poses = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-math.pi, math.pi))
+
+
+@settings(max_examples=40, deadline=None)
+@given(motion=st.sampled_from(CARS), through=st.lists(poses, min_size=2, max_size=4))
+def test_rounded_waypoints_come_back_as_their_curves_without_loops(motion, through):
+    """Rounded to 0.1 mm and 1e-4 rad, two waypoints 5 cm apart on a tightest turn cannot be joined
+    by the model's curve without a loop; the runs rebuild the curves instead: all the way, as long
+    as they were, and within RUN_DEVIATION of every waypoint."""
+    model = make_motion_model(motion, 0.2, BOX)
+    waypoints, length = waypoints_of(model, through)
+    sent = waypoints.round(ROUNDING)
+    states, ends = rebuilt(model, sent)
+    assert ends[0] == 0 and ends[-1] == len(sent) - 1
+    again = sum(model.length(a, b) for a, b in zip(states, states[1:]))
+    assert again == pytest.approx(length, abs=2e-3 * len(ends))
+    curve = np.concatenate([model.positions(a, b, 0.002)[:, :2] for a, b in zip(states, states[1:])])
+    off = np.min(np.hypot(*(curve[None, :, :] - sent[:, None, :2]).transpose(2, 0, 1)), axis=1)
+    assert off.max() <= RUN_DEVIATION + 2e-3
+
+
+@pytest.mark.parametrize("motion", CARS)
+def test_a_bend_round_a_point_is_not_straightened(motion):
+    """A path 5 cm aside of the straight line over 3 m is only millimetres longer than the line:
+    as long, within the rounding's gap, the line would be taken for it, but it passes too far from
+    the waypoints at the bend."""
+    model = make_motion_model(motion, 0.2, BOX)
+    waypoints, _ = waypoints_of(model, [(-1.5, 0.0, 0.0), (0.0, 0.05, 0.0), (1.5, 0.0, 0.0)])
+    states, _ = rebuilt(model, waypoints.round(ROUNDING))
+    assert len(states) > 2
+    curve = np.concatenate([model.positions(a, b, 0.002)[:, :2] for a, b in zip(states, states[1:])])
+    assert np.min(np.hypot(*(curve - [0.0, 0.05]).T)) <= RUN_DEVIATION
+
+
+@pytest.fixture(scope="module")
+def maze():
+    return load_map(MAPS / "maze.yaml")
+
+
+@pytest.mark.parametrize("motion", CARS)
+@pytest.mark.parametrize("where", ["turtlebot3_world", "maze"])
+def test_a_car_replanning_with_the_rest_of_its_path_as_the_controller_sends_it_gets_that_path_back(
+        tb3, maze, motion, where):
+    """The default request, then a replan from a pose along its path (1 cm aside, 0.02 rad off)
+    with the rest of it, rounded: the answer is that path, at once and as it was (not shortened
+    again), exactly valid, and without the clearance margin's search (clearance_margin 0)."""
+    maps = {tb3.name: tb3, maze.name: maze}
+    query = CLASSIC if where == "turtlebot3_world" else {"map": "maze", "start": [0.4, 0.4, 0.0], "goal": [3.6, 3.6]}
+    request = {**query, "motion": motion, "clearance": None, "seed": 4}
+    first = plan(parse_plan_request(request), maps).reply
+    sent = first.path.round(ROUNDING)
+    k = len(sent) // 3
+    x, y, yaw = sent[k]
+    replan = {**request, "start": [x - 0.01 * math.sin(yaw), y + 0.01 * math.cos(yaw), yaw + 0.02],
+              "previous_path": sent[k:].tolist()}
+    reply = plan(parse_plan_request(replan), maps).reply
+    assert reply.stopped == "previous_path" and reply.stats.first_path_by == "previous_path"
+    assert reply.clearance_margin == 0.0
+    check_path(reply.wire(), replan, MAPS / f"{where}.yaml")
+    rest = float(np.hypot(*np.diff(sent[k:, :2], axis=0).T).sum())
+    assert 0.99 * rest <= reply.length <= 1.01 * rest + 0.05  # the rest and the rejoining: no shortcut, no loop
+    gaps = np.min(np.hypot(*(reply.path[None, :, :2] - sent[k:, None, :2]).transpose(2, 0, 1)), axis=1)
+    assert gaps.max() <= 0.03 + RUN_DEVIATION  # each waypoint sent is on the answer (half its spacing, the rejoining)
