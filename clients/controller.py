@@ -62,6 +62,7 @@ HELD_TIME_LIMIT = 4.0
 NO_ROOM_AFTER = 3  # failed replans in a row (no_solution) before a held robot backs out for room
 RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
+PREVIOUS_PATH_DECIMALS = 4  # a replan's previous path, rounded: 0.1 mm and 1e-4 rad, a smaller request
 POSE_TOPICS = ("pose", "slam_pose")
 
 
@@ -260,7 +261,7 @@ class Controller:
         if st.seed is not None:
             request["seed"] = st.seed + result.replans
         if previous is not None and len(previous):  # where still valid, the service starts from it
-            request["previous_path"] = np.round(previous, 4).tolist()
+            request["previous_path"] = np.round(previous, PREVIOUS_PATH_DECIMALS).tolist()
         start = (pose["x"], pose["y"], pose["yaw"])
         now = clock.monotonic()
         map_end, service_end, backoff = now + st.map_timeout, now + st.outage_grace, RETRY_FIRST

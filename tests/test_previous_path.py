@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from clients.controller import PREVIOUS_PATH_DECIMALS as ROUNDING
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.pipeline import plan
@@ -21,7 +22,6 @@ from tests.exact_geometry import check_path
 CARS = ["dubins", "reeds_shepp"]
 BOX = (-3.0, -3.0, 3.0, 3.0)
 SPACING = 0.05  # [m] the reply's default waypoint spacing
-ROUNDING = 4  # decimals, as clients/controller.py sends its previous path
 
 
 def waypoints_of(model, poses: list[tuple[float, float, float]]) -> tuple[np.ndarray, float]:

@@ -165,6 +165,11 @@ class DubinsModel(_SE2Model):
 
 
 CUSP_PROBES = 64
+# Probe intervals per waypoint interval, on a long motion: with 8 (6 mm at 5 cm), the cusps of 3000
+# random motions (3 cm to 6 m) came out the same as with 2 and 1, at twice the cost; a reverse
+# hidden inside one interval is found by the chord test (_doubles_back) either way. A reply's
+# waypoints on the 88 m warehouse path took about 100 ms with 8.
+CUSP_PROBES_PER_WAYPOINT = 2
 HIDDEN_CUSP_SLACK = 1e-7  # [m] well above rounding; a reverse shorter than half of it goes unseen
 HIDDEN_CUSP_FINEST = 1e-8  # [m] a doubling-back interval is probed again, finer, down to this length
 
@@ -189,7 +194,7 @@ class ReedsSheppModel(_SE2Model):
 
     def fractions(self, s1, s2, spacing: float) -> list[float]:
         ts = super().fractions(s1, s2, spacing)
-        intervals = max(CUSP_PROBES, 8 * (len(ts) - 1))
+        intervals = max(CUSP_PROBES, CUSP_PROBES_PER_WAYPOINT * (len(ts) - 1))
         probes = [1e-9] + [(i + 0.5) / intervals for i in range(intervals)] + [1.0 - 1e-9]
         return sorted(ts + self._cusps(s1, s2, probes))
 

@@ -42,7 +42,7 @@ TARGETS = {"classic": 0.1, "forest": 0.1, "building": 0.1, "maze": 0.3, "maze_na
 LENGTH_TARGET = 1.05
 WITH_LENGTH = {"classic", "forest", "building"}
 REPLAN_TARGET = 0.02  # [s] the median replan with a still-valid previous_path
-ROUNDING = 4  # decimals of the previous path, as the controller sends it (clients/controller.py)
+ROUNDING = 4  # decimals of the previous path, as the controller rounds it (PREVIOUS_PATH_DECIMALS)
 
 
 def run_answer_bench(args) -> int:
