@@ -94,8 +94,9 @@ def headline() -> str:
     chaos = {r["scenario"]: r for r in json.loads((DOCS / "chaos-results.json").read_text())}
     fr079 = next(r for r in json.loads((DOCS / "slam-real-results.json").read_text())["logs"] if r["log"] == "fr079")
     ros2 = json.loads((DOCS / "ros2-results.json").read_text())
-    answers = {(r["case"], r["motion"], r["clearance"]): r
-               for r in json.loads((DOCS / "answer-results.json").read_text())["rows"]}
+    answer_results = json.loads((DOCS / "answer-results.json").read_text())
+    answers = {(r["case"], r["motion"], r["clearance"]): r for r in answer_results["rows"]}
+    replans = sorted(r["replan_median_s"] for r in answer_results["replans"])
     kept_d, kept_rs = answers["classic", "dubins", "default"], answers["classic", "reeds_shepp", "default"]
     classic_d, classic_rs = answers["classic", "dubins", "weight 0"], answers["classic", "reeds_shepp", "weight 0"]
     kept = min(kept_d["smallest_clearance_worst"], kept_rs["smallest_clearance_worst"])
@@ -107,8 +108,9 @@ def headline() -> str:
         f"{kept_d['answer_median_s'] * 1e3:.0f} ms (Dubins) and {kept_rs['answer_median_s'] * 1e3:.0f} ms",
         f"  (Reeds-Shepp) at the median, keeping at least {kept:.2f} m from the pillars; the shortest path",
         f"  in {classic_d['answer_median_s'] * 1e3:.0f} and {classic_rs['answer_median_s'] * 1e3:.0f} ms, at "
-        f"{classic_d['ratio_median']:.3f} and {classic_rs['ratio_median']:.3f} x the best known length "
-        f"(`bench --answers`).",
+        f"{classic_d['ratio_median']:.3f} and {classic_rs['ratio_median']:.3f} x the best known length; a replan",
+        f"  that the rest of the path still serves comes back with it in {replans[0] * 1e3:.0f}-"
+        f"{replans[-1] * 1e3:.0f} ms (the median per case) (`bench --answers`).",
         f"- **Planning service**: a plan's round trip over zenoh adds {o['overhead_p50_ms']:.1f} ms (median; "
         f"{o['overhead_p99_ms']:.1f} ms p99) to",
         f"  planning in process; after an upload the map is on every one of {after['instances']} instances from "

@@ -10,7 +10,7 @@ from ompl import geometric as og
 
 from planner_service.planning import dubins
 from planner_service.planning.maps import load_map
-from planner_service.planning.motion import make_motion_model
+from planner_service.planning.motion import PROBE, _SE2Model, make_motion_model
 from planner_service.planning.validity import ArcMotionValidator, ValidityChecker, check_spacing
 from tests.conftest import TB3_YAML, box_map, write_map
 from tests.exact_geometry import ExactObstacles
@@ -152,6 +152,28 @@ def test_dubins_closed_form_matches_ompl():
             ox, oy = model.point_at(a, b, float(t))
             assert math.hypot(ox - x, oy - y) < 1e-7
         assert np.max(np.hypot(np.diff(xs), np.diff(ys))) <= 0.05 + 1e-9
+
+
+def test_dubins_steering_from_the_closed_form_matches_ompls_curve_probed():
+    """A Dubins motion's waypoints come from the closed form (2.6 x faster than probing OMPL's
+    curve at each): the same poses and, where no segment is shorter than the probe, the same
+    curvature at each."""
+    rho = 0.2
+    model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
+    rng, compared = np.random.default_rng(6), 0
+    for _ in range(300):
+        scale = 10 ** rng.uniform(-2, 0.7)
+        p = rng.uniform(-1, 1, 6) * [scale, scale, math.pi, scale, scale, math.pi]
+        a, b = model.state(*p[:3]), model.state(*p[3:])
+        probed, closed = _SE2Model.drive(model, a, b, 0.05), model.drive(a, b, 0.05)
+        assert np.abs(probed[0][:, :2] - closed[0][:, :2]).max() < 1e-7
+        assert np.abs(np.remainder(probed[0][:, 2] - closed[0][:, 2] + math.pi, 2 * math.pi) - math.pi).max() < 1e-7
+        assert np.all(closed[2] == 1)
+        _, seg = dubins.shortest_word(*p, rho)
+        if min(length for length in seg if length > 0) * rho > 10 * PROBE:
+            compared += 1
+            assert np.array_equal(probed[1], closed[1])
+    assert compared > 250
 
 
 def test_a_reeds_shepp_cusp_on_a_probe_boundary_becomes_a_waypoint():

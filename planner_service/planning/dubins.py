@@ -95,6 +95,17 @@ def sample(x1, y1, th1, x2, y2, th2, rho, spacing, include_start=True):
     return sample_word(x1, y1, th1, word, seg, rho, spacing, include_start)
 
 
+def steering(x1, y1, th1, x2, y2, th2, rho, spacing):
+    """``sample``'s poses, each with the turn of the segment just after it (just before it, at
+    the end): +1 left, 0 straight, -1 right (the curvature in units of 1 / ``rho``)."""
+    word, seg = shortest_word(x1, y1, th1, x2, y2, th2, rho)
+    xs, ys, ths, length = sample_word(x1, y1, th1, word, seg, rho, spacing)
+    s = np.linspace(0.0, 1.0, len(xs)) * (length / rho)
+    s[-1] = np.nextafter(s[-1], -math.inf) if length > 0.0 else 0.0  # the end's segment is the one before it
+    turns = np.array(word)[np.searchsorted([seg[0], seg[0] + seg[1]], s, side="right")]
+    return xs, ys, ths, turns if length > 1e-9 else np.zeros(len(xs))
+
+
 def sample_word(x1, y1, th1, word, seg, rho, spacing, include_start=True):
     length = (seg[0] + seg[1] + seg[2]) * rho
     n = max(1, math.ceil(length / spacing - 1e-9))

@@ -163,6 +163,12 @@ class DubinsModel(_SE2Model):
 
     positions = sample
 
+    def drive(self, s1, s2, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As for any curve (forwards only), from the closed form: each segment's own turn."""
+        xs, ys, ths, turns = dubins.steering(s1.getX(), s1.getY(), s1.getYaw(), s2.getX(), s2.getY(), s2.getYaw(),
+                                             self.turning_radius, spacing)
+        return np.column_stack((xs, ys, ths)), turns / self.turning_radius, np.ones(len(xs), int)
+
 
 CUSP_PROBES = 64
 # Probe intervals per waypoint interval, on a long motion: with 8 (6 mm at 5 cm), the cusps of 3000
