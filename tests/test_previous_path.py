@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 
 from clients.controller import PREVIOUS_PATH_DECIMALS as ROUNDING
 from planner_service.planning.maps import load_map
-from planner_service.planning.motion import make_motion_model
+from planner_service.planning.motion import DubinsModel, make_motion_model
 from planner_service.planning.pipeline import plan
-from planner_service.planning.previous_path import RUN_DEVIATION, runs, waypoint_arcs
+from planner_service.planning.previous_path import RUN_DEVIATION, RUN_WORK, runs, waypoint_arcs
 from planner_service.protocol.requests import parse_plan_request
 from tests.conftest import CLASSIC, MAPS
 from tests.exact_geometry import check_path
@@ -79,6 +79,32 @@ def test_a_bend_round_a_point_is_not_straightened(motion):
     assert len(states) > 2
     curve = np.concatenate([model.positions(a, b, 0.002)[:, :2] for a, b in zip(states, states[1:])])
     assert np.min(np.hypot(*(curve - [0.0, 0.05]).T)) <= RUN_DEVIATION
+
+
+class CountedDubins(DubinsModel):
+    """The Dubins model, counting the curves it measures and the poses it samples."""
+
+    work = 0
+
+    def length(self, s1, s2):
+        self.work += 1
+        return super().length(s1, s2)
+
+    def poses_at(self, s1, s2, ts):
+        self.work += len(ts)
+        return super().poses_at(s1, s2, ts)
+
+
+def test_a_path_whose_end_no_run_reaches_is_followed_as_far_as_it_goes_in_bounded_work():
+    """40 m straight, then a last waypoint turned round (no curve reaches it in 5 cm): every
+    waypoint before it would be tried as a run's end, each with a run to the end (minutes); the
+    search stops within its budget, with the straight."""
+    model = CountedDubins(0.2, (-50.0, -50.0, 50.0, 50.0))
+    straight = np.column_stack([np.arange(800) * 0.05, np.zeros(800), np.zeros(800)])
+    waypoints = np.vstack([straight, [40.0, 0.0, math.pi]])
+    ends = runs(model, [model.state(*pose) for pose in waypoints], waypoints)
+    assert ends[0] == 0 and ends[-1] == 799
+    assert model.work <= 2 * RUN_WORK * len(waypoints)
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ JOIN_REACH = 1.0  # [m] from the start, where a previous path may be rejoined
 JOIN_DETOUR = 1.2  # a rejoining motion at most this much longer than the straight line
 RUN_GAP = 1e-3  # [m] a run's curve at most this much longer or shorter than the waypoints' arcs (the rounding)
 RUN_DEVIATION = 0.005  # [m] from a waypoint (``follows``)
+RUN_WORK = 60  # curves measured or sampled per waypoint at most, finding the runs (``runs``)
 
 
 def previous_path(problem) -> tuple[object, bool] | None:
@@ -74,31 +75,39 @@ def runs(model, poses: list, waypoints: np.ndarray) -> list[int]:
     """The indices of the waypoints that end the runs (see the module's docstring), the first
     waypoint's counted: the farthest run first, and a nearer one where no run goes on from there
     (a path that ends on a tightest turn is reached from before the turn). Where none reaches the
-    last waypoint, as far as any goes."""
+    last waypoint, as far as any goes. The search measures or samples at most RUN_WORK curves a
+    waypoint (a path whose end no run reaches would otherwise try every waypoint before it, each
+    with a run to the end: minutes for a straight 40 m long); past that, as far as it has come."""
     along = np.concatenate(([0.0], np.cumsum(waypoint_arcs(waypoints))))
-    last = len(poses) - 1
-    chain, dead, farthest = [(0, _run_ends(model, poses, waypoints, along, 0))], set(), [0]
-    while chain and chain[-1][0] < last:
+    passing = 2 * math.pi * model.turning_radius  # how far beyond a run's end another is looked for
+    last, budget = len(poses) - 1, [RUN_WORK * len(poses)]
+
+    def ends_from(a: int):
+        """Where a run from waypoint a may end, the farthest first (lazily: whether the curve passes
+        near the waypoints on the way is asked of each in turn)."""
+        reached, j = [], a + 1
+        while j <= last and along[j] - along[reached[-1] if reached else a] <= passing + RUN_GAP:
+            if abs(model.length(poses[a], poses[j]) - (along[j] - along[a])) <= RUN_GAP:
+                reached.append(j)
+            j += 1
+        budget[0] -= j - a
+        for b in reversed(reached):
+            budget[0] -= b - a
+            if budget[0] < 0:
+                return
+            if follows(model, poses, waypoints, along, a, b):
+                yield b
+
+    chain, dead, farthest = [(0, ends_from(0))], set(), [0]
+    while chain and chain[-1][0] < last and budget[0] >= 0:
         end = next(chain[-1][1], None)
         if end is None:
             dead.add(chain.pop()[0])
         elif end not in dead:
-            chain.append((end, _run_ends(model, poses, waypoints, along, end)))
+            chain.append((end, ends_from(end)))
             if end > farthest[-1]:
                 farthest = [a for a, _ in chain]
-    return [a for a, _ in chain] if chain else farthest
-
-
-def _run_ends(model, poses: list, waypoints: np.ndarray, along: np.ndarray, a: int):
-    """The waypoints a run from waypoint a may end at, the farthest first (lazily: whether the curve
-    passes near the waypoints on the way is asked of each in turn)."""
-    passing = 2 * math.pi * model.turning_radius  # how far beyond a run's end another is looked for
-    reached, j, last = [], a + 1, len(poses) - 1
-    while j <= last and along[j] - along[reached[-1] if reached else a] <= passing + RUN_GAP:
-        if abs(model.length(poses[a], poses[j]) - (along[j] - along[a])) <= RUN_GAP:
-            reached.append(j)
-        j += 1
-    return (j for j in reversed(reached) if follows(model, poses, waypoints, along, a, j))
+    return [a for a, _ in chain] if chain and chain[-1][0] == last else farthest
 
 
 def follows(model, poses: list, waypoints: np.ndarray, along: np.ndarray, a: int, b: int) -> bool:
