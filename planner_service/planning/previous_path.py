@@ -8,9 +8,8 @@ waypoint, such a path was a string of 1.3 m loops, refused, and every Dubins rep
 So the path is taken in runs: from a waypoint, the farthest later one that the motion model's own
 curve reaches in the length of the waypoints' arcs on the way (``waypoint_arcs``; within
 RUN_GAP) and passing near each (``follows``): the same curve, up to the rounding. Waypoints that
-no curve reaches so (on a tightest
-turn) are passed over, up to a turn's full circle on. A robot that turns in place follows the
-waypoints themselves (its motions are segments: no loops).
+no curve reaches so (on a tightest turn) are passed over, up to a turn's full circle on. A robot
+that turns in place follows the waypoints themselves (its motions are segments: no loops).
 """
 
 from __future__ import annotations
