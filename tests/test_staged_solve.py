@@ -13,6 +13,7 @@ from ompl import geometric as og
 from planner_service.planning.guidance import Corridor
 from planner_service.planning.maps import load_map
 from planner_service.planning.pipeline import Planning
+from planner_service.planning.postprocess import simplify
 from planner_service.planning.staged_solve import GOOD_PATH_SLACK, StagedSolve
 from planner_service.planning.termination import FROM_A_GOOD_PATH, Convergence
 from planner_service.protocol.requests import parse_plan_request
@@ -91,6 +92,21 @@ def test_the_hand_over_shortens_the_shortest_first_path_first_and_the_others_onl
         assert [i for i, _, _ in copies] == shortened and chosen == 1
         assert all(finished for _, _, finished in copies)  # a few ms, of HAND_OVER_SIMPLIFY x 5 s
         assert (again.handed_over_at is not None) == (corridor is good)
+
+
+def test_the_reply_shortens_a_path_only_where_it_beats_the_copies_by_the_convergence_margin(classic_solve):
+    """After the solve, a candidate is shortened when it is at least Convergence.by (0.5%) shorter
+    than every copy the hand-over's simplifier finished on, and left as it is otherwise."""
+    staged, solved = classic_solve
+    problem = staged.problem
+    copy, tree_path = solved.found[0][0], staged.firsts[0]  # the lattice's copy, RRT-Connect's path
+    assert problem.length(tree_path) > problem.length(copy) / (1 - Convergence.by)
+    candidates = [copy, tree_path]
+    simplify(problem, candidates, shortened=1)
+    assert candidates[1] is tree_path
+    candidates = [tree_path, copy]  # as if RRT-Connect's were the copy: the lattice's beats it
+    simplify(problem, candidates, shortened=1)
+    assert candidates[0] is tree_path and candidates[1] is not copy
 
 
 def straight_corridor(length: float) -> Corridor:

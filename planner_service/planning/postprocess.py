@@ -4,6 +4,7 @@ the shortest kept), its waypoints, and the reply of PROTOCOL.md with the run's s
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -13,6 +14,7 @@ from ompl import base as ob
 from planner_service.planning.checks import check_waypoint_count
 from planner_service.planning.problem import Problem
 from planner_service.planning.staged_solve import Solved
+from planner_service.planning.termination import Convergence
 from planner_service.planning.waypoint_notes import waypoint_notes
 from planner_service.protocol.errors import ErrorCode, PlanningError
 from planner_service.protocol.limits import SIMPLIFY_MAX_TIME
@@ -84,11 +86,17 @@ def finish(problem: Problem, solved: Solved, planning_time: float, started: floa
 def simplify(problem: Problem, candidates: list, shortened: int = 0) -> float:
     """Shortcut and smooth each candidate but the first ``shortened`` (first paths the hand-over's
     simplifier finished on: once more gains them 0-1%, for 10-30 ms with Reeds-Shepp motion),
-    replacing it in the list; the time taken."""
+    replacing it in the list; the time taken. A candidate less than the convergence rule's 0.5%
+    shorter than the shortest of those is left as it is too: the optimiser's path, regrown along
+    the copy handed over, gains 0.1-0.3% from it, for 20 ms with Reeds-Shepp motion (the classic
+    query with the default clearance, in process: 111 -> 84 ms, 4.574 -> 4.595 m at the median)."""
     t0 = time.perf_counter()
     limit = min(SIMPLIFY_MAX_TIME, max(0.05, 0.5 * problem.request.time_limit))
+    worth_it_below = (1.0 - Convergence.by) * min((problem.length(path) for path in candidates[:shortened]),
+                                                  default=math.inf)
     for i in range(shortened, len(candidates)):
-        candidates[i] = problem.simplified(candidates[i], limit)
+        if problem.length(candidates[i]) < worth_it_below:
+            candidates[i] = problem.simplified(candidates[i], limit)
     return time.perf_counter() - t0
 
 
