@@ -32,7 +32,7 @@ def previous_path(problem) -> tuple[object, bool] | None:
     start = model.state(*req.start)
     waypoints = np.asarray(req.previous_path, float)
     poses = [model.state(*pose) for pose in waypoints]
-    join = rejoin(model, start, poses)
+    join = rejoin(model, start, poses, waypoints[:, :2])
     if join is None:
         return None
     poses, waypoints = poses[join:], waypoints[join:]
@@ -45,12 +45,11 @@ def previous_path(problem) -> tuple[object, bool] | None:
     return path, whole and problem.goal.isSatisfied(states[-1])
 
 
-def rejoin(model, start, poses: list) -> int | None:
-    """Where the robot rejoins the previous path: the first of its poses (from the nearest one on,
-    within JOIN_REACH of the start) that a motion of at most JOIN_DETOUR times the straight
-    distance reaches: a robot a little off its path goes back onto it smoothly, not by a loop (a
-    Dubins curve to a pose just beside it is one)."""
-    xy = np.array([model.xy(s) for s in poses])
+def rejoin(model, start, poses: list, xy: np.ndarray) -> int | None:
+    """Where the robot rejoins the previous path: the first of its poses (``xy`` their positions;
+    from the nearest one on, within JOIN_REACH of the start) that a motion of at most JOIN_DETOUR
+    times the straight distance reaches: a robot a little off its path goes back onto it smoothly,
+    not by a loop (a Dubins curve to a pose just beside it is one)."""
     distance = np.hypot(*(xy - np.array(model.xy(start))).T)
     nearest = int(np.argmin(distance))
     for j in range(nearest, len(poses)):
