@@ -391,7 +391,10 @@ def test_ended_goals_beyond_the_kept_number_are_forgotten_oldest_first(monkeypat
         node.subscribe("/plan_now/_action/status", "action_msgs/msg/GoalStatusArray", arrays.append,
                        transient_local=True, read=read_goal_status_array)
         ids = [client.send_goal(goal_message()) for _ in range(5)]
-        assert [client.result(goal_id)[0] for goal_id in ids] == [actions.UNKNOWN] * 2 + [actions.SUCCEEDED] * 3
+        # The newest first: the server answers it once it has ended (it may end after send_goal
+        # returns), and by then the two oldest are forgotten.
+        statuses = [client.result(goal_id)[0] for goal_id in reversed(ids)][::-1]
+        assert statuses == [actions.UNKNOWN] * 2 + [actions.SUCCEEDED] * 3
         assert [g.goal_id for g in server.goals()] == ids[2:]
         wait_until(lambda: arrays and arrays[-1] == [(goal_id, actions.SUCCEEDED) for goal_id in ids[2:]], 5,
                    "a status array of the three kept goals")

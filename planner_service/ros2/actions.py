@@ -139,6 +139,7 @@ class ActionServer:
         goal_id = uuid_bytes(request.goal_id)
         response_type = T[f"{self.action_type}_GetResult_Response"]
         with self._lock:
+            self._expire()
             goal = self._goals.get(goal_id)
             if goal is not None and goal.active:
                 goal._waiting.append(reply)
@@ -188,6 +189,7 @@ class ActionServer:
                 return
             goal.status, goal.result, goal.ended_at = status, result, time.monotonic()
             self._ended.append(goal)
+            self._expire()  # before any reply: a client told this goal ended must find the kept set
             waiting, goal._waiting = goal._waiting, []
         response = _result_response(T[f"{self.action_type}_GetResult_Response"], status, result)
         for reply in waiting:  # the result first: a client waits for it, a monitor for the status
