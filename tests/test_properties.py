@@ -188,7 +188,7 @@ def test_our_dubins_paths_are_as_long_as_ompls(pair):
 
     a, b, rho = pair
     model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
-    _, _, _, length = dubins.sample(*a, *b, rho, 0.05)
+    length = sum(dubins.shortest_word(*a, *b, rho)[1]) * rho
     # Within OMPL's own DUBINS_EPS (x rho): a wrong word would be off by whole arcs, 2 pi rho at worst.
     assert length == pytest.approx(model.length(model.state(*a), model.state(*b)), abs=1e-6 * max(rho, 1.0))
 

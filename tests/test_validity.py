@@ -10,7 +10,7 @@ from ompl import geometric as og
 
 from planner_service.planning import dubins
 from planner_service.planning.maps import load_map
-from planner_service.planning.motion import PROBE, _SE2Model, make_motion_model
+from planner_service.planning.motion import make_motion_model
 from planner_service.planning.validity import ArcMotionValidator, ValidityChecker, check_spacing
 from tests.conftest import TB3_YAML, box_map, write_map
 from tests.exact_geometry import ExactObstacles
@@ -132,48 +132,91 @@ def test_dubins_closed_form_matches_ompl_where_rounding_once_made_a_full_circle(
     a = (0.44887602924501996, 0.5707995269266615, -0.45951737390244385)
     b = (1.5695850207095792, 0.4862143396945281, -0.05082356404575594)
     model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
-    _, _, _, length = dubins.sample(*a, *b, rho, 0.05)
+    length = sum(dubins.shortest_word(*a, *b, rho)[1]) * rho
     assert length == pytest.approx(model.length(model.state(*a), model.state(*b)), abs=1e-9)
     assert length == pytest.approx(1.12733, abs=1e-5)
 
 
-def test_dubins_closed_form_matches_ompl():
-    rho = 0.2
-    model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
-    rng = np.random.default_rng(5)
-    for _ in range(500):
-        p = rng.uniform([-1, -1, -math.pi, -1, -1, -math.pi], [1, 1, math.pi, 1, 1, math.pi])
-        if rng.random() < 0.3:
-            p[3:5] = p[0:2] + rng.uniform(-0.3, 0.3, 2)  # short motions: the CCC words
-        a, b = model.state(*p[:3]), model.state(*p[3:])
-        xs, ys, _, length = dubins.sample(*p, rho, 0.05)
-        assert length == pytest.approx(model.length(a, b), abs=1e-9)
-        for t, x, y in zip(np.linspace(0, 1, len(xs)), xs, ys):
-            ox, oy = model.point_at(a, b, float(t))
-            assert math.hypot(ox - x, oy - y) < 1e-7
-        assert np.max(np.hypot(np.diff(xs), np.diff(ys))) <= 0.05 + 1e-9
-
-
-def test_dubins_steering_from_the_closed_form_matches_ompls_curve_probed():
-    """A Dubins motion's waypoints come from the closed form (2.6 x faster than probing OMPL's
-    curve at each): the same poses and, where no segment is shorter than the probe, the same
-    curvature at each."""
-    rho = 0.2
-    model = make_motion_model("dubins", rho, (-5, -5, 5, 5))
-    rng, compared = np.random.default_rng(6), 0
-    for _ in range(300):
-        scale = 10 ** rng.uniform(-2, 0.7)
+def random_motions(model, count: int, seed: int):
+    """Motions from 1 cm to 20 m; some end with the start's heading (straight lines, ties
+    between words), some where they start (turns on the spot)."""
+    rng = np.random.default_rng(seed)
+    for i in range(count):
+        scale = 10 ** rng.uniform(-2, 1.3)
         p = rng.uniform(-1, 1, 6) * [scale, scale, math.pi, scale, scale, math.pi]
-        a, b = model.state(*p[:3]), model.state(*p[3:])
-        probed, closed = _SE2Model.drive(model, a, b, 0.05), model.drive(a, b, 0.05)
-        assert np.abs(probed[0][:, :2] - closed[0][:, :2]).max() < 1e-7
-        assert np.abs(np.remainder(probed[0][:, 2] - closed[0][:, 2] + math.pi, 2 * math.pi) - math.pi).max() < 1e-7
-        assert np.all(closed[2] == 1)
-        _, seg = dubins.shortest_word(*p, rho)
-        if min(length for length in seg if length > 0) * rho > 10 * PROBE:
-            compared += 1
-            assert np.array_equal(probed[1], closed[1])
+        if i % 10 == 0:
+            p[5] = p[2]
+        if i % 13 == 0:
+            p[3:5] = p[:2]
+        yield model.state(*p[:3]), model.state(*p[3:])
+
+
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
+def test_the_closed_forms_are_ompls_curves(motion):
+    """The closed form picks OMPL's word (its length is OMPL's distance) and its poses are OMPL's
+    interpolation: the validator checked the very curve the waypoints are taken from."""
+    rho = 0.2
+    model = make_motion_model(motion, rho, (-30, -30, 30, 30))
+    ts = np.linspace(0.0, 1.0, 11)
+    for a, b in random_motions(model, 1500, seed=5):
+        assert sum(abs(u) for u in model.word(a, b)[1]) * rho == pytest.approx(model.length(a, b), abs=1e-9)
+        ours, theirs = model.poses_at(a, b, ts), ompl_poses(model, a, b, ts)
+        assert np.abs(ours[:, :2] - theirs[:, :2]).max() < 1e-9
+        assert np.abs(np.remainder(ours[:, 2] - theirs[:, 2] + math.pi, 2 * math.pi) - math.pi).max() < 1e-9
+        poses = model.sample(a, b, 0.05)
+        assert np.hypot(*np.diff(poses[:, :2], axis=0).T).max() <= 0.05 + 1e-9
+
+
+PROBE = 1e-5  # [m] along OMPL's curve, where the reference reads the steering at a pose
+
+
+def ompl_poses(model, a, b, ts) -> np.ndarray:
+    out = model.space.allocState()
+    poses = []
+    for t in ts:
+        model.space.interpolate(a, b, float(t), out)
+        poses.append((out.getX(), out.getY(), out.getYaw()))
+    return np.array(poses)
+
+
+def ompl_steering(model, a, b, ts) -> tuple[np.ndarray, np.ndarray]:
+    """The reference: the curvature and direction of OMPL's curve read a PROBE on from each
+    fraction (a PROBE back from the end)."""
+    length = model.length(a, b)
+    step = min(PROBE / length, 0.5)
+    curvature, direction = [], []
+    for t in ts:
+        lo, hi = (t, t + step) if t + step <= 1.0 else (t - step, t)
+        (x, y, yaw), (x2, y2, yaw2) = ompl_poses(model, a, b, [lo, hi])
+        way = -1 if (x2 - x) * math.cos(yaw) + (y2 - y) * math.sin(yaw) < 0 else 1
+        curvature.append(way * math.remainder(yaw2 - yaw, 2 * math.pi) / (step * length))
+        direction.append(way)
+    return np.array(curvature), np.array(direction)
+
+
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
+def test_the_waypoints_steering_is_ompls_curve_probed(motion):
+    """Each waypoint's curvature and direction from the closed form's segments are what OMPL's
+    curve does just after it, wherever no segment is shorter than the probe; a Reeds-Shepp path's
+    direction flips only at a waypoint where OMPL's curve reverses."""
+    rho = 0.2
+    model = make_motion_model(motion, rho, (-30, -30, 30, 30))
+    compared = flips = 0
+    for a, b in random_motions(model, 400, seed=6):
+        if min((abs(u) for u in model.word(a, b)[1] if u != 0.0), default=0.0) * rho <= 10 * PROBE:
+            continue
+        compared += 1
+        ts = model.fractions(a, b, 0.05)
+        _, curvature, direction = model.drive(a, b, 0.05)
+        probed_curvature, probed_direction = ompl_steering(model, a, b, ts)
+        assert np.abs(curvature - probed_curvature).max() < 1e-3 / rho
+        assert np.array_equal(direction, probed_direction)
+        for i in np.flatnonzero(np.diff(direction)) + 1:
+            flips += 1
+            before = ompl_steering(model, a, b, [ts[i] - 2 * PROBE / model.length(a, b)])[1]
+            assert before[0] == direction[i - 1] != direction[i]
     assert compared > 250
+    assert flips > 100 if motion == "reeds_shepp" else flips == 0
 
 
 def test_a_reeds_shepp_cusp_on_a_probe_boundary_becomes_a_waypoint():
