@@ -81,6 +81,21 @@ def test_a_bend_round_a_point_is_not_straightened(motion):
     assert np.min(np.hypot(*(curve - [0.0, 0.05]).T)) <= RUN_DEVIATION
 
 
+
+@pytest.mark.parametrize("motion", CARS)
+@pytest.mark.parametrize("sidestep", [0.01, 0.02, 0.05])
+def test_a_long_path_with_a_sidestep_is_followed_to_its_end(motion, sidestep):
+    """30 m straight with a sidestep of a few centimetres after 10 m (as a warehouse's aisles are):
+    the curve from the first waypoint to any beyond the sidestep is as long as the waypoints' arcs
+    within the rounding, but sidesteps elsewhere. Tried back from the farthest one by one, such
+    ends spent the whole work budget on the first waypoint and the replan lost its path."""
+    model = make_motion_model(motion, 0.2, (-1.0, -1.0, 31.0, 1.0))
+    waypoints, length = waypoints_of(model, [(0.0, 0.0, 0.0), (10.0, 0.0, 0.0), (10.6, sidestep, 0.0),
+                                             (30.6, sidestep, 0.0)])
+    states, ends = rebuilt(model, waypoints.round(ROUNDING))
+    assert ends[-1] == len(waypoints) - 1
+    assert sum(model.length(a, b) for a, b in zip(states, states[1:])) == pytest.approx(length, abs=2e-3 * len(ends))
+
 class CountedDubins(DubinsModel):
     """The Dubins model, counting the curves it measures and the poses it samples."""
 

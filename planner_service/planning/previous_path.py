@@ -71,7 +71,7 @@ def waypoint_arcs(waypoints: np.ndarray) -> np.ndarray:
 
 def runs(model, poses: list, waypoints: np.ndarray) -> list[int]:
     """The indices of the waypoints that end the runs (see the module's docstring), the first
-    waypoint's counted: the farthest run first, and a nearer one where no run goes on from there
+    waypoint's counted: the farthest run first (by bisection), and a nearer one where no run goes on from there
     (a path that ends on a tightest turn is reached from before the turn). Where none reaches the
     last waypoint, as far as any goes. The search measures or samples at most RUN_WORK curves a
     waypoint (a path whose end no run reaches would otherwise try every waypoint before it, each
@@ -89,12 +89,27 @@ def runs(model, poses: list, waypoints: np.ndarray) -> list[int]:
                 reached.append(j)
             j += 1
         budget[0] -= j - a
-        for b in reversed(reached):
-            budget[0] -= b - a
+
+        def followed(i: int) -> bool:
+            budget[0] -= reached[i] - a
+            return budget[0] >= 0 and follows(model, poses, waypoints, along, a, reached[i])
+
+        # The farthest that the curve follows, by bisection: on a long, nearly straight path a
+        # curve may be as long as the waypoints' arcs for tens of metres yet leave them (a bend
+        # straightened), and trying each end back in turn spent the whole budget on the first
+        # waypoint (a warehouse path, 640 ends). Then the nearer ones, in turn.
+        lo, hi = -1, len(reached) - 1
+        if hi >= 0 and not followed(hi):
+            while hi - lo > 1 and budget[0] >= 0:
+                mid = (lo + hi) // 2
+                lo, hi = (mid, hi) if followed(mid) else (lo, mid)
+        else:
+            lo = hi
+        for i in range(lo, -1, -1):
             if budget[0] < 0:
                 return
-            if follows(model, poses, waypoints, along, a, b):
-                yield b
+            if i == lo or followed(i):
+                yield reached[i]
 
     chain, dead, farthest = [(0, ends_from(0))], set(), [0]
     while chain and chain[-1][0] < last and budget[0] >= 0:
