@@ -152,8 +152,9 @@ class Corridor:
         return polyline_length(self.taut)
 
 
-def polyline_length(points: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1).sum())
+def polyline_length(points) -> float:
+    """The length of the polyline through ``points`` (their first two columns)."""
+    return float(np.linalg.norm(np.diff(np.asarray(points)[:, :2], axis=0), axis=1).sum())
 
 
 def find_corridor(field: ClearanceField, radius: float, start: tuple[float, float],

@@ -31,6 +31,7 @@ import scipy.sparse
 from scipy.sparse.csgraph import dijkstra
 
 from planner_service.planning.clearance import ClearanceField
+from planner_service.planning.guidance import polyline_length
 
 MAX_GRID_CELLS = 2_500_000  # sub-cells are pooled (least clearance) beyond this many
 # 16-connected steps, each with the cells its segment crosses between its two ends.
@@ -74,10 +75,6 @@ def holonomic_reference(field: ClearanceField, radius: float, start, goal) -> Re
     points, grid_length = grid
     path = relax(space, pull(space, points))
     return Reference(polyline_length(path), grid_length, path)
-
-
-def polyline_length(points: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(np.asarray(points), axis=0), axis=1).sum())
 
 
 def grid_path(field: ClearanceField, radius: float, start, goal) -> tuple[np.ndarray, float] | None:
