@@ -325,6 +325,24 @@ def test_a_margin_that_leaves_no_room_to_turn_is_made_smaller_and_the_reply_says
         assert reply.waypoints.clearance.min() >= margin - 1e-3
 
 
+def test_a_car_in_a_narrow_maze_keeps_more_than_half_the_margin(tmp_path):
+    """The narrow maze's 0.5 m corridors leave a Dubins car no room to turn round its wall ends with
+    the full margin; the margin is made smaller a tenth at a time, so the car keeps most of it (0.9
+    of it when idle), where halving it at once kept 0.5. Judged by the exact-geometry checker for a
+    disc the margin larger."""
+    from planner_service.planning.clearance_margin import clearance_margin
+
+    maze = load_map(MAPS / "maze_narrow.yaml")
+    request = {"map": "maze_narrow", "start": [0.35, 0.35, 1.5708], "goal": [2.75, 0.4], "motion": "dubins",
+               "time_limit": 3.0}  # the default clearance; the trials' window in time, when loaded
+    full = clearance_margin(parse_plan_request(request), maze.clearance(False))
+    reply = plan(parse_plan_request(request), {"maze_narrow": maze}).reply
+    assert 0.5 * full < reply.clearance_margin < full
+    radius = parse_plan_request(request).robot_radius
+    check_path(with_margin(reply), {**request, "robot_radius": radius + reply.clearance_margin - 1e-3},
+               MAPS / "maze_narrow.yaml")
+
+
 def test_when_neither_the_margin_nor_the_robots_own_disc_gives_a_path_the_refusal_says_both_were_tried(tmp_path):
     """A corridor 0.45 m wide: a Dubins robot (turning radius 0.2 m) cannot turn round in it even
     with its own disc (its centre has 0.345 m), and the goal is behind it."""

@@ -39,9 +39,16 @@ from planner_service.protocol.requests import PlanRequest
 
 PLAY = 0.9  # of the bottleneck's room taken as margin: the rest leaves the planner room to pass
 # The margins tried in turn, as shares of the first: where a car-like robot cannot turn round with
-# one (Hybrid-A*'s search ends without a path, within milliseconds: staged_solve.py, "trial"), a
-# smaller margin still keeps it off the walls, before the robot's own disc is planned for.
-STEPS = (1.0, 0.5, 0.25)
+# one (Hybrid-A*'s search ends without a path: staged_solve.py, "trial"), a smaller margin still
+# keeps it off the walls, before the robot's own disc is planned for. A tenth less at a time: such
+# a trial ends within 0-4 ms in the suite's mazes and forest (0-101 expansions), and the car keeps
+# as much as it can turn with (the mazes 0.7 of the margin, the narrow maze 0.9, the forest 0.6;
+# halving kept 0.5 in all). A trial that searched longer than SLOW_TRIAL expansions before it
+# ended leaves the tenths for COARSE_STEPS: each would take as long (a count, not a time, so that
+# a seeded plan does not depend on the machine).
+STEPS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.25)
+COARSE_STEPS = (0.5, 0.25)
+SLOW_TRIAL = 250  # Hybrid-A* expansions (10-25 ms)
 TOLERANCE = 0.002  # [m]
 # The margin's labellings (about 20 ms each on turtlebot3_world) in caches of their own, so that
 # they do not push out the robot-radius labels every request's cut_off check reads: the last
@@ -112,6 +119,6 @@ def densified(polyline: np.ndarray, spacing: float) -> np.ndarray:
     return np.concatenate(pieces)
 
 
-def margin_steps(margin: float) -> tuple[float, ...]:
+def margin_steps(margin: float, steps: tuple[float, ...] = STEPS) -> tuple[float, ...]:
     """The margins [m] to try in turn (none without one)."""
-    return tuple(round(step * margin, 6) for step in STEPS) if margin > 0.0 else ()
+    return tuple(round(step * margin, 6) for step in steps) if margin > 0.0 else ()

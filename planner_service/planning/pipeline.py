@@ -17,7 +17,7 @@ import numpy as np
 
 from planner_service.planning import seeding
 from planner_service.planning.checks import check_request, cut_off
-from planner_service.planning.clearance_margin import clearance_margin, margin_steps
+from planner_service.planning.clearance_margin import COARSE_STEPS, SLOW_TRIAL, clearance_margin, margin_steps
 from planner_service.planning.maps import OccupancyMap
 from planner_service.planning.motion import normalize_angle
 from planner_service.planning.postprocess import PlanResult, finish
@@ -92,36 +92,40 @@ class Planning:
             solved = StagedSolve(p.set_up(), t0, trace).answer_by_previous_path()
             if solved is not None:
                 return finish(p, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
-        margins = margin_steps(clearance_margin(req, p.field))
+        full = clearance_margin(req, p.field)
+        margins = list(margin_steps(full))
         # The margins' plans have their share of the time from here, not from t0: however long the
         # margin's search took (a loaded machine, a cold map), the first gets its share, so a seeded
         # plan that its time limit does not cut is the same plan (up to the request's time limit).
         window = min(time.perf_counter() - t0 + MARGIN_SHARE[p.model.has_heading] * req.time_limit, req.time_limit)
         solved = None
-        for margin in margins:
-            if time.perf_counter() - t0 >= window:
-                break
+        while margins and time.perf_counter() - t0 < window:
+            margin = margins.pop(0)
             self.margins_tried.append(margin)
-            solved = self._solve_with_margin(margin, t0, window, trace)
+            solved, expansions = self._solve_with_margin(margin, t0, window, trace)
             if solved is not None:
                 break
+            if expansions > SLOW_TRIAL:  # each next tenth might search as long: the coarse steps from here
+                margins = [m for m in margins if m in margin_steps(full, COARSE_STEPS)]
         if solved is None:  # no margin asked for, or it left no path: the robot's own disc
             solved = StagedSolve(p.set_up(), t0, trace).run()  # to the request's own time limit
         return finish(self.problem, solved, time.perf_counter() - t0, started, self._why_no_path, want_tree)
 
-    def _solve_with_margin(self, margin: float, t0: float, window: float, trace: bool) -> Solved | None:
+    def _solve_with_margin(self, margin: float, t0: float, window: float, trace: bool) -> tuple[Solved | None, int]:
         """The disc ``margin`` larger, until ``window`` seconds after t0; None when that finds no
         exact path (a car-like robot that cannot turn round with the margin, in a tight maze): a
         smaller margin may, and else the rest of the time plans for the robot's own disc, the
-        problem made already."""
+        problem made already. With the expansions of the trial's Hybrid-A* search (0 without one)."""
         req = self.request
         within = req.model_copy(update={"time_limit": window})
         with_margin = self.problem_class(within, self.map, margin).set_up()
-        solved = StagedSolve(with_margin, t0, trace, trial=True).run()
+        staged = StagedSolve(with_margin, t0, trace, trial=True)
+        solved = staged.run()
+        expansions = staged.lattice.expansions if staged.lattice is not None else 0
         if not any(exact for _, exact in solved.found):
-            return None
+            return None, expansions
         self.problem = with_margin
-        return solved
+        return solved, expansions
 
     def _why_no_path(self, found: str) -> str:
         """``found`` (what the planner ended with), and whether the goal can be reached at all."""
