@@ -10,10 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor
+from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor, prefer_room
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.validity import ValidityChecker
+from planner_service.protocol.requests import DEFAULT_ROBOT_RADIUS
 from tests.conftest import MAPS
 
 RADIUS = 0.0525
@@ -39,6 +40,21 @@ def test_the_corridor_joins_start_and_goal_through_free_cells(maze):
     assert 14.0 < corridor.length < 15.5
     middle = np.linalg.norm(np.diff(corridor.middle[:, :2], axis=0), axis=1).sum()
     assert corridor.length < middle < 1.3 * corridor.length
+
+
+@pytest.mark.parametrize(("name", "start", "goal", "room"), [
+    ("forest", (0.5, 2.0), (5.5, 2.0), False),  # its shortest way passes between trees the roomy route goes round
+    ("maze", (0.4, 0.4), (3.6, 3.6), True),  # one way through: the same route, pulled taut
+    ("turtlebot3_world", (-1.5, -1.5), (1.5, 1.5), True),
+])
+def test_the_search_prefers_room_unless_that_route_is_a_detour(name, start, goal, room):
+    """The route with room, pulled taut, against the shortest grid route pulled taut: a shortest
+    path asked for in the forest would otherwise be led round the trees, 9% longer."""
+    field = load_map(MAPS / f"{name}.yaml").clearance()
+    assert prefer_room(field, DEFAULT_ROBOT_RADIUS, start, goal) is room
+    shortest = find_corridor(field, DEFAULT_ROBOT_RADIUS, start, goal, room=False)
+    roomy = find_corridor(field, DEFAULT_ROBOT_RADIUS, start, goal)
+    assert (roomy.length > 1.05 * shortest.length) is not room
 
 
 def test_no_corridor_to_a_sealed_goal():

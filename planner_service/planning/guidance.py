@@ -42,6 +42,10 @@ SNAP_CELLS = 4
 HAND_OVER_OFFERS = 3
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each edge of the 8-connected grid once
 ROOM_WEIGHT = 0.05  # metres: a step with 5 cm of room costs twice its length
+# The route with room at most this much longer than the shortest (pulled taut, both) for the search
+# to prefer room (prefer_room): the suite's are 0.2-2.9% longer where they go the same way, the
+# forest's 16%.
+ROUTE_DETOUR = 1.05
 
 
 @dataclass(frozen=True)
@@ -53,17 +57,26 @@ class CoarseGrid:
     x0: float
     y_top: float
     graph: scipy.sparse.csr_matrix
-    _searches: dict = field(default_factory=dict, compare=False, repr=False)  # the last search only
+    _searches: dict = field(default_factory=dict, compare=False, repr=False)  # from the last goal only
+    _plain: list = field(default_factory=list, compare=False, repr=False)  # the graph without room, once made
 
-    def search_from(self, cell: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    def search_from(self, cell: tuple[int, int], room: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """One Dijkstra from ``cell`` over the graph: (cost of every cell, its predecessor). The
         lattice's heuristic and the guide's corridor both search from the goal's cell: the second
-        asks again and gets the first's (a tenth of a second on the 60 m warehouse)."""
+        asks again and gets the first's (a tenth of a second on the 60 m warehouse). ``room``
+        False: every step costs its length alone (the shortest route, wherever it passes)."""
         index = cell[0] * self.free.shape[1] + cell[1]
-        if index not in self._searches:
-            self._searches.clear()
-            self._searches[index] = dijkstra(self.graph, directed=False, indices=index, return_predecessors=True)
-        return self._searches[index]
+        if (index, room) not in self._searches:
+            if any(i != index for i, _ in self._searches):
+                self._searches.clear()
+            graph = self.graph if room else self._plain_graph()
+            self._searches[index, room] = dijkstra(graph, directed=False, indices=index, return_predecessors=True)
+        return self._searches[index, room]
+
+    def _plain_graph(self) -> scipy.sparse.csr_matrix:
+        if not self._plain:
+            self._plain.append(grid_graph(self.free, np.ones(self.free.shape)))
+        return self._plain[0]
 
     @classmethod
     def build(cls, field: ClearanceField, radius: float) -> CoarseGrid:
@@ -158,22 +171,42 @@ def polyline_length(points) -> float:
 
 
 def find_corridor(field: ClearanceField, radius: float, start: tuple[float, float],
-                  goal: tuple[float, float], smoothing: float = 0.2) -> Corridor | None:
-    """The corridor from start to goal, or None when the coarse grid joins them by no path."""
+                  goal: tuple[float, float], smoothing: float = 0.2, room: bool = True) -> Corridor | None:
+    """The corridor from start to goal, or None when the coarse grid joins them by no path;
+    ``room`` False: along the shortest grid route, wherever it passes (see prefer_room)."""
     grid = GRIDS.get(field, radius)
+    points = _grid_route(grid, start, goal, room)
+    if points is None:
+        return None
+    return Corridor(with_headings(np.array(points), smoothing), string_pull(grid, points))
+
+
+def prefer_room(field: ClearanceField, radius: float, start: tuple[float, float], goal: tuple[float, float]) -> bool:
+    """Whether the search should prefer room: where the route with room, pulled taut, is at most
+    ROUTE_DETOUR x the shortest route pulled taut (the same way, or one about as short). Else a
+    planner led round by it takes the long way: the forest's shortest paths pass between trees
+    that the route with room goes round (5.4 m against its 6.2 m)."""
+    grid = GRIDS.get(field, radius)
+    roomy, plain = (_grid_route(grid, start, goal, room) for room in (True, False))
+    if roomy is None or plain is None:
+        return True
+    return polyline_length(string_pull(grid, roomy)) <= ROUTE_DETOUR * polyline_length(string_pull(grid, plain))
+
+
+def _grid_route(grid: CoarseGrid, start, goal, room: bool) -> list[tuple[float, float]] | None:
+    """The grid path's points, start and goal included (None: no path)."""
     a, b = grid.nearest_free(*start), grid.nearest_free(*goal)
     if a is None or b is None:
         return None
     cols = grid.free.shape[1]
     source, target = b[0] * cols + b[1], a[0] * cols + a[1]
-    distances, predecessors = grid.search_from(b)
+    distances, predecessors = grid.search_from(b, room)
     if not np.isfinite(distances[target]):
         return None
     cells = [target]
     while cells[-1] != source:
         cells.append(int(predecessors[cells[-1]]))
-    points = [tuple(start)] + [grid.centre(*divmod(c, cols)) for c in cells] + [tuple(goal)]
-    return Corridor(with_headings(np.array(points), smoothing), string_pull(grid, points))
+    return [tuple(start)] + [grid.centre(*divmod(c, cols)) for c in cells] + [tuple(goal)]
 
 
 def with_headings(points: np.ndarray, smoothing: float) -> np.ndarray:

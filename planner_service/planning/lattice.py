@@ -43,7 +43,8 @@ class LatticeSearch:
     the next by the motion model's curve (a primitive, or at the end the shot to the goal); ``done``
     says the search has ended (found, or no path: the frontier ran out)."""
 
-    def __init__(self, field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float):
+    def __init__(self, field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float,
+                 room: bool = True):
         self.field, self.radius, self.model = field, radius, model
         self.goal_xy, self.goal_yaw, self.goal_tolerance = goal_xy, goal_yaw, goal_tolerance
         self.path: np.ndarray | None = None
@@ -56,7 +57,7 @@ class LatticeSearch:
             self.done = True
             return
         self.grid = grid
-        self.cost_to_go = grid.search_from(goal_cell)[0].reshape(grid.free.shape) * grid.cell
+        self.cost_to_go = grid.search_from(goal_cell, room)[0].reshape(grid.free.shape) * grid.cell
         r = model.turning_radius
         self.bin_angle = 2 * math.pi / HEADINGS
         step = r * self.bin_angle

@@ -12,7 +12,7 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from planner_service.planning.guidance import GuidedSampler, find_corridor
+from planner_service.planning.guidance import GuidedSampler, find_corridor, prefer_room
 from planner_service.planning.lattice import LatticeSearch
 from planner_service.planning.planners import CONVERGES, LATTICE, TREE_THEN_LATTICE
 from planner_service.planning.previous_path import previous_path
@@ -79,6 +79,7 @@ class StagedSolve:
         self.watch: IterationWatch | None = None
         self.still_valid = None  # the previous path's valid part, for the optimiser to grow along
         self.lattice: LatticeSearch | None = None  # Hybrid-A*, once it has had a turn
+        self.room: bool | None = None  # whether the searches prefer room (_prefer_room), once asked
         self.handed_over_at: tuple[float, float] | None = None  # (seconds, length) of a first path good enough
 
     def run(self) -> Solved:
@@ -224,7 +225,7 @@ class StagedSolve:
         """Hybrid-A* set up from the start to the goal (its grid's Dijkstra is done here)."""
         p, req = self.problem, self.problem.request
         return LatticeSearch(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
-                             req.goal_tolerance)
+                             req.goal_tolerance, self._prefer_room())
 
     def _lattice_after_tree(self):
         """For car-like motion, after the tree planner's first path: Hybrid-A* searches on (from
@@ -276,7 +277,19 @@ class StagedSolve:
 
     def _corridor(self):
         p, req = self.problem, self.problem.request
-        return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2], smoothing=req.turning_radius)
+        return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2], smoothing=req.turning_radius,
+                             room=self._prefer_room())
+
+    def _prefer_room(self) -> bool:
+        """Whether the lattice's heuristic and the guide's corridor follow the route with room:
+        always with a clearance margin (the room is what the margin asks for), else where that
+        route is not much longer than the shortest (guidance.prefer_room; asked once). On the
+        classic query with the default margin, the shortest route made a Dubins answer 1.5%
+        shorter and 56 ms slower."""
+        if self.room is None:
+            p, req = self.problem, self.problem.request
+            self.room = p.margin > 0.0 or prefer_room(p.field, p.disc_radius, req.start[:2], req.goal[:2])
+        return self.room
 
     def _hand_over(self, first_paths: list, corridor, reaches_goal: bool) -> tuple[np.ndarray, list, int]:
         """The first paths shortened by the simplifier (copies), and the shortest copy as poses for
