@@ -17,7 +17,7 @@ A first path handed over that is already about as short as the grid corridor pul
 GOOD_PATH_SLACK, 2%, longer: staged_solve.py) starts the count (``start_from``), with a least
 stretch of FROM_A_GOOD_PATH: the optimiser must improve on it within that to go on. It first
 regrows its tree along the path handed over and seldom does, so such a path is mostly the answer,
-50 ms after it was found (staged_solve.py; measured in docs/benchmarks.md, "Where a car's answer
+30 ms after it was found (staged_solve.py; measured in docs/benchmarks.md, "Where a car's answer
 time goes").
 """
 
@@ -46,7 +46,10 @@ class StopRule:
         return self.max_iterations is not None
 
 
-FROM_A_GOOD_PATH = 0.05  # [s] the least stretch when counting from a path handed over (start_from)
+# [s] the least stretch when counting from a path handed over (start_from). 0.05 s until 2026-12-18;
+# 0.03 s answered 15-25 ms sooner on the suite's open maps and mazes (in process, 8 runs, two rounds)
+# for paths 0-0.6% longer: the optimiser seldom improves on a good path in its first 50 ms.
+FROM_A_GOOD_PATH = 0.03
 
 
 @dataclass
