@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from ompl import geometric as og
 
 from planner_service.planning import dubins
@@ -262,3 +264,20 @@ def test_a_reverse_shorter_than_a_probe_interval_still_gives_both_its_cusps():
         assert len(poses) == evenly_spaced + 2, "the evenly spaced poses and both cusps"
         curve_points(poses, rho, step=0.001)  # raises if two poses cannot be joined
     assert shortest_paths > 50
+
+
+@settings(max_examples=200, deadline=None)
+@given(lengths=st.lists(st.sampled_from([-0.45, -0.25, -0.15, -0.05, 0.05, 0.15, 0.25, 0.45]), min_size=3, max_size=5),
+       spacing=st.sampled_from([0.01, 0.02, 0.05]))
+def test_a_cusp_on_an_even_sample_gives_one_waypoint(lengths, spacing):
+    """Round segment lengths put cusps on even samples (or a rounding away from one): the cusp is
+    a waypoint, and no two waypoints are a sliver apart (a step of zero length)."""
+    from planner_service.planning import curve_words
+
+    rho = 0.2
+    model = make_motion_model("reeds_shepp", rho, (-5, -5, 5, 5))
+    word = ((1.0, 0.0, -1.0, 1.0, 0.0)[:len(lengths)], tuple(lengths))
+    s = model._arc_lengths(word, spacing)
+    assert np.diff(s).min() >= curve_words.SLIVER / rho
+    for cusp in curve_words.cusps(lengths, curve_words.SLIVER / rho):
+        assert np.abs(s - cusp).min() == 0.0

@@ -10,9 +10,11 @@ every part of the free space (probabilistic completeness).
 
 The search prefers room: a step costs its length times (1 + ROOM_WEIGHT / room), where room is
 how far the robot could move sideways there, so the grid path runs down the middle of corridors
-and doors. A car-like robot is guided along that middle line, headed along its smoothed tangent
-(the way it can turn); a robot that moves in any direction along the same path pulled taut
-(the shortest path in that corridor hugs corners).
+and doors; but where that route is much longer than the shortest (``prefer_room``: between the
+trees of a forest), a plan without a clearance margin follows the shortest instead. A car-like
+robot is guided along that middle line, headed along its smoothed tangent (the way it can turn);
+a robot that moves in any direction along the same path pulled taut (the shortest path in that
+corridor hugs corners).
 
 The coarse grid is cautious: a coarse cell is free when the robot fits at every point of it
 (the least clearance of its sub-cells exceeds the robot's radius), so the corridor passes only
@@ -43,8 +45,8 @@ HAND_OVER_OFFERS = 3
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each edge of the 8-connected grid once
 ROOM_WEIGHT = 0.05  # metres: a step with 5 cm of room costs twice its length
 # The route with room at most this much longer than the shortest (pulled taut, both) for the search
-# to prefer room (prefer_room): the suite's are 0.2-2.9% longer where they go the same way, the
-# forest's 16%.
+# to prefer room (prefer_room): the suite's others are 1% shorter to 3.4% longer (the same way, pulled
+# taut differently), the forest's 8.6% longer.
 ROUTE_DETOUR = 1.05
 
 

@@ -133,9 +133,15 @@ class _SE2Model:
         return self._poses(s1, s2, word, s), turns / rho, direction
 
     def _arc_lengths(self, word, spacing: float) -> np.ndarray:
+        """The even samples and the cusps; an even sample within a sliver of a cusp gives way to it
+        (the two would be a waypoint step of a rounding's length)."""
+        sliver = curve_words.SLIVER / self.turning_radius
         even = _even(word, self.turning_radius, spacing)
-        cusps = curve_words.cusps(word[1], curve_words.SLIVER / self.turning_radius)
-        return np.sort(np.concatenate((even, np.setdiff1d(cusps, even)))) if cusps else even
+        cusps = np.array(curve_words.cusps(word[1], sliver))
+        if not cusps.size:
+            return even
+        apart = np.abs(even[:, None] - cusps[None, :]).min(axis=1) >= sliver
+        return np.sort(np.concatenate((even[apart], cusps)))
 
     def _poses(self, s1, s2, word, s) -> np.ndarray:
         poses = curve_words.poses_along(s1.getX(), s1.getY(), s1.getYaw(), *word, self.turning_radius, s)

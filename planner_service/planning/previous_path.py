@@ -105,10 +105,12 @@ def runs(model, poses: list, waypoints: np.ndarray) -> list[int]:
                 lo, hi = (mid, hi) if followed(mid) else (lo, mid)
         else:
             lo = hi
-        for i in range(lo, -1, -1):
+        if lo >= 0:  # followed, and paid for: yielded even if the bisection spent the budget
+            yield reached[lo]
+        for i in range(lo - 1, -1, -1):
             if budget[0] < 0:
                 return
-            if i == lo or followed(i):
+            if followed(i):
                 yield reached[i]
 
     chain, dead, farthest = [(0, ends_from(0))], set(), [0]

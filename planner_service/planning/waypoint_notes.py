@@ -6,7 +6,8 @@
   Reeds-Shepp path's reversing stretches);
 - ``curvature``: the signed curvature of the path just after the waypoint, in 1/m, as the robot
   steers it (positive: turning left while driving in ``direction``): 1/turning radius on an arc,
-  0 on a line (the motion model's own curve, probed; see ``motion.py``, ``drive``). Holonomic
+  0 on a line (the segment of the motion model's own curve, from its closed form; see
+  ``motion.py``, ``drive``). Holonomic
   paths are straight lines (0; their corners are turns on the spot);
 - ``cusps``: the indices of the waypoints where the direction flips (the robot stops there).
 

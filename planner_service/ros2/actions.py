@@ -157,6 +157,7 @@ class ActionServer:
         goal_id = uuid_bytes(request.goal_info.goal_id)
         before = int(request.goal_info.stamp.sec) * 1_000_000_000 + int(request.goal_info.stamp.nanosec)
         with self._lock:
+            self._expire()
             chosen = [g for g in self._goals.values() if g.goal_id == goal_id or
                       (goal_id == ZERO_ID and before == 0) or (before > 0 and g.accepted_ns <= before)]
             canceling = [g for g in chosen if g.active and g.status != CANCELING]
