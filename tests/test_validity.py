@@ -208,7 +208,8 @@ def test_the_waypoints_steering_is_ompls_curve_probed(motion):
         if min((abs(u) for u in model.word(a, b)[1] if u != 0.0), default=0.0) * rho <= 10 * PROBE:
             continue
         compared += 1
-        ts = model.fractions(a, b, 0.05)
+        word = model.word(a, b)
+        ts = model._arc_lengths(word, 0.05) / sum(abs(u) for u in word[1])  # where drive takes its poses
         _, curvature, direction = model.drive(a, b, 0.05)
         probed_curvature, probed_direction = ompl_steering(model, a, b, ts)
         assert np.abs(curvature - probed_curvature).max() < 1e-3 / rho

@@ -99,9 +99,10 @@ class LatticeSearch:
         goal_xy, model = self.goal_xy, self.model
         yaw = self.goal_yaw if self.goal_yaw is not None else math.atan2(goal_xy[1] - pose[1], goal_xy[0] - pose[0])
         s1, s2 = model.state(*pose), model.state(goal_xy[0], goal_xy[1], yaw)
+        word = model.word(s1, s2)
         # Most shots are blocked: seen coarsely first. Then finely, with room to spare (see __init__).
         for spacing, spare in ((SHOT_SPACING * SHOT_COARSE, 0.0), (SHOT_SPACING, self.shot_spare)):
-            points = model.positions(s1, s2, spacing)
+            points = model.positions(s1, s2, spacing, word)
             if not (self.field.at_many(points[:, 0], points[:, 1]) > self.radius + spare).all():
                 return None
         return goal_xy[0], goal_xy[1], yaw

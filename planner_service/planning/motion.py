@@ -106,22 +106,16 @@ class _SE2Model:
         at each cusp (where the robot must stop to reverse)."""
         return self.drive(s1, s2, spacing)[0]
 
-    def positions(self, s1, s2, spacing: float) -> np.ndarray:
+    def positions(self, s1, s2, spacing: float, word=None) -> np.ndarray:
         """Evenly spaced poses, without the cusps: for a clearance check, and the poses a path is
-        handed over as."""
-        word = self.word(s1, s2)
+        handed over as. ``word``: the motion's, if known already."""
+        word = word or self.word(s1, s2)
         return self._poses(s1, s2, word, _even(word, self.turning_radius, spacing))
 
     def poses_at(self, s1, s2, ts) -> np.ndarray:
         """Poses (N x 3) at the fractions ``ts`` of the motion's length."""
         word = self.word(s1, s2)
         return self._poses(s1, s2, word, np.asarray(ts, float) * _total(word))
-
-    def fractions(self, s1, s2, spacing: float) -> np.ndarray:
-        """Where ``sample`` takes its poses, as fractions of the motion's length."""
-        word = self.word(s1, s2)
-        total = _total(word)
-        return self._arc_lengths(word, spacing) / total if total > 0.0 else np.zeros(2)
 
     def drive(self, s1, s2, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``sample``'s poses, each with the signed curvature [1/m] and direction (+1 forwards, -1
