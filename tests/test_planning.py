@@ -300,9 +300,9 @@ def test_a_request_without_clearance_keeps_the_default_and_weight_0_is_the_short
 
 
 def test_a_weight_too_small_to_pay_for_the_way_round_gets_the_shortest_path(tb3):
-    """On the classic query the way round the pillars with 0.15 m to spare is about 0.56 m longer
-    than the shortest, which runs about 0.09 m x m short of 0.15 m (the grid corridors' estimate):
-    worth it from a weight of about 6. At weight 1 the plan is the shortest path and says it kept
+    """On the classic query the way round the pillars with 0.15 m to spare is about 0.58 m longer
+    than the shortest, which runs about 0.14 m x m short of 0.15 m (the grid routes' estimate):
+    worth it from a weight of about 4. At weight 1 the plan is the shortest path and says it kept
     no margin; at the default weight it keeps the margin."""
     _, cheap = run({tb3.name: tb3}, planner="rrt", motion="dubins", seed=11, clearance={"weight": 1.0})
     assert cheap.reply.clearance_margin == 0.0 and cheap.reply.waypoints.clearance.min() < 0.05

@@ -89,14 +89,16 @@ def route_margin(request: PlanRequest, field: ClearanceField) -> float:
 def worth_its_length(request: PlanRequest, field: ClearanceField, margin: float) -> bool:
     """Whether the way round with ``margin`` costs no more than the shortest way, by the request's
     cost (length plus weight x the clearance shortfall), both estimated on the grid corridor
-    pulled taut (guidance.py) for the disc with each margin (the largest of margin_steps with a
-    corridor; a car's trials may give less). The taut lines run through the coarse grid's cells,
-    cautious by up to a cell: they estimate, they do not bound."""
+    pulled taut (guidance.py) for the disc with each margin (the largest of the full margin and
+    COARSE_STEPS with a corridor: each is a coarse grid of its own to build; a car's trials may
+    give less). The shortest way is the grid's shortest route, wherever it passes. The taut lines
+    run through the coarse grid's cells, cautious by up to a cell: they estimate, they do not
+    bound."""
     start, goal, radius = request.start[:2], request.goal[:2], request.robot_radius
-    shortest = find_corridor(field, radius, start, goal, smoothing=request.turning_radius)
+    shortest = find_corridor(field, radius, start, goal, smoothing=request.turning_radius, room=False)
     if shortest is None:
         return True  # no estimate: the trials decide
-    for step in margin_steps(margin):
+    for step in margin_steps(margin, (1.0,) + COARSE_STEPS):
         kept = find_corridor(field, radius + step, start, goal, smoothing=request.turning_radius)
         if kept is not None:
             return estimated_cost(request, field, kept) <= estimated_cost(request, field, shortest)

@@ -27,7 +27,8 @@ DEFAULT_ROBOT_RADIUS = 0.0525  # m: a TurtleBot3 Burger's disc
 # centimetres), and the price of falling short of it, which decides whether keeping it is worth
 # its length (planning/clearance_margin.py). Measured (docs/benchmarks.md, "Keeping away from
 # walls"): 0.15 m keeps the demo's path 0.15 m from the pillars; with it, every suite case keeps its
-# margin from a weight of at most 13.4 (the warehouse, for the controller's disc), so 20.
+# margin from a weight of at most 7.9 (the classic query, for the controller's disc; 13.4, the
+# warehouse, while the shortest way was estimated along the route with room), so 20.
 DEFAULT_PREFERRED_CLEARANCE = 0.15  # m from the robot's disc
 DEFAULT_CLEARANCE_WEIGHT = 20.0  # 1/m: a metre driven 0.1 m short of it is worth 2 m more path
 DEFAULT_TIME_LIMIT = 1.0  # s
