@@ -32,6 +32,7 @@ from planner_service.protocol.requests import (
     DEFAULT_TIME_LIMIT,
     DEFAULT_TURNING_RADIUS,
     MOTIONS,
+    PREVIOUS_PATH_DECIMALS,
 )
 from planner_service.ros2.flags import add_ros2_flags, wire_from_args
 from planner_service.ros2.wire import Wire
@@ -62,7 +63,6 @@ HELD_TIME_LIMIT = 4.0
 NO_ROOM_AFTER = 3  # failed replans in a row (no_solution) before a held robot backs out for room
 RETRIED = {ErrorCode.UNAVAILABLE, ErrorCode.TIMEOUT, ErrorCode.BUSY}
 CONTROLS = ("path", "field")
-PREVIOUS_PATH_DECIMALS = 4  # a replan's previous path, rounded: 0.1 mm and 1e-4 rad, a smaller request
 POSE_TOPICS = ("pose", "slam_pose")
 
 

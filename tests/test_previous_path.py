@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from clients.controller import PREVIOUS_PATH_DECIMALS as ROUNDING
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import DubinsModel, make_motion_model
 from planner_service.planning.pipeline import plan
 from planner_service.planning.previous_path import RUN_DEVIATION, RUN_WORK, runs, waypoint_arcs
+from planner_service.protocol.requests import PREVIOUS_PATH_DECIMALS as ROUNDING
 from planner_service.protocol.requests import parse_plan_request
 from tests.conftest import CLASSIC, MAPS
 from tests.exact_geometry import check_path

@@ -34,6 +34,9 @@ DEFAULT_CLEARANCE_WEIGHT = 20.0  # 1/m: a metre driven 0.1 m short of it is wort
 DEFAULT_TIME_LIMIT = 1.0  # s
 DEFAULT_GOAL_TOLERANCE = 0.1  # m
 DEFAULT_WAYPOINT_SPACING = 0.05  # m
+# Decimals a client rounds its previous_path to (the controller does; the service follows a rounded
+# path in runs, planning/previous_path.py): 0.1 mm and 1e-4 rad, a smaller request.
+PREVIOUS_PATH_DECIMALS = 4
 
 Coordinate = Annotated[float, Field(ge=-1e6, le=1e6)]
 Angle = Annotated[float, Field(ge=-1e6, le=1e6)]

@@ -27,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+from planner_service.protocol.requests import PREVIOUS_PATH_DECIMALS
 from planner_service.service.client import PlannerClient
 from planner_service.tools.processes import Processes
 from planner_service.tools.service_bench import start_service
@@ -42,7 +43,6 @@ TARGETS = {"classic": 0.1, "forest": 0.1, "building": 0.1, "maze": 0.3, "maze_na
 LENGTH_TARGET = 1.05
 WITH_LENGTH = {"classic", "forest", "building"}
 REPLAN_TARGET = 0.02  # [s] the median replan with a still-valid previous_path
-ROUNDING = 4  # decimals of the previous path, as the controller rounds it (PREVIOUS_PATH_DECIMALS)
 
 
 def run_answer_bench(args) -> int:
@@ -104,7 +104,7 @@ def measure(client, case, motion: str, setting: str, runs: int) -> dict:
 def measure_replans(client, case, motion: str, runs: int) -> dict:
     """The replans of the module's docstring, along the default's path."""
     request = case.request(motion=motion)
-    path = client.plan(**request).path.round(ROUNDING)
+    path = client.plan(**request).path.round(PREVIOUS_PATH_DECIMALS)  # as the controller sends it
     times, kept = [], 0
     for i in range(1, runs + 1):
         k = min(len(path) - 1, len(path) * i // (runs + 1))
