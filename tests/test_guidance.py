@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor, prefer_room
+from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor, prefers_room
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.validity import ValidityChecker
@@ -51,9 +51,9 @@ def test_the_search_prefers_room_unless_that_route_is_a_detour(name, start, goal
     """The route with room, pulled taut, against the shortest grid route pulled taut: a shortest
     path asked for in the forest would otherwise be led round the trees, 9% longer."""
     field = load_map(MAPS / f"{name}.yaml").clearance()
-    assert prefer_room(field, DEFAULT_ROBOT_RADIUS, start, goal) is room
     shortest = find_corridor(field, DEFAULT_ROBOT_RADIUS, start, goal, room=False)
     roomy = find_corridor(field, DEFAULT_ROBOT_RADIUS, start, goal)
+    assert prefers_room(roomy, shortest) is room
     assert (roomy.length > 1.05 * shortest.length) is not room
 
 

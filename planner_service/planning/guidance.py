@@ -10,7 +10,7 @@ every part of the free space (probabilistic completeness).
 
 The search prefers room: a step costs its length times (1 + ROOM_WEIGHT / room), where room is
 how far the robot could move sideways there, so the grid path runs down the middle of corridors
-and doors; but where that route is much longer than the shortest (``prefer_room``: between the
+and doors; but where that route is much longer than the shortest (``prefers_room``: between the
 trees of a forest), a plan without a clearance margin follows the shortest instead. A car-like
 robot is guided along that middle line, headed along its smoothed tangent (the way it can turn);
 a robot that moves in any direction along the same path pulled taut (the shortest path in that
@@ -45,7 +45,7 @@ HAND_OVER_OFFERS = 3
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each edge of the 8-connected grid once
 ROOM_WEIGHT = 0.05  # metres: a step with 5 cm of room costs twice its length
 # The route with room at most this much longer than the shortest (pulled taut, both) for the search
-# to prefer room (prefer_room): the suite's others are 1% shorter to 3.4% longer (the same way, pulled
+# to prefer room (prefers_room): the suite's others are 1% shorter to 3.4% longer (the same way, pulled
 # taut differently), the forest's 8.6% longer.
 ROUTE_DETOUR = 1.05
 
@@ -175,7 +175,7 @@ def polyline_length(points) -> float:
 def find_corridor(field: ClearanceField, radius: float, start: tuple[float, float],
                   goal: tuple[float, float], smoothing: float = 0.2, room: bool = True) -> Corridor | None:
     """The corridor from start to goal, or None when the coarse grid joins them by no path;
-    ``room`` False: along the shortest grid route, wherever it passes (see prefer_room)."""
+    ``room`` False: along the shortest grid route, wherever it passes (see prefers_room)."""
     grid = GRIDS.get(field, radius)
     points = _grid_route(grid, start, goal, room)
     if points is None:
@@ -183,16 +183,13 @@ def find_corridor(field: ClearanceField, radius: float, start: tuple[float, floa
     return Corridor(with_headings(np.array(points), smoothing), string_pull(grid, points))
 
 
-def prefer_room(field: ClearanceField, radius: float, start: tuple[float, float], goal: tuple[float, float]) -> bool:
-    """Whether the search should prefer room: where the route with room, pulled taut, is at most
-    ROUTE_DETOUR x the shortest route pulled taut (the same way, or one about as short). Else a
-    planner led round by it takes the long way: the forest's shortest paths pass between trees
-    that the route with room goes round (5.4 m against its 6.2 m)."""
-    grid = GRIDS.get(field, radius)
-    roomy, plain = (_grid_route(grid, start, goal, room) for room in (True, False))
-    if roomy is None or plain is None:
-        return True
-    return polyline_length(string_pull(grid, roomy)) <= ROUTE_DETOUR * polyline_length(string_pull(grid, plain))
+def prefers_room(roomy: Corridor | None, shortest: Corridor | None) -> bool:
+    """Whether the search should prefer room: where the corridor with room (``find_corridor``) is
+    at most ROUTE_DETOUR x the one along the shortest route (``room=False``), both pulled taut (the
+    same way, or one about as short). Else a planner led round by it takes the long way: the
+    forest's shortest paths pass between trees that the route with room goes round (5.4 m against
+    its 6.2 m). Without either: room."""
+    return roomy is None or shortest is None or roomy.length <= ROUTE_DETOUR * shortest.length
 
 
 def _grid_route(grid: CoarseGrid, start, goal, room: bool) -> list[tuple[float, float]] | None:

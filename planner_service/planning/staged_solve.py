@@ -12,7 +12,7 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
-from planner_service.planning.guidance import GuidedSampler, find_corridor, prefer_room
+from planner_service.planning.guidance import GuidedSampler, find_corridor, prefers_room
 from planner_service.planning.lattice import LatticeSearch
 from planner_service.planning.planners import CONVERGES, LATTICE, TREE_THEN_LATTICE
 from planner_service.planning.previous_path import previous_path
@@ -79,7 +79,7 @@ class StagedSolve:
         self.watch: IterationWatch | None = None
         self.still_valid = None  # the previous path's valid part, for the optimiser to grow along
         self.lattice: LatticeSearch | None = None  # Hybrid-A*, once it has had a turn
-        self.room: bool | None = None  # whether the searches prefer room (_prefer_room), once asked
+        self.route: tuple | None = None  # (whether the searches prefer room, the corridor), once asked (_route)
         self.handed_over_at: tuple[float, float] | None = None  # (seconds, length) of a first path good enough
 
     def run(self) -> Solved:
@@ -276,20 +276,31 @@ class StagedSolve:
         return taken
 
     def _corridor(self):
-        p, req = self.problem, self.problem.request
-        return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2], smoothing=req.turning_radius,
-                             room=self._prefer_room())
+        return self._route()[1]
 
     def _prefer_room(self) -> bool:
         """Whether the lattice's heuristic and the guide's corridor follow the route with room:
-        always with a clearance margin (the room is what the margin asks for), else where that
-        route is not much longer than the shortest (guidance.prefer_room; asked once). On the
-        classic query with the default margin, the shortest route made a Dubins answer 1.5%
-        shorter and 56 ms slower."""
-        if self.room is None:
+        always with a clearance margin (the room is what the margin asks for; a margin's trial,
+        which may end at once, makes no corridor for it), else where that route is not much longer
+        than the shortest (_route). On the classic query with the default margin, the shortest
+        route made a Dubins answer 1.5% shorter and 56 ms slower."""
+        return self.problem.margin > 0.0 or self._route()[0]
+
+    def _route(self) -> tuple:
+        """(Whether the searches prefer room, the guide's corridor along that route or None),
+        worked out once: without a margin both corridors, for guidance.prefers_room to choose."""
+        if self.route is None:
             p, req = self.problem, self.problem.request
-            self.room = p.margin > 0.0 or prefer_room(p.field, p.disc_radius, req.start[:2], req.goal[:2])
-        return self.room
+
+            def along(room: bool):
+                return find_corridor(p.field, p.disc_radius, req.start[:2], req.goal[:2],
+                                     smoothing=req.turning_radius, room=room)
+
+            roomy = along(True)
+            shortest = None if p.margin > 0.0 else along(False)
+            room = prefers_room(roomy, shortest)
+            self.route = (room, roomy if room else shortest)
+        return self.route
 
     def _hand_over(self, first_paths: list, corridor, reaches_goal: bool) -> tuple[np.ndarray, list, int]:
         """The first paths shortened by the simplifier (copies), and the shortest copy as poses for
