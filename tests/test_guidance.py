@@ -10,7 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner_service.planning.guidance import GRIDS, GuidedSampler, find_corridor, prefers_room
+from planner_service.planning.clearance_margin import STEPS
+from planner_service.planning.field_cache import FieldCache
+from planner_service.planning.guidance import GRIDS, CoarseGrid, GuidedSampler, find_corridor, prefers_room
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.validity import ValidityChecker
@@ -55,6 +57,28 @@ def test_the_search_prefers_room_unless_that_route_is_a_detour(name, start, goal
     roomy = find_corridor(field, DEFAULT_ROBOT_RADIUS, start, goal)
     assert prefers_room(roomy, shortest) is room
     assert (roomy.length > 1.05 * shortest.length) is not room
+
+
+def test_the_guide_keeps_every_grid_a_margin_plan_asks_for_within_its_memory_budget():
+    """A plan with a margin asks for a grid per margin step and one for the robot's own disc: on a
+    small map all stay built for the next plan; on the largest (250 000 coarse cells each) the
+    newest four, as many as before the budget."""
+    built = []
+
+    def build(field, radius):
+        built.append(radius)
+        return CoarseGrid.build(field, radius)
+
+    grids = FieldCache(build, size=GRIDS.size, weigh=GRIDS.weigh, budget=GRIDS.budget)
+    radii = [RADIUS + step * 0.05 for step in (0.0, *STEPS)]
+    for name, kept in (("forest", len(radii)), ("warehouse", 4)):
+        field = load_map(MAPS / f"{name}.yaml").clearance()
+        for radius in radii:
+            grids.get(field, radius)
+        built.clear()
+        for radius in reversed(radii):  # the newest first: what is kept is found before a rebuild pushes it out
+            grids.get(field, radius)
+        assert len(built) == len(radii) - kept, name
 
 
 def test_no_corridor_to_a_sealed_goal():

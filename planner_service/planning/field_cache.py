@@ -17,8 +17,12 @@ T = TypeVar("T")
 
 
 class FieldCache(Generic[T]):
-    def __init__(self, build: Callable[[ClearanceField, float], T], size: int = 4):
-        self.build, self.size = build, size
+    """The newest ``size`` values; with ``weigh``, only as many of them as ``budget`` holds (the
+    newest always), so that small maps keep more than large ones in the same memory."""
+
+    def __init__(self, build: Callable[[ClearanceField, float], T], size: int = 4,
+                 weigh: Callable[[T], int] | None = None, budget: int = 0):
+        self.build, self.size, self.weigh, self.budget = build, size, weigh, budget
         self._entries: list[tuple[ClearanceField, float, T]] = []  # newest first
         self._lock = threading.Lock()
 
@@ -29,5 +33,15 @@ class FieldCache(Generic[T]):
                     return value
         value = self.build(field, radius)
         with self._lock:
-            self._entries = [(field, radius, value)] + self._entries[:self.size - 1]
+            self._entries = self._kept([(field, radius, value)] + self._entries[:self.size - 1])
         return value
+
+    def _kept(self, entries: list[tuple[ClearanceField, float, T]]) -> list[tuple[ClearanceField, float, T]]:
+        if self.weigh is None:
+            return entries
+        total = 0
+        for n, (_, _, value) in enumerate(entries):
+            total += self.weigh(value)
+            if n and total > self.budget:
+                return entries[:n]
+        return entries

@@ -152,7 +152,11 @@ def grid_graph(free: np.ndarray, cost: np.ndarray) -> scipy.sparse.csr_matrix:
                                    shape=(n, n))
 
 
-GRIDS = FieldCache(CoarseGrid.build)  # built once per map and robot size, like the clearance field
+# Built once per map and robot size, like the clearance field. A plan with a clearance margin asks
+# for up to eight sizes (the margin's steps, the robot's own disc); with four kept, each plan built
+# them all again (20 ms in the forest). About 90 bytes a coarse cell with its searches: the budget
+# holds four of the largest grids (the 60 m warehouse's 250 000 cells, 22 MB each).
+GRIDS = FieldCache(CoarseGrid.build, size=12, weigh=lambda grid: grid.free.size, budget=4 * MAX_GUIDE_CELLS)
 
 
 @dataclass(frozen=True)
