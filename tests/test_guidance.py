@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from planner_service.planning.clearance_margin import STEPS
 from planner_service.planning.field_cache import FieldCache
-from planner_service.planning.guidance import GRIDS, CoarseGrid, GuidedSampler, find_corridor, prefers_room
+from planner_service.planning.guidance import GRIDS, CoarseGrid, GuidedSampler, find_corridor, prefers_room, route_grid
 from planner_service.planning.maps import load_map
 from planner_service.planning.motion import make_motion_model
 from planner_service.planning.validity import ValidityChecker
@@ -79,6 +79,26 @@ def test_the_guide_keeps_every_grid_a_margin_plan_asks_for_within_its_memory_bud
         for radius in reversed(radii):  # the newest first: what is kept is found before a rebuild pushes it out
             grids.get(field, radius)
         assert len(built) == len(radii) - kept, name
+
+
+def test_a_passage_a_little_wider_than_the_disc_is_open_on_the_route_grid_and_a_wall_stays_shut():
+    """The maze's stubs leave 0.0847 m beside the robot's disc (route_margin bisects it): the grid
+    whose cells must be free all over closes the passage for a disc 0.076 m larger, the route grid
+    does not, and its corridor's cells each hold a point with room for that disc. A sealed goal
+    stays unreached on both."""
+    field = load_map(MAPS / "maze.yaml").clearance()
+    radius = DEFAULT_ROBOT_RADIUS + 0.0762
+    strict = GRIDS.get(field, radius)
+    start, goal = (0.4, 0.4), (3.6, 3.6)
+    assert route_grid(field, radius, start, goal) is not strict
+    corridor = find_corridor(field, radius, start, goal)
+    assert corridor is not None
+    ys, xs = corridor.middle[1:-1, 1], corridor.middle[1:-1, 0]
+    k = field.resolution
+    near = [max(field.at(x + dx * k, y + dy * k) for dx in range(-2, 3) for dy in range(-2, 3)) for x, y in zip(xs, ys)]
+    assert min(near) > radius - 2 * k
+    sealed = load_map(MAPS / "sealed.yaml").clearance()
+    assert find_corridor(sealed, RADIUS, (1.5, 1.5), (13.5, 13.5)) is None
 
 
 def test_no_corridor_to_a_sealed_goal():

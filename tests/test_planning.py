@@ -343,6 +343,25 @@ def test_a_car_in_a_narrow_maze_keeps_more_than_half_the_margin(tmp_path):
                MAPS / "maze_narrow.yaml")
 
 
+def test_a_car_keeps_the_full_margin_where_the_passage_is_barely_wider_than_the_disc_with_it():
+    """The maze's stubs leave its widest route 0.085 m beside the robot's disc; the margin is nine
+    tenths of that, so the passage is 8 mm wider than the disc with the margin. The guide's coarse
+    grid closed it (a coarse cell was free only where all its block is) and Hybrid-A*'s trial ended
+    at once, or found a path whose primitives, checked at three points, the exact validator then
+    refused: the car kept 0.7 of the margin. It keeps all of it, judged by the exact-geometry
+    checker for a disc the margin larger."""
+    from planner_service.planning.clearance_margin import clearance_margin
+
+    maze = load_map(MAPS / "maze.yaml")
+    for motion in ("dubins", "reeds_shepp"):
+        request = {"map": "maze", "start": [0.4, 0.4, 0.0], "goal": [3.6, 3.6], "motion": motion, "time_limit": 3.0}
+        full = clearance_margin(parse_plan_request(request), maze.clearance(False))
+        reply = plan(parse_plan_request(request), {"maze": maze}).reply
+        assert reply.clearance_margin == pytest.approx(full, abs=1e-4), motion  # the reply rounds it
+        radius = parse_plan_request(request).robot_radius
+        check_path(with_margin(reply), {**request, "robot_radius": radius + full - 1e-3}, MAPS / "maze.yaml")
+
+
 def test_when_neither_the_margin_nor_the_robots_own_disc_gives_a_path_the_refusal_says_both_were_tried(tmp_path):
     """A corridor 0.45 m wide: a Dubins robot (turning radius 0.2 m) cannot turn round in it even
     with its own disc (its centre has 0.345 m), and the goal is behind it."""

@@ -40,12 +40,13 @@ from planner_service.protocol.requests import PlanRequest
 PLAY = 0.9  # of the bottleneck's room taken as margin: the rest leaves the planner room to pass
 # The margins tried in turn, as shares of the first: where a car-like robot cannot turn round with
 # one (Hybrid-A*'s search ends without a path: staged_solve.py, "trial"), a smaller margin still
-# keeps it off the walls, before the robot's own disc is planned for. A tenth less at a time: such
-# a trial ends within 0-4 ms in the suite's mazes and forest (0-101 expansions), and the car keeps
-# as much as it can turn with (the mazes 0.7 of the margin, the narrow maze 0.9, the forest 0.6;
-# halving kept 0.5 in all). A trial that searched longer than SLOW_TRIAL expansions before it
-# ended leaves the tenths for COARSE_STEPS: each would take as long (a count, not a time, so that
-# a seeded plan does not depend on the machine).
+# keeps it off the walls, before the robot's own disc is planned for. A tenth less at a time: the
+# car keeps as much as it can turn with (the maze and the forest all of it, the narrow maze 0.9,
+# where the full margin's trial ends after about 100 expansions; halving kept 0.5 in all; before
+# 2026-12-18 the guide's grid closed the maze's and the forest's passages for the full margin,
+# guidance.route_grid, and the car kept 0.7 and 0.6). A trial that searched longer than SLOW_TRIAL
+# expansions before it ended leaves the tenths for COARSE_STEPS: each would take as long (a count,
+# not a time, so that a seeded plan does not depend on the machine).
 STEPS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.25)
 COARSE_STEPS = (0.5, 0.25)
 SLOW_TRIAL = 250  # Hybrid-A* expansions (10-25 ms)

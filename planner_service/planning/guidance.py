@@ -24,6 +24,7 @@ uniformly, as without guidance.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -81,12 +82,18 @@ class CoarseGrid:
         return self._plain[0]
 
     @classmethod
-    def build(cls, field: ClearanceField, radius: float) -> CoarseGrid:
+    def build(cls, field: ClearanceField, radius: float, partly: bool = False) -> CoarseGrid:
+        """A coarse cell is free where the disc fits anywhere in its block; ``partly``: somewhere
+        in it (a field cell's reading within a cell of the radius, for a point between cells). Its
+        steps cost more where the block leaves the disc less room (the most where it leaves none:
+        a route on the second grid keeps to the first's free cells where it can, and it pulls taut
+        about as long: the maze's corridor with its full margin 16.3 m; by the most room the block
+        has, 15.6 m, and its Dubins answers took 420 ms, against 70)."""
         k = guide_block(field)
         rows, cols = (n // k for n in field.values.shape)
         blocks = field.values[:rows * k, :cols * k].reshape(rows, k, cols, k)
         least = blocks.min(axis=(1, 3))
-        free = least > radius
+        free = blocks.max(axis=(1, 3)) > radius - field.resolution if partly else least > radius
         cost = 1.0 + ROOM_WEIGHT / np.maximum(least - radius, 1e-3)
         return cls(free, field.resolution * k, field.x0, field.y_top, grid_graph(free, cost))
 
@@ -157,6 +164,9 @@ def grid_graph(free: np.ndarray, cost: np.ndarray) -> scipy.sparse.csr_matrix:
 # them all again (20 ms in the forest). About 90 bytes a coarse cell with its searches: the budget
 # holds four of the largest grids (the 60 m warehouse's 250 000 cells, 22 MB each).
 GRIDS = FieldCache(CoarseGrid.build, size=12, weigh=lambda grid: grid.free.size, budget=4 * MAX_GUIDE_CELLS)
+# Where GRIDS' grid joins start and goal by no path (route_grid): seldom, so one of the largest.
+PARTLY_FREE_GRIDS = FieldCache(functools.partial(CoarseGrid.build, partly=True), size=4,
+                               weigh=lambda grid: grid.free.size, budget=MAX_GUIDE_CELLS)
 
 
 @dataclass(frozen=True)
@@ -180,11 +190,27 @@ def find_corridor(field: ClearanceField, radius: float, start: tuple[float, floa
                   goal: tuple[float, float], smoothing: float = 0.2, room: bool = True) -> Corridor | None:
     """The corridor from start to goal, or None when the coarse grid joins them by no path;
     ``room`` False: along the shortest grid route, wherever it passes (see prefers_room)."""
-    grid = GRIDS.get(field, radius)
+    grid = route_grid(field, radius, start, goal, room)
     points = _grid_route(grid, start, goal, room)
     if points is None:
         return None
     return Corridor(with_headings(np.array(points), smoothing), string_pull(grid, points))
+
+
+def route_grid(field: ClearanceField, radius: float, start: tuple[float, float], goal: tuple[float, float],
+               room: bool = True) -> CoarseGrid:
+    """The coarse grid for ``radius``, or where it joins start and goal by no path, the grid whose
+    cells are free where the disc fits somewhere in their block, when that one does. On the first a
+    passage up to about a block wider than the disc is closed: the maze's and the forest's, for the
+    disc with the full clearance margin (a tenth of the bottleneck to spare), where their Hybrid-A*
+    trials ended at once though a car drives through. The second joins them wherever the field
+    does. (A block's diagonal less on the first would too, but opens gaps up to 7 cm too narrow:
+    in the forest its corridor, pulled taut, was 5.55 m where the car's shortest is about 6.1.)"""
+    grid = GRIDS.get(field, radius)
+    if _grid_route(grid, start, goal, room) is not None:
+        return grid
+    partly = PARTLY_FREE_GRIDS.get(field, radius)
+    return partly if _grid_route(partly, start, goal, room) is not None else grid
 
 
 def prefers_room(roomy: Corridor | None, shortest: Corridor | None) -> bool:

@@ -13,9 +13,14 @@ on an empty map; not done here. Every few expansions, and whenever the grid says
 near, the motion model's own curve to the goal is tried (an analytic expansion); when it is clear
 the search is done.
 
-The path is checked coarsely (the clearance field at the primitives' points): it is a first path
-to hand over, and the staged solve checks it motion by motion with the exact validator before it
-counts as a solution.
+A primitive is clear when the clearance field at its node and its three points certifies the
+stretches between them (each reads more than the radius, and each two neighbours' room beyond it
+adds up to more than the arc between them: the validator's own rule, validity.py); one that the
+points do not certify (beside a wall) is handed to ``curve_clear``, the exact validator, when the
+search has one. So where the margin leaves a passage millimetres wider than the disc (the
+bottleneck's tenth: a clearance margin's trial), the path found passes the staged solve's exact
+check motion by motion, which it must before it counts as a solution; with three points alone it
+did not (the maze and the forest with the full margin, every run).
 """
 
 from __future__ import annotations
@@ -23,10 +28,11 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
-from planner_service.planning.guidance import GRIDS
+from planner_service.planning.guidance import route_grid
 
 HEADINGS = 16
 REVERSE_PENALTY = 2.0
@@ -44,15 +50,15 @@ class LatticeSearch:
     says the search has ended (found, or no path: the frontier ran out)."""
 
     def __init__(self, field, radius: float, model, start, goal_xy, goal_yaw: float | None, goal_tolerance: float,
-                 room: bool = True):
-        self.field, self.radius, self.model = field, radius, model
+                 room: bool = True, curve_clear: Callable[[tuple, tuple], bool] | None = None):
+        self.field, self.radius, self.model, self.curve_clear = field, radius, model, curve_clear
         self.goal_xy, self.goal_yaw, self.goal_tolerance = goal_xy, goal_yaw, goal_tolerance
         self.path: np.ndarray | None = None
         self.done = False
         self.expansions = 0
-        grid = GRIDS.get(field, radius)
-        goal_cell = grid.nearest_free(*goal_xy)
         start = tuple(float(v) for v in start)
+        grid = route_grid(field, radius, start[:2], goal_xy, room)
+        goal_cell = grid.nearest_free(*goal_xy)
         if goal_cell is None:
             self.done = True
             return
@@ -70,6 +76,7 @@ class LatticeSearch:
         self.rotated = _rotated(self.offsets, start[2], self.bin_angle).reshape(HEADINGS, len(primitives), 6).tolist()
         self.yaw_steps = self.offsets[:, -1, 2].tolist()
         self.step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
+        self.between_points = step / 3  # [m] of arc between a primitive's checked points
         self.cell = max(step * 0.7, grid.cell)
         # A shot ends the path as one motion, which the exact validator then judges by the field at
         # points of its own: each is within half the spacing of a point the shot checked, and the
@@ -134,13 +141,21 @@ class LatticeSearch:
             goal = self.shot((x, y, yaw))
             if goal is not None:
                 return self._found(i, goal)
-        at, radius = self.field.at, self.radius
+        at, radius, between = self.field.at, self.radius, self.between_points
+        room = at(x, y) - radius
         # In Python, not numpy: on a primitive's three points numpy's overhead is more than the work.
         for p, (ax, ay, bx, by, end_dx, end_dy) in enumerate(self.rotated[heading]):
             end_x, end_y = x + end_dx, y + end_dy
-            if not (at(x + ax, y + ay) > radius and at(x + bx, y + by) > radius and at(end_x, end_y) > radius):
+            room_a = at(x + ax, y + ay) - radius
+            room_b = at(x + bx, y + by) - radius if room_a > 0 else 0.0
+            room_end = at(end_x, end_y) - radius if room_b > 0 else 0.0
+            if room_end <= 0:
                 continue
             child_yaw = math.remainder(yaw + self.yaw_steps[p], 2 * math.pi)
+            certified = min(room + room_a, room_a + room_b, room_b + room_end) > between
+            if not certified and self.curve_clear is not None and \
+                    not self.curve_clear((x, y, yaw), (end_x, end_y, child_yaw)):
+                continue
             k = self.key(end_x, end_y, child_yaw)
             cost = g + self.step_costs[p]
             if cost >= self.best.get(k, math.inf) - 1e-9:

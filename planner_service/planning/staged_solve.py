@@ -224,8 +224,11 @@ class StagedSolve:
     def _lattice_search(self) -> LatticeSearch:
         """Hybrid-A* set up from the start to the goal (its grid's Dijkstra is done here)."""
         p, req = self.problem, self.problem.request
+        def curve_clear(a: tuple, b: tuple) -> bool:
+            return p.validator.checkMotion(p.model.state(*a), p.model.state(*b))
+
         return LatticeSearch(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
-                             req.goal_tolerance, self._prefer_room())
+                             req.goal_tolerance, self._prefer_room(), curve_clear)
 
     def _lattice_after_tree(self):
         """For car-like motion, after the tree planner's first path: Hybrid-A* searches on (from
