@@ -69,12 +69,15 @@ class LatticeSearch:
         step = r * self.bin_angle
         reverse = model.name == "reeds_shepp"
         primitives = [(turn, way) for way in ((1, -1) if reverse else (1,)) for turn in (-1, 0, 1)]
-        self.offsets = _offsets(primitives, r, step)  # (P, 3 points, dx dy dyaw) in the robot's frame
+        offsets = _offsets(primitives, r, step, (1 / 3, 2 / 3, 1.0))  # (P, 3 points, dx dy dyaw), robot's frame
         # A node's heading is the start's plus a whole number of bins: each primitive's points from
         # a node of each heading, rotated once here (an expansion only adds its node's x, y).
         self.turns = [turn * way for turn, way in primitives]  # bins each primitive turns by
-        self.rotated = _rotated(self.offsets, start[2], self.bin_angle).reshape(HEADINGS, len(primitives), 6).tolist()
-        self.yaw_steps = self.offsets[:, -1, 2].tolist()
+        self.rotated = _rotated(offsets, start[2], self.bin_angle).reshape(HEADINGS, len(primitives), 6).tolist()
+        # The points halfway between those, for a primitive that they do not certify.
+        halfway = _offsets(primitives, r, step, (1 / 6, 1 / 2, 5 / 6))
+        self.halfway = _rotated(halfway, start[2], self.bin_angle).reshape(HEADINGS, len(primitives), 6).tolist()
+        self.yaw_steps = offsets[:, -1, 2].tolist()
         self.step_costs = [step * (REVERSE_PENALTY if way < 0 else 1.0) for _, way in primitives]
         self.between_points = step / 3  # [m] of arc between a primitive's checked points
         self.cell = max(step * 0.7, grid.cell)
@@ -152,10 +155,6 @@ class LatticeSearch:
             if room_end <= 0:
                 continue
             child_yaw = math.remainder(yaw + self.yaw_steps[p], 2 * math.pi)
-            certified = min(room + room_a, room_a + room_b, room_b + room_end) > between
-            if not certified and self.curve_clear is not None and \
-                    not self.curve_clear((x, y, yaw), (end_x, end_y, child_yaw)):
-                continue
             k = self.key(end_x, end_y, child_yaw)
             cost = g + self.step_costs[p]
             if cost >= self.best.get(k, math.inf) - 1e-9:
@@ -163,17 +162,33 @@ class LatticeSearch:
             hv = self.h(end_x, end_y)
             if not math.isfinite(hv):
                 continue
+            if min(room + room_a, room_a + room_b, room_b + room_end) <= between and self.curve_clear is not None \
+                    and not self._certified(x, y, self.halfway[heading][p], (room, room_a, room_b, room_end)) \
+                    and not self.curve_clear((x, y, yaw), (end_x, end_y, child_yaw)):
+                continue
             self.best[k] = cost
             self.nodes.append(((end_x, end_y, child_yaw), i, (heading + self.turns[p]) % HEADINGS))
             heapq.heappush(self.frontier, (cost + hv, cost, len(self.nodes) - 1))
 
 
-def _offsets(primitives: list[tuple[int, int]], r: float, step: float) -> np.ndarray:
-    """Each primitive's points (a third, two thirds, the end) from a pose at the origin heading
-    along x: (P, 3, [dx, dy, dyaw]). A primitive from any pose is these, rotated and moved."""
-    table = np.zeros((len(primitives), 3, 3))
+    def _certified(self, x: float, y: float, halfway: list, rooms: tuple) -> bool:
+        """Whether the points halfway between a primitive's checked ones (``rooms``: the room beyond
+        the radius at its node and at those) certify it, each two neighbours half as far apart."""
+        at, radius, half = self.field.at, self.radius, self.between_points / 2
+        for n in range(3):
+            room = at(x + halfway[2 * n], y + halfway[2 * n + 1]) - radius
+            if room <= 0 or rooms[n] + room <= half or room + rooms[n + 1] <= half:
+                return False
+        return True
+
+
+def _offsets(primitives: list[tuple[int, int]], r: float, step: float, fractions: tuple) -> np.ndarray:
+    """Each primitive's points at those ``fractions`` of its length from a pose at the origin
+    heading along x: (P, points, [dx, dy, dyaw]). A primitive from any pose is these, rotated and
+    moved."""
+    table = np.zeros((len(primitives), len(fractions), 3))
     for i, (turn, way) in enumerate(primitives):
-        s = np.array([step / 3, 2 * step / 3, step]) * way
+        s = np.array(fractions) * step * way
         if turn == 0:
             table[i, :, 0] = s
         else:
@@ -184,7 +199,7 @@ def _offsets(primitives: list[tuple[int, int]], r: float, step: float) -> np.nda
 
 def _rotated(offsets: np.ndarray, start_yaw: float, bin_angle: float) -> np.ndarray:
     """The primitives' points (dx, dy) from a node heading ``start_yaw`` plus each whole number of
-    bins: (HEADINGS, P, 3 points, 2)."""
+    bins: (HEADINGS, P, points, 2)."""
     yaws = start_yaw + bin_angle * np.arange(HEADINGS)
     c, s = np.cos(yaws)[:, None, None], np.sin(yaws)[:, None, None]
     dx, dy = offsets[None, :, :, 0], offsets[None, :, :, 1]
