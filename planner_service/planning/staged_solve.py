@@ -222,13 +222,17 @@ class StagedSolve:
         return None, status
 
     def _lattice_search(self) -> LatticeSearch:
-        """Hybrid-A* set up from the start to the goal (its grid's Dijkstra is done here)."""
+        """Hybrid-A* set up from the start to the goal (its grid's Dijkstra is done here). A trial's
+        checks a primitive that its points do not certify with the exact validator: the trial ends
+        when its path is refused (lattice.py). Others' do not (each check is a Python call): a
+        refused path leaves their tree its turns."""
         p, req = self.problem, self.problem.request
+
         def curve_clear(a: tuple, b: tuple) -> bool:
             return p.validator.checkMotion(p.model.state(*a), p.model.state(*b))
 
         return LatticeSearch(p.field, p.disc_radius, p.model, req.start, req.goal[:2], req.goal_yaw,
-                             req.goal_tolerance, self._prefer_room(), curve_clear)
+                             req.goal_tolerance, self._prefer_room(), curve_clear if self.trial else None)
 
     def _lattice_after_tree(self):
         """For car-like motion, after the tree planner's first path: Hybrid-A* searches on (from
