@@ -310,6 +310,20 @@ def test_a_weight_too_small_to_pay_for_the_way_round_gets_the_shortest_path(tb3)
     assert dear.reply.clearance_margin == 0.15
 
 
+def test_a_way_round_through_cells_the_disc_fits_only_part_of_is_priced_at_the_margin_it_keeps():
+    """The forest for the controller's disc (3 cm larger): the widest route leaves it 0.027 m of
+    margin, and its corridor runs through coarse cells the disc fits only part of, so its taut line
+    reads less clearance than the path planned with the margin keeps. Read as it is, the way round
+    cost more than the shortest way at any weight, and the default kept no margin; it is priced at
+    the margin it keeps."""
+    from planner_service.planning.clearance_margin import clearance_margin
+
+    forest = load_map(MAPS / "forest.yaml")
+    request = parse_plan_request({"map": "forest", "start": [0.5, 2.0, 0.0], "goal": [5.5, 2.0],
+                                  "robot_radius": 0.0825})
+    assert clearance_margin(request, forest.clearance(False)) > 0.02
+
+
 def test_a_margin_that_leaves_no_room_to_turn_is_made_smaller_and_the_reply_says_so(tmp_path):
     """A corridor 0.7 m wide and a goal behind the robot: a Dubins robot (turning radius 0.2 m)
     must turn round in it, which fits its own disc (0.4 m of the 0.595 m its centre may use) but

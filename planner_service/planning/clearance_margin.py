@@ -102,14 +102,16 @@ def worth_its_length(request: PlanRequest, field: ClearanceField, margin: float)
     for step in margin_steps(margin, (1.0,) + COARSE_STEPS):
         kept = find_corridor(field, radius + step, start, goal, smoothing=request.turning_radius)
         if kept is not None:
-            return estimated_cost(request, field, kept) <= estimated_cost(request, field, shortest)
+            return estimated_cost(request, field, kept, step) <= estimated_cost(request, field, shortest)
     return True
 
 
-def estimated_cost(request: PlanRequest, field: ClearanceField, corridor: Corridor) -> float:
-    """The request's cost of the corridor's taut line (its clearance read every field cell)."""
+def estimated_cost(request: PlanRequest, field: ClearanceField, corridor: Corridor, margin: float = 0.0) -> float:
+    """The request's cost of the corridor's taut line (its clearance read every field cell, and at
+    least ``margin``: a path planned with it keeps that much, where the taut line cuts a corner or
+    runs through a coarse cell the disc fits only part of, guidance.route_grid)."""
     points = densified(corridor.taut, field.resolution)
-    clearance = field.at_many(points[:, 0], points[:, 1]) - request.robot_radius
+    clearance = np.maximum(field.at_many(points[:, 0], points[:, 1]) - request.robot_radius, margin)
     return corridor.length + request.clearance.shortfall_cost(points, clearance)
 
 
