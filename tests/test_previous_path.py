@@ -50,8 +50,19 @@ def test_the_waypoints_arcs_add_up_to_the_curve_they_were_sampled_from(motion):
 poses = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-math.pi, math.pi))
 
 
+def apart(through: list[tuple[float, float, float]]) -> bool:
+    """Each two poses at least 1 cm apart. The rounding moves a waypoint up to 0.07 mm aside and
+    turns it up to 5e-5 rad, and on a motion of a few millimetres no curve about as long makes up
+    for that (a Dubins car needs 7.5 mm to sidestep 0.07 mm; a Reeds-Shepp sidestep of 0.06 mm,
+    rounded, ends 0.04 mm elsewhere): where such a motion ends the path, the runs stop before it,
+    and a replan grows its tree along the part followed. Measured on paths ending with one: from
+    0.5 mm to 1 cm, the end was not reached in 45 of 300 Reeds-Shepp and 2 of 300 Dubins paths;
+    from 1 to 5 cm, in none of 400 each."""
+    return all(math.dist(a[:2], b[:2]) >= 0.01 for a, b in zip(through, through[1:]))
+
+
 @settings(max_examples=40, deadline=None)
-@given(motion=st.sampled_from(CARS), through=st.lists(poses, min_size=2, max_size=4))
+@given(motion=st.sampled_from(CARS), through=st.lists(poses, min_size=2, max_size=4).filter(apart))
 def test_rounded_waypoints_come_back_as_their_curves_without_loops(motion, through):
     """Rounded to 0.1 mm and 1e-4 rad, two waypoints 5 cm apart on a tightest turn cannot be joined
     by the model's curve without a loop; the runs rebuild the curves instead: all the way, as long
