@@ -169,6 +169,20 @@ def test_the_closed_forms_are_ompls_curves(motion):
         assert np.hypot(*np.diff(poses[:, :2], axis=0).T).max() <= 0.05 + 1e-9
 
 
+@pytest.mark.parametrize("motion", ["dubins", "reeds_shepp"])
+def test_a_closed_form_that_leaves_ompls_curve_fails_loudly(motion):
+    """Were OMPL to compute its curves otherwise, the waypoints would leave the curve the validator
+    checked. Here the closed form works with a larger turning radius than OMPL's space: every word
+    is checked against OMPL's curve, and the first that leaves it stops the plan with an error
+    that says why, not a path."""
+    model = make_motion_model(motion, 0.2, (-30, -30, 30, 30))
+    a, b = model.state(0.0, 0.0, 0.0), model.state(1.0, 1.0, 1.5)
+    model.word(a, b)
+    model.turning_radius = 0.25
+    with pytest.raises(RuntimeError, match="closed form leaves OMPL's curve"):
+        model.sample(a, b, 0.05)
+
+
 PROBE = 1e-5  # [m] along OMPL's curve, where the reference reads the steering at a pose
 
 

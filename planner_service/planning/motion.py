@@ -98,7 +98,26 @@ class _SE2Model:
         return out.getX(), out.getY()
 
     def word(self, s1, s2) -> tuple[tuple, tuple]:
-        """The motion as (turns, signed lengths in units of the turning radius)."""
+        """The motion as (turns, signed lengths in units of the turning radius): the closed form's
+        (``_word``), checked against OMPL's curve, which the validator walks: its length against
+        OMPL's distance, and where another word is about as short, its middle against OMPL's. The
+        closed forms follow OMPL's formulas and its choice among equally short words (tests compare
+        them on thousands of motions); an OMPL that computed otherwise fails here, loudly, rather
+        than hand a robot waypoints off the curve that was checked."""
+        word, tied = self._word(s1, s2)
+        rho, length = self.turning_radius, self.space.distance(s1, s2)
+        off = abs(_total(word) * rho - length)
+        if off <= TIE * max(1.0, length) and tied:
+            ours = self._poses(s1, s2, word, [0.5 * _total(word)])[0, :2]
+            off = math.dist(self.point_at(s1, s2, 0.5), ours)
+        if off > OFF_CURVE * max(1.0, length):
+            raise RuntimeError(f"the {self.name} closed form leaves OMPL's curve by {off:.3g} m from {self.xy(s1)} "
+                               f"to {self.xy(s2)}: the installed OMPL computes these curves otherwise "
+                               "(planning/dubins.py and reeds_shepp.py follow OMPL 2.0)")
+        return word
+
+    def _word(self, s1, s2) -> tuple[tuple[tuple, tuple], bool]:
+        """The closed form's word, and whether another is about as short (OMPL's choice unchecked)."""
         raise NotImplementedError
 
     def sample(self, s1, s2, spacing: float) -> np.ndarray:
@@ -156,6 +175,10 @@ def _even(word, rho: float, spacing: float) -> np.ndarray:
 
 
 TIE = 1e-9  # relative: words this close to OMPL's length are its candidates
+NEAR_TIE = 1e-6  # relative: a Reeds-Shepp word this close to the next shortest is checked at its middle too
+# [m] per metre of motion (at least 1 m): a closed form this far from OMPL's curve (its length, or its
+# middle) is another curve
+OFF_CURVE = 1e-6
 
 
 class DubinsModel(_SE2Model):
@@ -164,7 +187,7 @@ class DubinsModel(_SE2Model):
     def __init__(self, turning_radius: float, bounds):
         super().__init__(ob.DubinsStateSpace(turning_radius), turning_radius, bounds)
 
-    def word(self, s1, s2):
+    def _word(self, s1, s2):
         """The word OMPL's curve follows: of the words as long as OMPL's distance (two can tie,
         see dubins.candidates), the one through OMPL's own midpoint."""
         rho = self.turning_radius
@@ -175,7 +198,7 @@ class DubinsModel(_SE2Model):
         if len(found) > 1:
             mid = self.point_at(s1, s2, 0.5)
             found.sort(key=lambda w: math.dist(mid, self._poses(s1, s2, w, [0.5 * _total(w)])[0, :2]))
-        return found[0]
+        return found[0], len(found) > 1
 
 
 class ReedsSheppModel(_SE2Model):
@@ -184,9 +207,10 @@ class ReedsSheppModel(_SE2Model):
     def __init__(self, turning_radius: float, bounds):
         super().__init__(ob.ReedsSheppStateSpace(turning_radius), turning_radius, bounds)
 
-    def word(self, s1, s2):
-        return reeds_shepp.shortest_word(s1.getX(), s1.getY(), s1.getYaw(), s2.getX(), s2.getY(), s2.getYaw(),
-                                         self.turning_radius)
+    def _word(self, s1, s2):
+        word, lead = reeds_shepp.shortest_word_and_lead(s1.getX(), s1.getY(), s1.getYaw(), s2.getX(), s2.getY(),
+                                                       s2.getYaw(), self.turning_radius)
+        return word, lead <= NEAR_TIE * max(1.0, _total(word))
 
 
 class HolonomicModel:

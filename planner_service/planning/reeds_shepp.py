@@ -146,19 +146,33 @@ def _lp_rm_s_lm_rp(x, y, phi):  # 8.11
 def shortest_word(x1, y1, th1, x2, y2, th2, rho):
     """The shortest Reeds-Shepp path, as OMPL picks it: (turns, signed lengths) in units of
     ``rho``, a negative length driven in reverse."""
+    best = _shortest(x1, y1, th1, x2, y2, th2, rho)
+    return best.turns, best.lengths
+
+
+def shortest_word_and_lead(x1, y1, th1, x2, y2, th2, rho):
+    """``shortest_word``'s, and how much shorter it is than the next shortest word (in units of
+    ``rho``; about 0 where two tie, and OMPL's choice between them is its order of comparison)."""
+    best = _shortest(x1, y1, th1, x2, y2, th2, rho)
+    return (best.turns, best.lengths), best.runner_up - best.length
+
+
+def _shortest(x1, y1, th1, x2, y2, th2, rho) -> _Best:
     dx, dy, c, s = x2 - x1, y2 - y1, math.cos(th1), math.sin(th1)
     x, y, phi = (c * dx + s * dy) / rho, (-s * dx + c * dy) / rho, th2 - th1
     best = _Best()
     for family in (_csc, _ccc, _cccc, _ccsc, _ccscc):
         family(best, x, y, phi)
-    return best.turns, best.lengths
+    return best
 
 
 class _Best:
-    """OMPL's ``path``: the shortest word so far (at first none, of the largest length)."""
+    """OMPL's ``path``: the shortest word so far (at first none, of the largest length), and the
+    length of the shortest of the others."""
 
     def __init__(self):
         self.turns, self.lengths, self.length = TYPES[0], (sys.float_info.max,), sys.float_info.max
+        self.runner_up = sys.float_info.max
 
     def family(self, quarter_turns: float, measure, candidates) -> None:
         """One of OMPL's CSC, CCC, ... functions: ``if (formula(...) && Lmin > (L = measure))
@@ -170,9 +184,12 @@ class _Best:
                 continue
             length = measure(*found)
             if lmin > length:
+                self.runner_up = min(self.runner_up, self.length)
                 self.turns, self.lengths = TYPES[index], order(*found)
                 self.length = sum(abs(w) for w in self.lengths)
                 lmin = length
+            else:
+                self.runner_up = min(self.runner_up, length + quarter_turns)
 
 
 def _variants(formula, x, y, phi, index, reflected, plain, flipped):
