@@ -183,6 +183,20 @@ def test_a_closed_form_that_leaves_ompls_curve_fails_loudly(motion):
         model.sample(a, b, 0.05)
 
 
+def test_of_two_equally_short_words_only_the_one_ompl_follows_passes_the_check():
+    """A goal 1 m behind the start with the same heading: a Dubins car loops left or right, equally
+    far. OMPL follows one; the other, as long, is another curve, and its middle gives it away."""
+    model = make_motion_model("dubins", 0.2, (-30, -30, 30, 30))
+    a, b = model.state(0.0, 0.0, 0.0), model.state(-1.0, 0.0, 0.0)
+    tied = [w for w in dubins.candidates(0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.2)
+            if sum(w[1]) * 0.2 == pytest.approx(model.length(a, b), abs=1e-9)]
+    assert len(tied) == 2
+    chosen = model.word(a, b)
+    model.check_word(a, b, chosen, tied=True)
+    with pytest.raises(RuntimeError, match="closed form leaves OMPL's curve"):
+        model.check_word(a, b, next(w for w in tied if w != chosen), tied=True)
+
+
 PROBE = 1e-5  # [m] along OMPL's curve, where the reference reads the steering at a pose
 
 

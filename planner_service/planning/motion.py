@@ -105,16 +105,21 @@ class _SE2Model:
         them on thousands of motions); an OMPL that computed otherwise fails here, loudly, rather
         than hand a robot waypoints off the curve that was checked."""
         word, tied = self._word(s1, s2)
-        rho, length = self.turning_radius, self.space.distance(s1, s2)
-        off = abs(_total(word) * rho - length)
-        if off <= TIE * max(1.0, length) and tied:
+        self.check_word(s1, s2, word, tied)
+        return word
+
+    def check_word(self, s1, s2, word, tied: bool) -> None:
+        """Raise unless ``word`` is OMPL's curve from s1 to s2: as long as OMPL's distance, and
+        where ``tied`` (another word is about as short), through OMPL's midpoint."""
+        length = self.space.distance(s1, s2)
+        off = abs(_total(word) * self.turning_radius - length)
+        if off <= OFF_CURVE * max(1.0, length) and tied:
             ours = self._poses(s1, s2, word, [0.5 * _total(word)])[0, :2]
             off = math.dist(self.point_at(s1, s2, 0.5), ours)
         if off > OFF_CURVE * max(1.0, length):
             raise RuntimeError(f"the {self.name} closed form leaves OMPL's curve by {off:.3g} m from {self.xy(s1)} "
                                f"to {self.xy(s2)}: the installed OMPL computes these curves otherwise "
                                "(planning/dubins.py and reeds_shepp.py follow OMPL 2.0)")
-        return word
 
     def _word(self, s1, s2) -> tuple[tuple[tuple, tuple], bool]:
         """The closed form's word, and whether another is about as short (OMPL's choice unchecked)."""
