@@ -98,7 +98,7 @@ def test_a_passage_a_little_wider_than_the_disc_is_open_on_the_route_grid_and_a_
     near = [max(field.at(x + dx * k, y + dy * k) for dx in range(-2, 3) for dy in range(-2, 3)) for x, y in zip(xs, ys)]
     assert min(near) > radius - 2 * k
     sealed = load_map(MAPS / "sealed.yaml").clearance()
-    assert find_corridor(sealed, RADIUS, (1.5, 1.5), (13.5, 13.5)) is None
+    assert find_corridor(sealed, radius, (1.5, 1.5), (13.5, 13.5)) is None
 
 
 def test_no_corridor_to_a_sealed_goal():

@@ -123,3 +123,26 @@ def test_a_time_limit_shorter_than_the_turns_still_answers_the_closest_path_when
     reply = plan(parse_plan_request(request), {maze.name: maze}).reply.wire()
     assert reply["status"] in ("approximate", "exact")
     check_path(reply, request, MAPS / "maze_narrow.yaml")
+
+
+def test_a_start_whose_own_coarse_cell_is_shut_still_starts_the_search():
+    """A start 0.14 m from an obstacle of turtlebot3_world, with the margin the default keeps there
+    (0.081 m): the coarse grid joins it to the goal only from a neighbouring cell (a start beside a
+    wall snaps to the nearest free one), but Hybrid-A* steps from the start's own cell, which that
+    grid has shut: its search ended at once. The grid whose cells are free where the disc fits
+    somewhere in them has the start's cell open, and the search finds a path, each motion of which
+    the exact validator accepts."""
+    from planner_service.planning.clearance_margin import clearance_margin
+    from planner_service.planning.problem import Problem
+
+    world = load_map(MAPS / "turtlebot3_world.yaml")
+    request = parse_plan_request({"map": "turtlebot3_world", "start": [0.263, -0.854, 0.0], "goal": [1.5, 1.5],
+                                  "motion": "dubins"})
+    margin = clearance_margin(request, world.clearance(False))
+    problem = Problem(request, world, margin).set_up()
+    search = LatticeSearch(problem.field, problem.disc_radius, problem.model, request.start, request.goal[:2], None,
+                           request.goal_tolerance)
+    search.run(2.0)
+    assert margin > 0.05 and search.path is not None
+    states = [problem.model.state(*pose) for pose in search.path]
+    assert all(problem.validator.motion_valid(a, b) for a, b in zip(states, states[1:]))

@@ -93,8 +93,8 @@ def worth_its_length(request: PlanRequest, field: ClearanceField, margin: float)
     pulled taut (guidance.py) for the disc with each margin (the largest of the full margin and
     COARSE_STEPS with a corridor: each is a coarse grid of its own to build; a car's trials may
     give less). The shortest way is the grid's shortest route, wherever it passes. The taut lines
-    run through the coarse grid's cells, cautious by up to a cell: they estimate, they do not
-    bound."""
+    run through the coarse grid's cells, cautious by up to a cell (or, where route_grid takes its
+    second grid, through cells the disc fits only part of): they estimate, they do not bound."""
     start, goal, radius = request.start[:2], request.goal[:2], request.robot_radius
     shortest = find_corridor(field, radius, start, goal, smoothing=request.turning_radius, room=False)
     if shortest is None:

@@ -18,8 +18,9 @@ corridor hugs corners).
 
 The coarse grid is cautious: a coarse cell is free when the robot fits at every point of it
 (the least clearance of its sub-cells exceeds the robot's radius), so the corridor passes only
-where the robot passes. A gap too narrow for that grid gives no corridor and the planner samples
-uniformly, as without guidance.
+where the robot passes. Where a gap too narrow for that grid leaves start and goal unjoined, a
+second grid marks a cell free where the robot fits somewhere in it (route_grid): its corridor
+may cut through the rest of such a cell.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class CoarseGrid:
 
     @classmethod
     def build(cls, field: ClearanceField, radius: float, partly: bool = False) -> CoarseGrid:
-        """A coarse cell is free where the disc fits anywhere in its block; ``partly``: somewhere
+        """A coarse cell is free where the disc fits everywhere in its block; ``partly``: somewhere
         in it (a field cell's reading within a cell of the radius, for a point between cells). Its
         steps cost more where the block leaves the disc less room (the most where it leaves none:
         a route on the second grid keeps to the first's free cells where it can, and it pulls taut
@@ -96,6 +97,9 @@ class CoarseGrid:
         free = blocks.max(axis=(1, 3)) > radius - field.resolution if partly else least > radius
         cost = 1.0 + ROOM_WEIGHT / np.maximum(least - radius, 1e-3)
         return cls(free, field.resolution * k, field.x0, field.y_top, grid_graph(free, cost))
+
+    def cells(self) -> int:
+        return self.free.size
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         rows, cols = self.free.shape
@@ -162,11 +166,12 @@ def grid_graph(free: np.ndarray, cost: np.ndarray) -> scipy.sparse.csr_matrix:
 # Built once per map and robot size, like the clearance field. A plan with a clearance margin asks
 # for up to eight sizes (the margin's steps, the robot's own disc); with four kept, each plan built
 # them all again (20 ms in the forest). About 90 bytes a coarse cell with its searches: the budget
-# holds four of the largest grids (the 60 m warehouse's 250 000 cells, 22 MB each).
-GRIDS = FieldCache(CoarseGrid.build, size=12, weigh=lambda grid: grid.free.size, budget=4 * MAX_GUIDE_CELLS)
+# holds four of the largest grids (the 60 m warehouse's 250 000 cells, 22 MB each), and
+# PARTLY_FREE_GRIDS one more.
+GRIDS = FieldCache(CoarseGrid.build, size=12, weigh=CoarseGrid.cells, budget=4 * MAX_GUIDE_CELLS)
 # Where GRIDS' grid joins start and goal by no path (route_grid): seldom, so one of the largest.
 PARTLY_FREE_GRIDS = FieldCache(functools.partial(CoarseGrid.build, partly=True), size=4,
-                               weigh=lambda grid: grid.free.size, budget=MAX_GUIDE_CELLS)
+                               weigh=CoarseGrid.cells, budget=MAX_GUIDE_CELLS)
 
 
 @dataclass(frozen=True)

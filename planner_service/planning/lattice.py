@@ -13,14 +13,15 @@ on an empty map; not done here. Every few expansions, and whenever the grid says
 near, the motion model's own curve to the goal is tried (an analytic expansion); when it is clear
 the search is done.
 
-A primitive is clear when the clearance field at its node and its three points certifies the
-stretches between them (each reads more than the radius, and each two neighbours' room beyond it
-adds up to more than the arc between them: the validator's own rule, validity.py); one that the
-points do not certify (beside a wall) is handed to ``curve_clear``, the exact validator, when the
-search has one. So where the margin leaves a passage millimetres wider than the disc (the
-bottleneck's tenth: a clearance margin's trial), the path found passes the staged solve's exact
-check motion by motion, which it must before it counts as a solution; with three points alone it
-did not (the maze and the forest with the full margin, every run).
+A primitive is clear when the clearance field reads more than the radius at its three points.
+With ``curve_clear`` (the exact validator: a clearance margin's trial, which ends when its path is
+refused), one that those readings do not certify by the validator's rule (validity.py: each two
+neighbours' room beyond the radius adds up to more than the arc between them), nor the readings
+halfway between, is handed to it. The validator reads other points, which may read up to a
+sub-cell lower, so now and then it still refuses a path (20 of about 230 000 primitives beside
+the maze's walls with the full margin, the review measured); without these checks a Reeds-Shepp
+car's trial with the full margin was refused in three of six random tight mazes (it kept 0.5-0.9
+of the margin there, all of it with them: docs/benchmarks.md, "Tight mazes").
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner_service.planning.guidance import route_grid
+from planner_service.planning.guidance import PARTLY_FREE_GRIDS, route_grid
 
 HEADINGS = 16
 REVERSE_PENALTY = 2.0
@@ -57,13 +58,19 @@ class LatticeSearch:
         self.done = False
         self.expansions = 0
         start = tuple(float(v) for v in start)
-        grid = route_grid(field, radius, start[:2], goal_xy, room)
-        goal_cell = grid.nearest_free(*goal_xy)
-        if goal_cell is None:
+        for grid in (route_grid(field, radius, start[:2], goal_xy, room), PARTLY_FREE_GRIDS.get(field, radius)):
+            goal_cell = grid.nearest_free(*goal_xy)
+            if goal_cell is None:
+                continue
+            self.grid = grid
+            self.cost_to_go = grid.search_from(goal_cell, room)[0].reshape(grid.free.shape) * grid.cell
+            # The start's own cell must reach the goal: route_grid's snaps a start beside a wall to
+            # the nearest free cell, and a search from a cell the grid cannot reach ends at once.
+            if math.isfinite(self.h(*start)):
+                break
+        else:
             self.done = True
             return
-        self.grid = grid
-        self.cost_to_go = grid.search_from(goal_cell, room)[0].reshape(grid.free.shape) * grid.cell
         r = model.turning_radius
         self.bin_angle = 2 * math.pi / HEADINGS
         step = r * self.bin_angle
@@ -86,9 +93,6 @@ class LatticeSearch:
         # field may read up to a sub-cell diagonal lower there. With that to spare (and a little
         # more, so its bisection certifies before GRAZING) every one of its readings clears.
         self.shot_spare = SHOT_SPACING / 2 + field.resolution * math.sqrt(2) + SHOT_SLACK
-        if not math.isfinite(self.h(*start)):
-            self.done = True
-            return
         self.nodes = [(start, -1, 0)]  # pose, parent index, heading (bins turned from the start's)
         self.best = {self.key(*start): 0.0}
         self.frontier = [(self.h(*start), 0.0, 0)]

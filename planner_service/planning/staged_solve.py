@@ -251,7 +251,8 @@ class StagedSolve:
 
     def _exact(self, poses):
         """Hybrid-A*'s poses as an OMPL path when every motion of it passes the exact validator and
-        it ends at the goal; else None (its check is the field's, at its primitives' points)."""
+        it ends at the goal; else None (its own check is the field's at its primitives' points, with
+        the exact validator for those beside a wall only in a trial: lattice.py)."""
         p = self.problem
         states = [p.model.state(*pose) for pose in poses]
         path = p.valid_prefix(states)
