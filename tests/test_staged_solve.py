@@ -177,3 +177,28 @@ def test_a_simplified_path_that_a_motion_of_crosses_a_wall_is_not_taken():
     assert problem.model.xy(path.getState(1)) == (0.0, -0.55)  # the copy was changed, not the path
     shortened = problem.simplified(path, 0.1)
     assert problem.path_valid(shortened) and problem.length(shortened) <= problem.length(path)
+
+
+# A path a plan of the forest's with the clearance margin found (a robot that turns in place): OMPL's
+# simplifier, given it, returned a path with a motion the validator refuses (2.3 m across the trees)
+# about one time in nine.
+FOREST_PATH = [(0.5, 2.0), (0.88062, 2.01868), (1.45661, 2.04981), (1.808, 2.06883), (2.17912, 2.07372),
+               (2.47029, 1.80695), (2.57056, 1.75374), (2.70606, 1.69699), (3.02873, 1.68788), (3.08708, 1.42094),
+               (3.07107, 1.35889), (3.41695, 1.17848), (4.15024, 1.21803), (4.73949, 1.23267), (5.12679, 1.54132),
+               (5.22754, 1.6758), (5.41004, 1.961)]
+
+
+def test_a_shortened_path_is_one_the_validator_accepts_whatever_the_simplifier_returns():
+    """Each copy the simplifier shortens is checked motion by motion, for a robot that turns in
+    place as for a car: once such a path was the reply, through a tree. 60 tries: all valid."""
+    from planner_service.planning.problem import Problem
+
+    request = parse_plan_request({"map": "forest", "start": [0.5, 2.0, 0.0], "goal": [5.5, 2.0], "motion": "holonomic"})
+    problem = Problem(request, load_map(MAPS / "forest.yaml"), 0.053906).set_up()
+    path = og.PathGeometric(problem.si)
+    for x, y in FOREST_PATH:
+        path.append(problem.model.state(x, y))
+    assert problem.path_valid(path)
+    for _ in range(60):
+        shortened = problem.simplified(path, 0.4)
+        assert problem.path_valid(shortened)

@@ -82,12 +82,13 @@ class Problem:
         shortcuts start and end on points of the path's curves and take the curve to such a point
         as valid, being a piece of a valid one; but where two curves are equally short (Reeds-Shepp
         curves with cusps) the curve solver may give the other, and the simplifier's last repair
-        only warns (a replanned maze path once reversed through a wall, 1 in about 170 plans)."""
+        only warns (a replanned maze path once reversed through a wall, 1 in about 170 plans). For
+        a robot that turns in place too: in the forest with the clearance margin, the simplifier
+        made a valid path of 24 states one of 9 that the validator refuses, about 1 plan in 100,
+        and such a path was once the reply, through a tree (why, in OMPL, is not found yet)."""
         copy = og.PathGeometric(path)
         (simplifier or og.PathSimplifier(self.si, self.goal)).simplify(copy, seconds)
-        if self.model.has_heading and not self.path_valid(copy):  # a line's piece is the line
-            return path
-        return copy
+        return copy if self.path_valid(copy) else path
 
     def valid_prefix(self, states: list):
         """The states as an OMPL path, up to the first that is invalid or whose motion from the
