@@ -58,7 +58,7 @@ class LatticeSearch:
         self.done = False
         self.expansions = 0
         start = tuple(float(v) for v in start)
-        for grid in (route_grid(field, radius, start[:2], goal_xy, room), PARTLY_FREE_GRIDS.get(field, radius)):
+        for grid in self._grids(route_grid(field, radius, start[:2], goal_xy, room), field, radius):
             goal_cell = grid.nearest_free(*goal_xy)
             if goal_cell is None:
                 continue
@@ -96,6 +96,13 @@ class LatticeSearch:
         self.nodes = [(start, -1, 0)]  # pose, parent index, heading (bins turned from the start's)
         self.best = {self.key(*start): 0.0}
         self.frontier = [(self.h(*start), 0.0, 0)]
+
+    @staticmethod
+    def _grids(first, field, radius: float):
+        """``first``, then (built only if asked for) the grid whose cells are free where the disc
+        fits somewhere in them."""
+        yield first
+        yield PARTLY_FREE_GRIDS.get(field, radius)
 
     def key(self, x, y, yaw):
         return int(math.floor(x / self.cell)), int(math.floor(y / self.cell)), \
