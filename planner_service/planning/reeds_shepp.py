@@ -143,16 +143,11 @@ def _lp_rm_s_lm_rp(x, y, phi):  # 8.11
     return None
 
 
-def shortest_word(x1, y1, th1, x2, y2, th2, rho):
-    """The shortest Reeds-Shepp path, as OMPL picks it: (turns, signed lengths) in units of
-    ``rho``, a negative length driven in reverse."""
-    best = _shortest(x1, y1, th1, x2, y2, th2, rho)
-    return best.turns, best.lengths
-
-
 def shortest_word_and_lead(x1, y1, th1, x2, y2, th2, rho):
-    """``shortest_word``'s, and how much shorter it is than the next shortest word (in units of
-    ``rho``; about 0 where two tie, and OMPL's choice between them is its order of comparison)."""
+    """The shortest Reeds-Shepp path, as OMPL picks it: (turns, signed lengths) in units of
+    ``rho``, a negative length driven in reverse; and how much shorter it is than the next shortest
+    word (in units of ``rho``; about 0 where two tie, and OMPL's choice between them is its order
+    of comparison)."""
     best = _shortest(x1, y1, th1, x2, y2, th2, rho)
     return (best.turns, best.lengths), best.runner_up - best.length
 
