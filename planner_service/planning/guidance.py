@@ -195,8 +195,7 @@ def find_corridor(field: ClearanceField, radius: float, start: tuple[float, floa
                   goal: tuple[float, float], smoothing: float = 0.2, room: bool = True) -> Corridor | None:
     """The corridor from start to goal, or None when the coarse grid joins them by no path;
     ``room`` False: along the shortest grid route, wherever it passes (see prefers_room)."""
-    grid = route_grid(field, radius, start, goal, room)
-    points = _grid_route(grid, start, goal, room)
+    grid, points = _routed(field, radius, start, goal, room)
     if points is None:
         return None
     return Corridor(with_headings(np.array(points), smoothing), string_pull(grid, points))
@@ -211,11 +210,18 @@ def route_grid(field: ClearanceField, radius: float, start: tuple[float, float],
     trials ended at once though a car drives through. The second joins them wherever the field
     does. (A block's diagonal less on the first would too, but opens gaps up to 7 cm too narrow:
     in the forest its corridor, pulled taut, was 5.55 m where the car's shortest is about 6.1.)"""
+    return _routed(field, radius, start, goal, room)[0]
+
+
+def _routed(field: ClearanceField, radius: float, start, goal, room: bool) -> tuple[CoarseGrid, list | None]:
+    """route_grid's grid and its route's points (None, and the first grid, where neither joins them)."""
     grid = GRIDS.get(field, radius)
-    if _grid_route(grid, start, goal, room) is not None:
-        return grid
+    points = _grid_route(grid, start, goal, room)
+    if points is not None:
+        return grid, points
     partly = PARTLY_FREE_GRIDS.get(field, radius)
-    return partly if _grid_route(partly, start, goal, room) is not None else grid
+    points = _grid_route(partly, start, goal, room)
+    return (partly, points) if points is not None else (grid, None)
 
 
 def prefers_room(roomy: Corridor | None, shortest: Corridor | None) -> bool:
